@@ -1,0 +1,1 @@
+"""autotight_ros learning package."""

@@ -1,0 +1,152 @@
+"""Plain data types shared by every layer (no ROS imports, no math beyond bookkeeping).
+
+Pose convention (paper 001, eq 5 and eq 18): ``C`` rotates world (map) coordinates into the camera
+frame and ``t`` is the translation such that a world point ``m`` seen from the camera is
+``C @ m - t``. Hence the camera position in the world is ``C.T @ t`` and its orientation in the
+world is ``C.T``. Messages (REP-103) carry the world-frame position and ``C.T`` as quaternion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+
+class InvalidMeasurement(ValueError):
+    """Raised by the math layers when the input cannot define a problem (reason in the message)."""
+
+
+@dataclass(frozen=True)
+class StereoCamera:
+    """Rectified stereo pinhole camera (paper 001 appendix E, eq 38); pixels, metres."""
+
+    fu: float
+    fv: float
+    cu: float
+    cv: float
+    baseline: float
+    sigma_u: float = 1.0
+    sigma_v: float = 1.0
+
+    def __post_init__(self) -> None:
+        vals = (self.fu, self.fv, self.cu, self.cv, self.baseline, self.sigma_u, self.sigma_v)
+        if not all(np.isfinite(v) for v in vals):
+            raise InvalidMeasurement(f"stereo camera parameters must be finite, got {vals}")
+        if self.fu <= 0 or self.fv <= 0 or self.baseline <= 0:
+            raise InvalidMeasurement("stereo camera needs fu > 0, fv > 0 and baseline > 0")
+        if self.sigma_u <= 0 or self.sigma_v <= 0:
+            raise InvalidMeasurement("pixel noise sigma_u and sigma_v must be > 0")
+
+
+@dataclass
+class PointMap:
+    """Known map: landmark (or anchor) ids and their world positions, shape (M, 3)."""
+
+    ids: np.ndarray
+    points: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.ids = np.asarray(self.ids, dtype=np.int64).reshape(-1)
+        self.points = np.asarray(self.points, dtype=float).reshape(-1, 3)
+        if len(self.ids) != len(self.points):
+            raise InvalidMeasurement("map ids and points differ in length")
+        if len(np.unique(self.ids)) != len(self.ids):
+            raise InvalidMeasurement("map has duplicate ids")
+        if not np.all(np.isfinite(self.points)):
+            raise InvalidMeasurement("map has non-finite coordinates")
+        self._index = {int(i): k for k, i in enumerate(self.ids)}
+
+    def lookup(self, ids) -> tuple[np.ndarray, np.ndarray]:
+        """Return (points (N,3) with NaN rows for unknown ids, known mask (N,))."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        known = np.array([int(i) in self._index for i in ids], dtype=bool)
+        pts = np.full((len(ids), 3), np.nan)
+        for row, i in enumerate(ids):
+            if known[row]:
+                pts[row] = self.points[self._index[int(i)]]
+        return pts, known
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass
+class Pose:
+    """SE(3) pose in the paper-001 convention: camera point = C @ world point - t."""
+
+    C: np.ndarray
+    t: np.ndarray
+
+    @property
+    def position(self) -> np.ndarray:
+        """Camera origin in world coordinates."""
+        return self.C.T @ self.t
+
+    @property
+    def R_world_cam(self) -> np.ndarray:
+        """Orientation of the camera frame in the world (maps camera vectors to world)."""
+        return self.C.T
+
+    @staticmethod
+    def from_world(R_world_cam: np.ndarray, position: np.ndarray) -> "Pose":
+        C = np.asarray(R_world_cam, dtype=float).T
+        return Pose(C=C, t=C @ np.asarray(position, dtype=float))
+
+
+@dataclass
+class WahbaMeasurements:
+    """Matrix-weighted Wahba data (paper 001 Problem 18): landmark k in world (N,3), its
+    Euclidean pseudo-measurement in the camera frame (N,3), and weights W_k = Sigma_k^-1 (N,3,3)."""
+
+    landmarks: np.ndarray
+    points: np.ndarray
+    weights: np.ndarray
+    ids: Optional[np.ndarray] = None
+
+    def __len__(self) -> int:
+        return len(self.landmarks)
+
+
+@dataclass
+class RangeMeasurements:
+    """Range-only data for one position (paper 000 eq 26): anchors (N,3), ranges (N,) [m]."""
+
+    anchors: np.ndarray
+    ranges: np.ndarray
+    sigmas: Optional[np.ndarray] = None
+    ids: Optional[np.ndarray] = None
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+
+@dataclass
+class Estimate:
+    """One estimated pose (stereo) or position (range-only) with its certificate.
+
+    status: "certified" | "not_certified" | "invalid_input" | "solver_error".
+    covariance: stereo 6x6 over [position (world, m), rotation (world, rad)] in REP-103 order;
+    range-only 3x3 over position. None when it could not be formed.
+    timings: milliseconds per stage, e.g. {"local": .., "certify": .., "sdp": .., "total": ..}.
+    """
+
+    status: str
+    certified: bool = False
+    method: str = ""
+    pose: Optional[Pose] = None
+    position: Optional[np.ndarray] = None
+    svr: float = float("nan")
+    rdg: float = float("nan")
+    cost: float = float("nan")
+    dual_cost: float = float("nan")
+    covariance: Optional[np.ndarray] = None
+    n_measurements: int = 0
+    reason: str = ""
+    timings: dict = field(default_factory=dict)
+    stamp: Optional[float] = None
+    n_rejected: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("certified", "not_certified")
