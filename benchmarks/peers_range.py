@@ -1,0 +1,61 @@
+"""Peer solvers for one range-only position; each ``make_*`` returns
+``solve(RangeInstance) -> position (3,)``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import scipy.optimize
+
+from .instances import RangeInstance
+from .peers_wahba import Unavailable
+
+RangeSolver = Callable[[RangeInstance], np.ndarray]
+
+
+def _project_linear_trilateration():
+    try:
+        from autotight_ros.local.range_gn import linear_trilateration
+    except ImportError as exc:
+        raise Unavailable(f"autotight_ros.local.range_gn.linear_trilateration not importable: {exc}")
+    return linear_trilateration
+
+
+def make_linear_trilateration() -> RangeSolver:
+    """Linear least squares on differences of squared ranges (the project's implementation)."""
+    trilaterate = _project_linear_trilateration()
+    return lambda inst: np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
+
+
+def make_least_squares() -> RangeSolver:
+    """``scipy.optimize.least_squares`` on the range residuals ``|x - a_k| - d_k`` with the
+    analytic Jacobian, started from linear trilateration (inside the timed region).
+
+    Method ``lm`` (MINPACK) is used because it is the fastest of scipy's three methods on these
+    tiny dense problems; see docs/benchmarks.md.
+    """
+    trilaterate = _project_linear_trilateration()
+
+    def solve(inst: RangeInstance) -> np.ndarray:
+        anchors, ranges = inst.meas.anchors, inst.meas.ranges
+        x0 = np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
+
+        def residuals(x):
+            return np.linalg.norm(anchors - x, axis=1) - ranges
+
+        def jacobian(x):
+            diff = x - anchors
+            return diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+
+        # 'lm' needs at least as many residuals as unknowns; fall back to 'trf' below that.
+        method = "lm" if len(ranges) >= 3 else "trf"
+        return scipy.optimize.least_squares(residuals, x0, jac=jacobian, method=method).x
+
+    return solve
+
+
+RANGE_PEERS: dict[str, Callable[[], RangeSolver]] = {
+    "least_squares": make_least_squares,
+    "linear_trilateration": make_linear_trilateration,
+}

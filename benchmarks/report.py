@@ -1,0 +1,119 @@
+"""Markdown summary of ``latest.json`` (tables per case and the issue-6 goals)."""
+from __future__ import annotations
+
+from .cases import is_missing
+from .config import RANGE_HEADLINE_ANCHORS, WAHBA_LANDMARKS
+
+CERTIFIED = ("ours_local_certify", "ours_sdp")
+NODE_GOAL_HZ = 200.0
+SPEEDUP_VS_REBUILD = 50.0
+SCALING_MAX_RATIO = 2.0
+
+
+def _p50(entry) -> float | None:
+    return None if entry is None or is_missing(entry) else entry.get("p50")
+
+
+def _fmt(x, digits: int = 3) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def evaluate_goals(results: dict) -> list[dict]:
+    """One row per issue-6 goal and certified strategy: measured ratio, threshold, met."""
+    rows = []
+    wl = results.get("wahba_latency_ms", {})
+    scaling = results.get("wahba_scaling_ms", {})
+    ro = results.get("ro_latency_ms", {})
+
+    def row(goal, ratio, threshold, met_if_le, note=""):
+        if ratio is None:
+            rows.append({"goal": goal, "ratio": None, "threshold": threshold, "met": None,
+                         "note": note or "not measured (component missing)"})
+        else:
+            met = ratio <= threshold if met_if_le else ratio >= threshold
+            rows.append({"goal": goal, "ratio": ratio, "threshold": threshold, "met": met, "note": note})
+
+    for ours in CERTIFIED:
+        mine = _p50(wl.get(ours))
+        gtsam = _p50(wl.get("gtsam_lm"))
+        rebuild = _p50(wl.get("cvxpy_rebuild"))
+        row(f"{ours} p50 <= gtsam_lm p50 (ratio ours/gtsam)",
+            mine / gtsam if mine and gtsam else None, 1.0, True)
+        row(f"{ours} >= 50x faster than cvxpy_rebuild (ratio rebuild/ours)",
+            rebuild / mine if mine and rebuild else None, SPEEDUP_VS_REBUILD, False)
+        big, small = scaling.get("500", {}).get(ours), scaling.get("10", {}).get(ours)
+        row(f"{ours} p50(500 landmarks) <= 2x p50(10) (ratio)",
+            _p50(big) / _p50(small) if _p50(big) and _p50(small) else None, SCALING_MAX_RATIO, True)
+        mine_ro, ls = _p50(ro.get(ours)), _p50(ro.get("least_squares"))
+        row(f"{ours} range-only p50 <= least_squares p50 ({RANGE_HEADLINE_ANCHORS} anchors, ratio)",
+            mine_ro / ls if mine_ro and ls else None, 1.0, True)
+    hz = results.get("node_throughput_hz")
+    row("node throughput >= 200 certified poses/s (measured Hz / 200)",
+        hz / NODE_GOAL_HZ if isinstance(hz, (int, float)) else None, 1.0, False)
+    return rows
+
+
+def _solver_table(entries: dict) -> list[str]:
+    lines = ["| solver | p50 [ms] | p95 [ms] | median pos. error [m] | certified | failed |",
+             "|---|---|---|---|---|---|"]
+    for name, e in entries.items():
+        if is_missing(e):
+            lines.append(f"| {name} | missing: {e['missing']} | | | | |")
+            continue
+        cert = e.get("certified_frac")
+        lines.append(f"| {name} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | {_fmt(e.get('err_pos_m'), 4)} | "
+                     f"{'—' if cert is None else f'{100 * cert:.0f} %'} | {e.get('n_failed', 0)} |")
+    return lines
+
+
+def markdown(results: dict) -> str:
+    m = results.get("machine", {})
+    rs = m.get("run_settings", {})
+    out = [f"# Benchmark results ({rs.get('mode', '?')} run)", "",
+           f"Machine: {m.get('cpu_model')}, {m.get('cores')} cores, load {m.get('load_average_1_5_15min')}, "
+           f"Python {m.get('python')}, commit {m.get('git_commit')}, {m.get('date_utc')}.",
+           "Libraries: " + ", ".join(f"{k} {v}" for k, v in m.get("libraries", {}).items()) + ".", "",
+           f"## Wahba per pose ({WAHBA_LANDMARKS} landmarks, stereo noise of paper 001 table II, 3 m)", ""]
+    out += _solver_table(results.get("wahba_latency_ms", {}))
+    out += ["", "## Scaling in landmarks: p50 [ms]", ""]
+    scaling = results.get("wahba_scaling_ms", {})
+    sizes = list(scaling)
+    solvers = list(next(iter(scaling.values()), {}))
+    out.append("| solver | " + " | ".join(f"N={n}" for n in sizes) + " |")
+    out.append("|---|" + "---|" * len(sizes))
+    for s in solvers:
+        cells = ["missing" if is_missing(scaling[n][s]) else _fmt(scaling[n][s]["p50"]) for n in sizes]
+        out.append(f"| {s} | " + " | ".join(cells) + " |")
+    out += ["", "## Range-only per position: p50 / p95 [ms], median pos. error [m]", ""]
+    ro = results.get("ro_latency_ms", {})
+    counts = next((list(e["by_anchors"]) for e in ro.values() if not is_missing(e)), [])
+    out.append("| solver | " + " | ".join(f"{n} anchors" for n in counts) + " |")
+    out.append("|---|" + "---|" * len(counts))
+    for s, e in ro.items():
+        if is_missing(e):
+            out.append(f"| {s} | missing: {e['missing']} |" + " |" * max(len(counts) - 1, 0))
+            continue
+        cells = []
+        for n in counts:
+            c = e["by_anchors"][n]
+            cells.append("missing" if is_missing(c) else
+                         f"{_fmt(c['p50'])} / {_fmt(c['p95'])}, {_fmt(c.get('err_pos_m'), 4)}")
+        out.append(f"| {s} | " + " | ".join(cells) + " |")
+    out += ["", "## Learning: seconds per shipped template", ""]
+    ls = results.get("learning_s", {})
+    if is_missing(ls):
+        out.append(f"missing: {ls['missing']}")
+    else:
+        out += ["| template | seconds |", "|---|---|"]
+        out += [f"| {k} | {'missing: ' + v['missing'] if is_missing(v) else _fmt(v, 2)} |" for k, v in ls.items()]
+    out += ["", "## Node (stereo_localizer, in-process, 20 landmarks)", ""]
+    hz, lat = results.get("node_throughput_hz"), results.get("node_latency_ms", {})
+    out.append("missing: " + hz["missing"] if is_missing(hz) else f"Sustained throughput: {hz:.1f} poses/s.")
+    if not is_missing(lat):
+        out.append(f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms.")
+    out += ["", "## Goals of issue 6", "", "| goal | measured | threshold | met |", "|---|---|---|---|"]
+    for g in evaluate_goals(results):
+        met = "—" if g["met"] is None else ("yes" if g["met"] else "**no**")
+        out.append(f"| {g['goal']} | {_fmt(g['ratio'], 2)} | {g['threshold']:g} | {met}"
+                   + (f" ({g['note']})" if g["note"] else "") + " |")
+    return "\n".join(out) + "\n"
