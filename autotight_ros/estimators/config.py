@@ -1,0 +1,51 @@
+"""Estimator configuration (all numbers that matter are named here or in sdp/settings.py)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
+
+STRATEGIES = ("local_certify", "sdp")
+CONSTRAINT_SETS = ("templates", "analytic", "primary")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """How a pose is estimated and certified.
+
+    strategy: ``local_certify`` (closed form -> Gauss-Newton -> certificate, SDP fallback) or
+    ``sdp`` (solve the relaxation, extract the rank-one solution, certify by SVR and RDG).
+    constraints: redundant set: ``analytic`` (paper 001 eq 25, Wahba), ``primary`` (none), or
+    ``templates`` (learned, issue 3; needs a registered provider, see estimators.constraints).
+    min_measurements: None means the estimator default (4 landmarks / 4 anchors).
+    max_solve_ms: optional budget for one estimate; exceeding it gives status ``solver_error``.
+    """
+
+    strategy: str = "local_certify"
+    thresholds: TightnessThresholds = field(default_factory=TightnessThresholds)
+    sdp: SdpSettings = field(default_factory=SdpSettings)
+    constraints: str = "analytic"
+    templates_dir: Optional[str] = None
+    max_solve_ms: Optional[float] = None
+    min_measurements: Optional[int] = None
+    refine_sdp_solution: bool = True      # Gauss-Newton polish of the extracted SDP solution
+    certificate_sdp: bool = False         # run the eps-SDP of paper 000 VII-C before the full SDP
+    sdp_fallback: bool = True             # local_certify: solve the SDP when not certified
+    range_lifting: str = "z"              # range-only substitution (paper 000 eq 27 "z" / 28 "y")
+    ransac: bool = False                  # stereo front end (cv2.solvePnPRansac), off by default
+    ransac_reprojection_px: float = 3.0
+    ransac_iterations: int = 100
+    ransac_confidence: float = 0.99
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {STRATEGIES}, got {self.strategy!r}")
+        if self.constraints not in CONSTRAINT_SETS:
+            raise ValueError(f"constraints must be one of {CONSTRAINT_SETS}, got {self.constraints!r}")
+        if self.max_solve_ms is not None and not self.max_solve_ms > 0:
+            raise ValueError("max_solve_ms must be > 0 or None")
+        if self.min_measurements is not None and self.min_measurements < 1:
+            raise ValueError("min_measurements must be >= 1")
+        if self.range_lifting not in ("z", "y"):
+            raise ValueError("range_lifting must be 'z' or 'y'")

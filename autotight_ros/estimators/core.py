@@ -1,0 +1,151 @@
+"""Strategy logic shared by the Wahba and range-only estimators (problem-agnostic).
+
+A :class:`ProblemAdapter` supplies the conditioned cost matrix, a local solver, a Gauss-Newton
+refinement, lifting/extraction and a bound ``B >= |x*|^2`` on the lifted global minimiser (used by
+the sound lower bound of ``sdp.result.certified_lower_bound``).
+
+- ``local_certify``: local solve -> least-squares certificate (-> optional eps-SDP) -> if not
+  certified and ``sdp_fallback``: the ``sdp`` strategy.
+- ``sdp``: fast dual SDP -> extract x from the homogenising column -> project onto the feasible set
+  -> (optional) Gauss-Newton polish -> true cost of that feasible candidate vs. the SDP's certified
+  lower bound. Certified iff ``SVR >= svr_min`` and ``RDG <= rdg_max``. If the SDP's own multipliers
+  do not give a tight enough bound (solver accuracy), the polished candidate is also certified by
+  the least-squares certificate (which is sound on its own).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+
+from autotight_ros.sdp.certificate import Certifier
+from autotight_ros.sdp.fast import FastSdpSolver
+from autotight_ros.sdp.result import certified_lower_bound, rdg
+
+
+class BudgetExceeded(RuntimeError):
+    """The optional max_solve_ms budget ran out."""
+
+
+class ProblemAdapter:
+    """Problem-specific hooks (conditioned coordinates throughout)."""
+
+    Q: np.ndarray
+
+    def local_solve(self, init) -> Any: ...
+    def refine(self, theta) -> Any: ...
+    def lift(self, theta) -> np.ndarray: ...
+    def theta_from_x(self, x) -> Any: ...
+    def x_norm_sq_bound(self, cost_upper: float) -> float: ...
+
+
+@dataclass
+class CoreResult:
+    theta: Any = None
+    certified: bool = False
+    method: str = ""
+    svr: float = float("nan")
+    rdg: float = float("nan")
+    cost: float = float("nan")
+    dual_cost: float = float("nan")
+    H: Optional[np.ndarray] = None
+    reason: str = ""
+    status: str = "not_certified"
+    timings: dict = field(default_factory=dict)
+    fast_certificate: bool = False
+
+
+class SolverCore:
+    """SDP solver and certifier for one constraint set, reused across poses."""
+
+    def __init__(self, A0, As, config):
+        self.config = config
+        self.sdp = FastSdpSolver(A0, As, config.sdp)
+        self.certifier = Certifier(A0, As, config.thresholds, config.sdp)
+
+    # ------------------------------------------------------------------ budget
+    def _remaining_s(self, t_start: float) -> Optional[float]:
+        if self.config.max_solve_ms is None:
+            return None
+        left = self.config.max_solve_ms / 1e3 - (time.perf_counter() - t_start)
+        if left <= 0:
+            raise BudgetExceeded(f"time budget of {self.config.max_solve_ms} ms exceeded")
+        return left
+
+    # ------------------------------------------------------------------ strategies
+    def run(self, prob: ProblemAdapter, init, t_start: float) -> CoreResult:
+        if self.config.strategy == "sdp":
+            return self.run_sdp(prob, t_start, CoreResult())
+        return self.run_local_certify(prob, init, t_start)
+
+    def _certify(self, prob, theta, use_sdp: bool):
+        x = prob.lift(theta)
+        f = float(x @ prob.Q @ x)
+        return self.certifier.certify(prob.Q, x, prob.x_norm_sq_bound(f), use_sdp=use_sdp)
+
+    def run_local_certify(self, prob, init, t_start) -> CoreResult:
+        out = CoreResult(method="local_certify")
+        t0 = time.perf_counter()
+        theta = prob.local_solve(init)
+        out.timings["local"] = (time.perf_counter() - t0) * 1e3
+        self._remaining_s(t_start)
+        t0 = time.perf_counter()
+        cert = self._certify(prob, theta, use_sdp=self.config.certificate_sdp)
+        out.timings["certify"] = (time.perf_counter() - t0) * 1e3
+        out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
+            theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
+        if cert.certified:
+            out.certified, out.status, out.fast_certificate = True, "certified", True
+            out.method = f"local_certify/{cert.method}"
+            return out
+        out.reason = f"local solution: {cert.reason}"
+        if not self.config.sdp_fallback:
+            return out
+        self._remaining_s(t_start)
+        sdp_out = self.run_sdp(prob, t_start, CoreResult(timings=dict(out.timings)))
+        sdp_out.method = "local_certify/sdp_fallback"
+        if not sdp_out.certified and sdp_out.status == "not_certified" and out.cost < sdp_out.cost:
+            # keep the better (uncertified) candidate
+            sdp_out.theta, sdp_out.cost = out.theta, out.cost
+        if not sdp_out.certified:
+            sdp_out.reason = f"{out.reason}; {sdp_out.reason}"
+        return sdp_out
+
+    def run_sdp(self, prob, t_start, out: CoreResult) -> CoreResult:
+        out.method = out.method or "sdp"
+        t0 = time.perf_counter()
+        res = self.sdp.solve(prob.Q, time_limit_s=self._remaining_s(t_start))
+        out.timings["sdp"] = (time.perf_counter() - t0) * 1e3
+        if not res.ok or res.x is None:
+            out.status = "solver_error"
+            out.reason = f"SDP solver status {res.status}"
+            return out
+        t0 = time.perf_counter()
+        theta = prob.theta_from_x(res.x)
+        if self.config.refine_sdp_solution:
+            theta = prob.refine(theta)
+        x = prob.lift(theta)
+        f = float(x @ prob.Q @ x)
+        bound = prob.x_norm_sq_bound(f)
+        lower, _ = certified_lower_bound(res.H, res.rho, bound)
+        floor = self.config.thresholds.rdg_floor_rel * float(np.linalg.norm(prob.Q))
+        gap = rdg(f, lower, floor=floor)
+        out.theta, out.svr, out.cost, out.dual_cost, out.rdg, out.H = theta, res.svr, f, lower, gap, res.H
+        thr = self.config.thresholds
+        rank_one = res.svr >= thr.svr_min
+        if rank_one and gap > thr.rdg_max:
+            # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers
+            cert = self.certifier.certify(prob.Q, x, bound, use_sdp=False,
+                                          multipliers=(res.rho, res.lam))
+            if cert.certified:
+                out.dual_cost, out.rdg, out.H = cert.dual_cost, cert.rdg, cert.H
+                gap = cert.rdg
+        out.certified = bool(rank_one and gap <= thr.rdg_max)
+        out.timings["extract"] = (time.perf_counter() - t0) * 1e3
+        out.status = "certified" if out.certified else "not_certified"
+        if not out.certified:
+            out.reason = (f"SDP not tight: SVR {res.svr:.3g} (min {thr.svr_min:g}), "
+                          f"RDG {gap:.3g} (max {thr.rdg_max:g})")
+        return out

@@ -1,0 +1,140 @@
+"""Certified range-only localization of one position (paper 000 eq 26, lifting z (27) or y (28)).
+
+Conditioning: ``problems.range_only.condition_ranges`` centres the anchors and scales by their RMS
+spread s (the cost scales by s^-4; minimisers map one to one); the sdp layer divides Q by its
+Frobenius norm. Cost is eq 26 unweighted (as in the paper), so the covariance reported from
+Lemma 1 of paper 001 is that of this unweighted cost, scaled by the residual variance estimate
+``f / (N - 3)`` (documented in docs/core-sdp.md).
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+
+from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
+from autotight_ros.estimators.core import BudgetExceeded, SolverCore
+from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
+from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges, validate_ranges
+from autotight_ros.sdp.covariance import fim_covariance
+from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements
+
+DEFAULT_MIN_ANCHORS = 4
+
+
+class _RangeAdapter:
+    def __init__(self, lifter: RangeOnlyLifter, cm: RangeMeasurements):
+        self.lifter, self.meas = lifter, cm
+        self.Q = lifter.get_Q(cm)
+        self._anchor_norms = np.linalg.norm(cm.anchors, axis=1)
+        self._r2 = np.asarray(cm.ranges, dtype=float) ** 2
+
+    def local_solve(self, init):
+        start = init if init is not None else linear_trilateration(self.meas)
+        return gauss_newton_range(self.meas, init=start).position
+
+    def refine(self, theta):
+        return gauss_newton_range(self.meas, init=np.asarray(theta).reshape(-1)).position
+
+    def lift(self, theta) -> np.ndarray:
+        return self.lifter.lift(np.asarray(theta).reshape(1, -1))
+
+    def theta_from_x(self, x):
+        return self.lifter.theta_from_x(x).reshape(-1)
+
+    def x_norm_sq_bound(self, cost_upper: float) -> float:
+        """f(theta) <= f_hat implies (d_k^2 - |m_k - theta|^2)^2 <= f_hat for every k, so
+        |theta| <= min_k |m_k| + sqrt(d_k^2 + sqrt(f_hat)); |x|^2 = 1 + |theta|^2 + |theta|^4
+        for both liftings (|vech(theta theta^T)| = |theta|^2)."""
+        r = float(np.min(self._anchor_norms + np.sqrt(self._r2 + np.sqrt(max(cost_upper, 0.0)))))
+        return 1.0 + r**2 + r**4
+
+
+class RangeOnlyEstimator:
+    """``estimate(RangeMeasurements, init=None) -> Estimate`` (position in ``Estimate.position``)."""
+
+    def __init__(self, config: EstimatorConfig | None = None,
+                 provider: ConstraintProvider | None = None):
+        self.config = config or EstimatorConfig(constraints="primary")
+        self.lifter = RangeOnlyLifter(n_positions=1, lifting=self.config.range_lifting, d=3)
+        self.provider = provider or make_provider(self.config, self.lifter)
+        self._core = None
+        if not self.provider.depends_on_parameters:
+            self._core = SolverCore(self.lifter.get_A0(), self.provider.constraints(self.lifter),
+                                    self.config)
+
+    @property
+    def min_measurements(self) -> int:
+        return self.config.min_measurements or DEFAULT_MIN_ANCHORS
+
+    def estimate(self, meas: RangeMeasurements, init=None, stamp=None) -> Estimate:
+        t_start = time.perf_counter()
+        n = len(meas) if meas is not None else 0
+        try:
+            if meas is None:
+                raise InvalidMeasurement("no measurements")
+            validate_ranges(meas, 3)
+            if n < self.min_measurements:
+                raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
+            est = self._estimate(meas, init, t_start)
+        except InvalidMeasurement as exc:
+            est = Estimate(status="invalid_input", reason=str(exc), method=self.config.strategy)
+        except BudgetExceeded as exc:
+            est = Estimate(status="solver_error", reason=str(exc), method=self.config.strategy)
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeError) as exc:
+            est = Estimate(status="solver_error", reason=f"{type(exc).__name__}: {exc}",
+                           method=self.config.strategy)
+        est.n_measurements, est.stamp = n, stamp
+        est.timings["total"] = (time.perf_counter() - t_start) * 1e3
+        if (self.config.max_solve_ms is not None and est.ok
+                and est.timings["total"] > self.config.max_solve_ms):
+            est.status, est.certified = "solver_error", False
+            est.reason = f"time budget of {self.config.max_solve_ms} ms exceeded"
+        return est
+
+    def _estimate(self, meas, init, t_start) -> Estimate:
+        t0 = time.perf_counter()
+        cm, cond = condition_ranges(meas)
+        prob = _RangeAdapter(self.lifter, cm)
+        core = self._core or SolverCore(self.lifter.get_A0(), self.provider.constraints(
+            self.lifter, {"anchors": meas.anchors}), self.config)
+        timings = {"condition": (time.perf_counter() - t0) * 1e3}
+        init_c = cond.to_conditioned(np.asarray(init, dtype=float)) if init is not None else None
+        res = core.run(prob, init_c, t_start)
+        timings.update(res.timings)
+        if res.status == "solver_error" or res.theta is None:
+            return Estimate(status="solver_error", reason=res.reason, method=res.method,
+                            timings=timings)
+        s4 = cond.scale**4  # original cost = s^4 x conditioned cost
+        position = cond.to_original(res.theta)
+        est = Estimate(status=res.status, certified=res.certified, method=res.method,
+                       position=position, svr=res.svr, rdg=res.rdg, cost=res.cost * s4,
+                       dual_cost=res.dual_cost * s4, reason=res.reason, timings=timings)
+        if res.H is not None:
+            est.covariance = self._covariance(res, prob, cond, len(meas))
+        return est
+
+    def _covariance(self, res, prob, cond, n) -> Optional[np.ndarray]:
+        """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1), scaled by sigma^2 = f/(N-3)
+        because eq 26 is unweighted, and mapped back through theta = s theta' + a_bar."""
+        th = np.asarray(res.theta, dtype=float).reshape(-1)
+        L = np.zeros((self.lifter.dim, 3))
+        sl = self.lifter.var_slices()
+        L[sl["x_0"], :] = np.eye(3)
+        sub = sl[f"{self.lifter.lifting}_0"]
+        if self.lifter.lifting == "z":
+            L[sub, :] = 2.0 * th
+        else:
+            eps = 1e-7
+            for i in range(3):
+                d = np.zeros(3)
+                d[i] = eps
+                L[sub, i] = (self.lifter.substitution(th + d) - self.lifter.substitution(th - d)) / (2 * eps)
+        try:
+            cov_c = fim_covariance(res.H, L)
+        except ValueError:
+            return None
+        sigma2 = res.cost / max(n - 3, 1)
+        return cov_c * sigma2 * cond.scale**2 if sigma2 > 0 else cov_c * cond.scale**2

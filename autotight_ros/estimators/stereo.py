@@ -1,0 +1,120 @@
+"""Stereo facade: ids + rectified pixels + camera + landmark map -> certified pose.
+
+Steps: look up ids in the map (unknown ids dropped) -> triangulate (paper 001 eqs 39-44; invalid
+disparities / non-finite pixels dropped) -> optional RANSAC (cv2.solvePnPRansac on the left
+pixels, off by default) -> minimum count -> :class:`WahbaEstimator`. Never raises on bad data:
+returns ``Estimate(status="invalid_input", reason=...)`` with counted drop reasons.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from typing import Optional
+
+import numpy as np
+
+from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.wahba import WahbaEstimator
+from autotight_ros.geometry.stereo import triangulate
+from autotight_ros.types import (Estimate, InvalidMeasurement, PointMap, StereoCamera,
+                                 WahbaMeasurements)
+
+
+def _reason_summary(counter: Counter) -> str:
+    return ", ".join(f"{n} x {why}" for why, n in sorted(counter.items()))
+
+
+def information_matrices(covariances) -> tuple[np.ndarray, np.ndarray]:
+    """(W_k = Sigma_k^-1 (N,3,3), usable (N,)): rows whose covariance is non-finite or not
+    numerically invertible to a positive definite W (tiny disparity: Sigma ~ 1/d^4) are unusable."""
+    covs = np.asarray(covariances, dtype=float).reshape(-1, 3, 3)
+    W = np.zeros_like(covs)
+    usable = np.zeros(len(covs), dtype=bool)
+    for k, S in enumerate(covs):
+        if not np.all(np.isfinite(S)):
+            continue
+        try:
+            Wk = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            continue
+        Wk = 0.5 * (Wk + Wk.T)
+        if np.all(np.isfinite(Wk)) and np.linalg.eigvalsh(Wk)[0] > 0:
+            W[k], usable[k] = Wk, True
+    return W, usable
+
+
+def ransac_inliers(camera: StereoCamera, landmarks, left_pixels, config: EstimatorConfig) -> np.ndarray:
+    """Inlier mask from cv2.solvePnPRansac (world landmarks vs left-image pixels)."""
+    import cv2  # optional dependency of the front end only
+
+    K = np.array([[camera.fu, 0.0, camera.cu], [0.0, camera.fv, camera.cv], [0.0, 0.0, 1.0]])
+    ok, _, _, inliers = cv2.solvePnPRansac(
+        np.ascontiguousarray(landmarks, dtype=np.float64),
+        np.ascontiguousarray(left_pixels, dtype=np.float64), K, None,
+        iterationsCount=int(config.ransac_iterations),
+        reprojectionError=float(config.ransac_reprojection_px),
+        confidence=float(config.ransac_confidence), flags=cv2.SOLVEPNP_EPNP)
+    mask = np.zeros(len(landmarks), dtype=bool)
+    if ok and inliers is not None:
+        mask[np.asarray(inliers).reshape(-1)] = True
+    return mask
+
+
+class StereoLocalizer:
+    def __init__(self, camera: StereoCamera, landmark_map: PointMap,
+                 config: EstimatorConfig | None = None, estimator: WahbaEstimator | None = None):
+        self.camera, self.map = camera, landmark_map
+        self.config = config or EstimatorConfig()
+        self.estimator = estimator or WahbaEstimator(self.config)
+
+    def measurements(self, ids, pixels) -> tuple[Optional[WahbaMeasurements], Counter, str]:
+        """(measurements or None, drop reasons, error) from raw keypoints."""
+        drops: Counter = Counter()
+        ids = np.asarray(ids).reshape(-1)
+        pixels = np.asarray(pixels, dtype=float)
+        if pixels.ndim != 2 or pixels.shape != (len(ids), 4):
+            return None, drops, f"pixels must have shape (N, 4) = ({len(ids)}, 4), got {pixels.shape}"
+        if len(np.unique(ids)) != len(ids):
+            return None, drops, "duplicate landmark ids in one frame"
+        landmarks, known = self.map.lookup(ids)
+        if np.any(~known):
+            drops["unknown landmark id"] += int(np.sum(~known))
+        tri = triangulate(self.camera, pixels[known])
+        for why in tri.reasons:
+            if why:
+                drops[why] += 1
+        landmarks, ids_k, pix_k = landmarks[known][tri.valid], ids[known][tri.valid], pixels[known][tri.valid]
+        points, covs = tri.points[tri.valid], tri.covariances[tri.valid]
+        weights, usable = information_matrices(covs)
+        if not np.all(usable):
+            drops["singular triangulation covariance (disparity too small or pixels too large)"] += int(np.sum(~usable))
+            landmarks, ids_k, pix_k = landmarks[usable], ids_k[usable], pix_k[usable]
+            points, weights = points[usable], weights[usable]
+        if self.config.ransac and len(points) >= 4:
+            inl = ransac_inliers(self.camera, landmarks, pix_k[:, :2], self.config)
+            if inl.sum() >= 4:
+                drops["RANSAC outlier"] += int(np.sum(~inl))
+                landmarks, ids_k, points, weights = (landmarks[inl], ids_k[inl], points[inl],
+                                                     weights[inl])
+        meas = WahbaMeasurements(landmarks=landmarks, points=points, weights=weights, ids=ids_k)
+        return meas, drops, ""
+
+    def localize(self, ids, pixels, stamp: Optional[float] = None) -> Estimate:
+        try:
+            meas, drops, err = self.measurements(ids, pixels)
+        except (InvalidMeasurement, ValueError, np.linalg.LinAlgError) as exc:
+            meas, drops, err = None, Counter(), str(exc)
+        n_rej = sum(drops.values())
+        if meas is None:
+            return Estimate(status="invalid_input", reason=err, stamp=stamp, n_rejected=n_rej)
+        if len(meas) < self.estimator.min_measurements:
+            why = f"{len(meas)} usable landmarks, need at least {self.estimator.min_measurements}"
+            if drops:
+                why += f" (dropped: {_reason_summary(drops)})"
+            return Estimate(status="invalid_input", reason=why, stamp=stamp,
+                            n_measurements=len(meas), n_rejected=n_rej)
+        est = self.estimator.estimate(meas, stamp=stamp)
+        est.n_rejected = n_rej
+        if drops:
+            note = f"dropped: {_reason_summary(drops)}"
+            est.reason = f"{est.reason}; {note}" if est.reason else note
+        return est

@@ -1,0 +1,125 @@
+"""Fast path: the dual SDP (paper 000 eq 8) assembled once per constraint set, solved by Clarabel.
+
+Clarabel solves ``min q^T y  s.t.  b - A y in K``. With ``y = (rho, lam)`` (``m + 1`` variables),
+``q = e_rho`` and ``b - A y = svec(Q + rho A0 + sum lam_i A_i)`` in one PSD triangle cone, only ``b``
+depends on the measurements: A, the cone and the settings are built in the constructor and each
+``solve(Q)`` only replaces ``b`` (``solver.update(b=...)``). The primal X of eq 7 is Clarabel's cone
+dual ``z`` (KKT: ``<A0, X> = 1``, ``<A_i, X> = 0``, ``X >= 0``). This has m + 1 variables instead of
+the n(n+1)/2 of the primal svec.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
+from autotight_ros.sdp.result import SdpResult, extract_solution, svr
+from autotight_ros.sdp.settings import SdpSettings
+from autotight_ros.sdp.svec import smat, svec, svec_layout
+
+_STATUS = {"Solved": "optimal", "AlmostSolved": "inaccurate"}
+
+
+def clarabel_settings(settings: SdpSettings, time_limit_s: Optional[float] = None):
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = settings.tol_gap_abs
+    st.tol_gap_rel = settings.tol_gap_rel
+    st.tol_feas = settings.tol_feas
+    st.max_iter = settings.max_iter
+    st.presolve_enable = False  # keeps every row so that update(b=...) is allowed
+    st.direct_solve_method = settings.direct_solve_method
+    limit = time_limit_s if time_limit_s is not None else settings.time_limit_s
+    if limit is not None:
+        st.time_limit = float(limit)
+    return st
+
+
+def status_name(raw, settings: SdpSettings) -> str:
+    name = str(raw).split(".")[-1]
+    mapped = _STATUS.get(name, name)
+    if mapped == "inaccurate" and not settings.accept_almost_solved:
+        return name
+    return mapped
+
+
+class FastSdpSolver:
+    """Dual-form SDP solver for a fixed constraint set; per pose only the cost data changes."""
+
+    def __init__(self, A0, As, settings: SdpSettings | None = None, h_index: Optional[int] = None):
+        self.settings = settings or SdpSettings()
+        self.constraints = ConstraintSet.build(A0, As)
+        n = self.constraints.n
+        self.n = n
+        self.h_index = int(np.argmax(np.abs(np.diag(as_dense(A0))))) if h_index is None else h_index
+        m = len(self.constraints.mats)
+        self._A = sp.csc_matrix(-np.stack([svec(M) for M in self.constraints.mats], axis=1))
+        self._P = sp.csc_matrix((m, m))
+        self._q = np.zeros(m)
+        self._q[0] = 1.0
+        self._cones = [clarabel.PSDTriangleConeT(n)]
+        self._solver = None
+        self._solver_limit = "unset"
+        svec_layout(n)
+
+    @property
+    def n_constraints(self) -> int:
+        """Constraints the solver uses (A0 excluded) after dropping dependent ones."""
+        return len(self.constraints.mats) - 1
+
+    def _get_solver(self, b: np.ndarray, time_limit_s):
+        if self._solver is not None and self._solver_limit == time_limit_s:
+            self._solver.update(b=b)
+            return self._solver
+        solver = clarabel.DefaultSolver(
+            self._P, self._q, self._A, b, self._cones, clarabel_settings(self.settings, time_limit_s)
+        )
+        if solver.is_data_update_allowed():
+            self._solver, self._solver_limit = solver, time_limit_s
+        return solver
+
+    def solve(self, Q, time_limit_s: Optional[float] = None) -> SdpResult:
+        """Solve eq 7/8 for cost Q; never raises for solver trouble (status says what happened)."""
+        t0 = time.perf_counter()
+        Q = as_dense(Q)
+        if Q.shape != (self.n, self.n):
+            raise ValueError(f"Q has shape {Q.shape}, the constraint set needs {(self.n, self.n)}")
+        q_scale = q_scale_of(Q)
+        Qn = Q / q_scale
+        try:
+            solver = self._get_solver(svec(Qn), time_limit_s)
+            sol = solver.solve()
+        except BaseException as exc:  # Clarabel raises Rust panics as BaseException subclasses
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            self._solver = None
+            return SdpResult(None, float("nan"), float("nan"), None, float("nan"), None,
+                             status=f"exception: {exc}", solve_ms=(time.perf_counter() - t0) * 1e3)
+        status = status_name(sol.status, self.settings)
+        return self._result(Q, Qn, q_scale, sol, status, t0)
+
+    def _result(self, Q, Qn, q_scale, sol, status, t0) -> SdpResult:
+        y = np.asarray(sol.x, dtype=float)
+        z = np.asarray(sol.z, dtype=float)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))) or len(z) == 0:
+            return SdpResult(None, float("nan"), float("nan"), None, float("nan"), None,
+                             status=status if status not in ("optimal", "inaccurate") else "nan",
+                             solve_ms=(time.perf_counter() - t0) * 1e3, iterations=sol.iterations)
+        X = smat(z, self.n)
+        Hn = self.constraints.certificate_matrix(Qn, y)
+        rho, lam = self.constraints.multipliers(y, q_scale)
+        res = SdpResult(
+            X=X, cost=float(np.sum(Q * X)), dual_cost=-rho, H=Hn * q_scale, rho=rho, lam=lam,
+            status=status, svr=svr(X), iterations=int(sol.iterations),
+        )
+        try:
+            res.x = extract_solution(X, self.h_index)
+        except ValueError:
+            res.x = None
+        res.solve_ms = (time.perf_counter() - t0) * 1e3
+        res.info = {"q_scale": q_scale, "clarabel_status": str(sol.status)}
+        return res

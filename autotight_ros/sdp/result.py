@@ -1,0 +1,89 @@
+"""SDP results and tightness metrics: SVR, RDG, rank-one extraction, sound lower bound.
+
+Paper 000 section III-C / IV-C: a relaxation is rank-tight when ``X*`` has rank one (measured by the
+singular-value ratio ``SVR = lambda_1 / lambda_2``) and cost-tight when the relative duality gap
+between a feasible candidate's cost and the dual cost is small.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+OK_STATUSES = ("optimal", "inaccurate")
+
+
+@dataclass
+class SdpResult:
+    """Primal X (eq 7) and dual (rho, lam, H) (eq 8) of one SDP solve, in the caller's units."""
+
+    X: Optional[np.ndarray]
+    cost: float                 # <Q, X> (primal objective)
+    dual_cost: float            # -rho (dual objective, a lower bound when H >= 0)
+    H: Optional[np.ndarray]     # certificate matrix Q + rho A0 + sum lam_i A_i
+    rho: float
+    lam: Optional[np.ndarray]
+    status: str                 # "optimal" | "inaccurate" | solver's own status otherwise
+    svr: float = float("nan")
+    x: Optional[np.ndarray] = None   # extracted lifted vector (homogenising column), x[h] = 1
+    solve_ms: float = float("nan")
+    iterations: int = 0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in OK_STATUSES
+
+
+def svr(X) -> float:
+    """Singular-value ratio lambda_1 / lambda_2 of a PSD matrix (inf when lambda_2 <= 0)."""
+    X = np.asarray(X, dtype=float)
+    ev = np.linalg.eigvalsh(0.5 * (X + X.T))
+    top, second = ev[-1], ev[-2] if len(ev) > 1 else 0.0
+    if second <= 0.0:
+        return float("inf") if top > 0 else float("nan")
+    return float(top / second)
+
+
+def rdg(cost: float, lower_bound: float, floor: float = 0.0) -> float:
+    """Relative duality gap (q_hat - d) / max(|q_hat|, floor) (paper 000 IV-C).
+
+    ``floor`` keeps the ratio meaningful when the candidate cost is ~0 (noise-free data).
+    """
+    denom = max(abs(float(cost)), float(floor))
+    if denom == 0.0:
+        return 0.0 if cost == lower_bound else float("inf")
+    return float((cost - lower_bound) / denom)
+
+
+def extract_solution(X, h_index: int) -> np.ndarray:
+    """Rank-one extraction from the homogenising column (paper 001 VII-A): x = X[:, h] / sqrt(X[h, h]).
+
+    Exact when X = x x^T with x[h] = +-1; for a higher-rank X it is the usual rounding start point.
+    """
+    X = np.asarray(X, dtype=float)
+    d = X[h_index, h_index]
+    if not np.isfinite(d) or d <= 0:
+        raise ValueError(f"X[h, h] = {d}: cannot extract a solution from the homogenising column")
+    return X[:, h_index] / np.sqrt(d)
+
+
+def certified_lower_bound(H, rho: float, x_norm_sq_bound: Optional[float]) -> tuple[float, float]:
+    """Valid lower bound on the QCQP optimum from any multipliers (rho, lam); returns (bound, min_eig).
+
+    For every feasible x: x^T Q x = x^T H x - rho >= -rho + min(0, lambda_min(H)) |x|^2. With
+    |x*|^2 <= B (a bound on the global minimiser, supplied by the problem), the optimum is at least
+    -rho - max(0, -lambda_min(H)) B. Without B only H >= 0 (to round-off) gives a bound.
+    """
+    H = np.asarray(H, dtype=float)
+    min_eig = float(np.linalg.eigvalsh(0.5 * (H + H.T))[0])
+    negative = max(0.0, -min_eig)
+    if negative == 0.0:
+        return -float(rho), min_eig
+    if x_norm_sq_bound is None or not np.isfinite(x_norm_sq_bound):
+        # round-off allowance only: relative to the scale of H
+        if negative <= 1e-12 * max(1.0, np.linalg.norm(H)):
+            return -float(rho), min_eig
+        return float("-inf"), min_eig
+    return -float(rho) - negative * float(x_norm_sq_bound), min_eig

@@ -1,0 +1,60 @@
+"""Named solver tolerances and tightness thresholds (paper 000 VI-A, paper 001 VI/VII-A).
+
+Paper 000 runs MOSEK with primal/dual feasibility and relative-gap tolerances of 1e-10 and calls a
+relaxation rank-tight when SVR > 1e7 and cost-tight when RDG < 0.1 %. Paper 001 uses an eigenvalue
+ratio >= 1e6. We use Clarabel (interior point, double precision) on a *conditioned* problem (Q scaled
+to unit Frobenius norm, constraint matrices to unit norm, see conditioning.py). Measured with the
+estimators' conditioning: at 1e-9 tight Wahba instances (stereo, 3 m, eq 25) reach SVR 5e8..6e9 and
+their cost is within 1e-7 (relative) of the Gauss-Newton optimum; at 1e-10..1e-12 Clarabel often
+stops with ``AlmostSolved`` (reduced tolerances met) and gains little. Non-tight instances
+(primary constraints, aligned anisotropic noise) stay at SVR 1e1..1e3; range-only z is at ~1e9, the
+non-rank-tight y lifting at ~2.5. Hence: solver tolerances 1e-9, SVR >= 1e6 (paper 001's ER
+threshold; three orders of margin on both sides), RDG <= 1e-3 (paper 000). The RDG is computed
+against a *certified* lower bound (result.certified_lower_bound), not the raw dual cost, so solver
+inaccuracy can only make certification fail, never succeed wrongly. Details: docs/core-sdp.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+
+@dataclass(frozen=True)
+class SdpSettings:
+    """Clarabel interior-point settings used by both SDP paths (reference and fast)."""
+
+    tol_gap_abs: float = 1e-9   # absolute duality gap (conditioned problem, ||Q||_F = 1)
+    tol_gap_rel: float = 1e-9   # relative duality gap (paper 000 uses 1e-10 with MOSEK)
+    tol_feas: float = 1e-9      # primal / dual feasibility (paper 000: 1e-10)
+    max_iter: int = 100         # paper 001 VII-A: MOSEK never needed more than 30
+    accept_almost_solved: bool = True  # Clarabel's reduced-accuracy status is still usable
+    direct_solve_method: str = "qdldl"  # Clarabel KKT solver ("qdldl" or "faer")
+    time_limit_s: Optional[float] = None  # hard budget per solve (None: no limit)
+
+    def __post_init__(self) -> None:
+        for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+            if not 0 < getattr(self, name) < 1:
+                raise ValueError(f"SdpSettings.{name} must lie in (0, 1)")
+        if self.max_iter < 1:
+            raise ValueError("SdpSettings.max_iter must be >= 1")
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise ValueError("SdpSettings.time_limit_s must be > 0 or None")
+
+
+@dataclass(frozen=True)
+class TightnessThresholds:
+    """When an SDP solution or a certificate counts as tight / certified."""
+
+    svr_min: float = 1e6        # rank one: lambda_1 / lambda_2 of X (paper 001: ER >= 1e6)
+    rdg_max: float = 1e-3       # cost gap (q_hat - lower bound) / max(|q_hat|, floor) (paper 000)
+    rdg_floor_rel: float = 1e-4  # floor of the RDG denominator, relative to ||Q||_F, so that
+    #                             noise-free problems (q_hat ~ 0) are judged on an absolute gap
+    eps_max: float = 1e-3       # paper 000 VII-C: |H(rho, lam) x_hat|_inf <= eps (conditioned Q)
+    feasibility_tol: float = 1e-6  # |x^T A_i x| of a candidate (it must be feasible to be certified)
+
+    def __post_init__(self) -> None:
+        if not self.svr_min > 1:
+            raise ValueError("TightnessThresholds.svr_min must be > 1")
+        for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TightnessThresholds.{name} must be > 0")
