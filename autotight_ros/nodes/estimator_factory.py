@@ -1,0 +1,79 @@
+"""Node parameters -> EstimatorConfig -> estimator facades (the only place nodes meet estimators).
+
+The estimator (constraint set, templates, SDP set-up) is built once, when the node starts, so a
+bad ``constraints``/``templates_path`` refuses the start even when the map arrives later on a
+topic; the facades built for each new map or camera reuse it.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.range import RangeLocalizer
+from autotight_ros.estimators.stereo import StereoLocalizer
+from autotight_ros.paths import templates_dir as installed_templates_dir
+from autotight_ros.sdp.settings import TightnessThresholds
+from autotight_ros.types import PointMap, StereoCamera
+
+EMPTY_MAP = PointMap(ids=np.zeros(0, dtype=np.int64), points=np.zeros((0, 3)))
+
+
+class EstimatorSetupError(ValueError):
+    """The estimator cannot be built from the parameters (message names the parameter)."""
+
+
+def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
+    """EstimatorConfig of the node parameters declared in ``localizer_base.common_params``."""
+    try:
+        thresholds = TightnessThresholds(svr_min=params["svr_min"], rdg_max=params["rdg_max"],
+                                         eps_max=params["eps_max"])
+    except ValueError as err:
+        raise EstimatorSetupError(f"tightness parameters svr_min/rdg_max/eps_max: {err}") from err
+    templates = params["templates_path"] or str(installed_templates_dir())
+    if params["constraints"] == "templates":
+        _register_template_provider()
+    try:
+        return EstimatorConfig(strategy=params["strategy"], thresholds=thresholds,
+                               constraints=params["constraints"], templates_dir=templates,
+                               max_solve_ms=params["max_solve_ms"] or None,
+                               min_measurements=params["min_measurements"])
+    except ValueError as err:
+        raise EstimatorSetupError(f"estimator parameters: {err}") from err
+
+
+def _register_template_provider() -> None:
+    try:
+        import autotight_ros.learning.provider  # noqa: F401  (registers "templates")
+    except ImportError as err:
+        raise EstimatorSetupError(
+            f"parameter 'constraints': learned templates are not available ({err})") from err
+
+
+def make_stereo_localizer(params: Mapping[str, Any], camera: StereoCamera,
+                          landmarks: PointMap = EMPTY_MAP, estimator=None) -> StereoLocalizer:
+    """StereoLocalizer facade; ``estimator`` (from an earlier facade) skips the set-up."""
+    config = estimator_config(params)
+    return _build(params, lambda: StereoLocalizer(camera, landmarks, config, estimator=estimator))
+
+
+def make_range_localizer(params: Mapping[str, Any], anchors: PointMap = EMPTY_MAP,
+                         estimator=None) -> RangeLocalizer:
+    """RangeLocalizer facade; ``estimator`` (from an earlier facade) skips the set-up."""
+    config = estimator_config(params)
+    return _build(params, lambda: RangeLocalizer(anchors, config, estimator=estimator))
+
+
+def _build(params: Mapping[str, Any], build):
+    try:
+        return build()
+    except (ValueError, OSError) as err:
+        raise EstimatorSetupError(_setup_message(params, err)) from err
+
+
+def _setup_message(params: Mapping[str, Any], err: Exception) -> str:
+    if params["constraints"] == "templates":
+        where: Optional[str] = params["templates_path"] or str(installed_templates_dir())
+        return f"parameters 'constraints'/'templates_path' (templates from {where}): {err}"
+    return f"estimator set-up failed: {err}"

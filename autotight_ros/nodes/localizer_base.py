@@ -1,0 +1,207 @@
+"""What both localizer nodes share: parameters, the map input, outputs, diagnostics, guards.
+
+A subclass declares its own parameters (``COMMON`` + its own), builds its estimator facade when
+the map (and, for stereo, the camera) are known, and calls :meth:`publish_estimate` /
+:meth:`reject`. No exception leaves a callback: :meth:`guarded` logs it and publishes an ERROR
+certificate, and the next message is handled normally.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Any, Callable, Optional, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from autotight_ros.estimators.config import CONSTRAINT_SETS, STRATEGIES
+from autotight_ros.types import Estimate, PointMap
+from msg_adapters.errors import AdapterError
+from msg_adapters.estimates import diagnostic_array_from_estimate, pose_msg_from_estimate
+from msg_adapters.maps import load_point_map_yaml, point_map_from_cloud
+from msg_adapters.stamps import stamp_to_ns
+
+from .params import Param, ParameterError, declare_params
+from .qos import latched_map_qos, output_qos
+
+
+
+def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list[Param]:
+    """Parameters of both nodes (defaults: sdp/settings.py, paper 000 VI-A and paper 001 VII-A)."""
+    return [
+        Param("map_file", "", "YAML map file (landmarks/anchors: [{id, xyz}]); empty: use map_topic"),
+        Param("map_topic", map_topic, "PointCloud2 map topic (fields id, x, y, z; transient local)"),
+        Param("map_frame", "map", "frame of the map and of the published pose",
+              check=lambda v: "must not be empty" if not v.strip() else None),
+        Param("strategy", "local_certify", "local solve + certificate, or the SDP relaxation",
+              choices=STRATEGIES),
+        Param("constraints", "analytic", "redundant constraints of the SDP: learned templates, "
+              "analytic (paper 001 eq 25) or primary only", choices=CONSTRAINT_SETS),
+        Param("templates_path", "", "directory of learned templates; empty: installed share dir"),
+        Param("svr_min", 1.0e6, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
+              greater_than=1.0),
+        Param("rdg_max", 1.0e-3, "relative duality gap below which the relaxation is tight "
+              "(paper 000: 0.1 %)", greater_than=0.0),
+        Param("eps_max", 1.0e-3, "certificate residual |H x|_inf bound (paper 000 VII-C)",
+              greater_than=0.0),
+        Param("min_measurements", min_measurements, "fewest valid measurements for an estimate",
+              at_least=1),
+        Param("max_solve_ms", 0.0, "time budget of one solve [ms]; 0: no limit", at_least=0.0),
+        Param("qos_depth", qos_depth, "depth of the input and output queues (keep last)", at_least=1),
+    ]
+
+
+class LocalizerNode(Node):
+    """Base of StereoLocalizerNode and RangeLocalizerNode (not a node of its own)."""
+
+    def __init__(self, node_name: str, params: Sequence[Param], **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.counters: Counter = Counter()
+        self.point_map: Optional[PointMap] = None
+        self._last_stamp_ns: Optional[int] = None
+        self._last_sequence: dict[str, int] = {}
+        try:
+            self.params = declare_params(self, params)
+            self._setup_common()
+            self.setup()
+        except Exception:
+            self.destroy_node()
+            raise
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Subclass hook: create inputs and the estimator (raise ParameterError when invalid)."""
+
+    def _setup_common(self) -> None:
+        depth = self.params["qos_depth"]
+        self.certificate_pub = self.create_publisher(DiagnosticArray, "certificate",
+                                                     output_qos(depth))
+        self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "pose", output_qos(depth))
+        map_file = self.params["map_file"]
+        if map_file:
+            try:
+                self.point_map = load_point_map_yaml(Path(map_file).expanduser())
+            except AdapterError as err:
+                raise ParameterError(f"parameter 'map_file': {err}") from err
+            self.get_logger().info(f"map: {len(self.point_map)} points from {map_file}")
+        else:
+            self.create_subscription(PointCloud2, self.params["map_topic"],
+                                     self.guarded("map", self._on_map_cloud), latched_map_qos())
+
+    # -- map input ------------------------------------------------------------------------------
+    def _on_map_cloud(self, msg: PointCloud2) -> None:
+        try:
+            point_map = point_map_from_cloud(msg)
+        except AdapterError as err:
+            self.counters["rejected_maps"] += 1
+            self.reject(f"map cloud rejected: {err}", msg.header.stamp)
+            return
+        self.point_map = point_map
+        self.get_logger().info(f"map: {len(point_map)} points from topic "
+                               f"'{self.params['map_topic']}'")
+        self.on_map_changed()
+
+    def on_map_changed(self) -> None:
+        """Subclass hook: the map was replaced (rebuild the estimator)."""
+
+    # -- input accounting -----------------------------------------------------------------------
+    def count_queue_drops(self, topic: str, info) -> None:
+        """Count messages lost before the callback (DDS queue overflow or transport loss) from
+        gaps in the publication sequence numbers; assumes one publisher per topic."""
+        sequence = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        if not sequence:
+            return
+        last = self._last_sequence.get(topic)
+        if last is not None and sequence > last + 1:
+            self.counters["dropped_queue"] += sequence - last - 1
+        self._last_sequence[topic] = sequence
+
+    # -- stamps ---------------------------------------------------------------------------------
+    def stamp_went_backwards(self, stamp: Time) -> Optional[str]:
+        """Reason text when ``stamp`` is older than the newest stamp accepted so far, else None."""
+        ns = stamp_to_ns(stamp)
+        if self._last_stamp_ns is not None and ns < self._last_stamp_ns:
+            self.counters["stamps_backwards"] += 1
+            return (f"stamp went backwards by {(self._last_stamp_ns - ns) * 1e-9:.6f} s "
+                    f"(older than the newest input handled)")
+        return None
+
+    def accept_stamp(self, stamp: Time) -> None:
+        ns = stamp_to_ns(stamp)
+        self._last_stamp_ns = ns if self._last_stamp_ns is None else max(ns, self._last_stamp_ns)
+
+    # -- outputs --------------------------------------------------------------------------------
+    def publish_estimate(self, estimate: Estimate, stamp: Time) -> Estimate:
+        """Publish the certificate (always) and then the pose (only when the estimate has one)."""
+        diagnostic = diagnostic_array_from_estimate(
+            estimate, stamp, name=self.get_fully_qualified_name(),
+            hardware_id=self.params["map_frame"], extra=dict(sorted(self.counters.items())))
+        self.certificate_pub.publish(diagnostic)
+        pose = pose_msg_from_estimate(estimate, stamp, self.params["map_frame"])
+        if pose is not None:
+            self.pose_pub.publish(pose)
+        self._log(estimate)
+        return estimate
+
+    def reject(self, reason: str, stamp: Time, n_measurements: int = 0,
+               status: str = "invalid_input") -> Estimate:
+        """Publish a WARN (bad input) or ERROR (``status='solver_error'``) certificate, no pose."""
+        self.counters["rejected_inputs" if status == "invalid_input" else "errors"] += 1
+        return self.publish_estimate(
+            Estimate(status=status, reason=reason, n_measurements=n_measurements), stamp)
+
+    def _log(self, estimate: Estimate) -> None:
+        log = self.get_logger()
+        if estimate.status == "certified":
+            log.debug(f"certified ({estimate.method}, svr {estimate.svr:.3g})")
+        elif estimate.status == "solver_error":
+            log.error(f"no estimate: {estimate.reason}", throttle_duration_sec=1.0)
+        else:
+            log.warning(f"{estimate.status}: {estimate.reason}", throttle_duration_sec=1.0)
+
+    # -- callback guard -------------------------------------------------------------------------
+    def guarded(self, what: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        """``callback`` wrapped so that no exception escapes: it is logged and reported as ERROR."""
+
+        def guarded_callback(msg: Any) -> Any:
+            try:
+                return callback(msg)
+            except Exception as err:  # noqa: BLE001 - a callback must never take the node down
+                return self._report_crash(what, msg, err)
+
+        return guarded_callback
+
+    def guarded_with_info(self, what: str, callback: Callable[[Any, Any], None]
+                          ) -> Callable[[Any, Any], None]:
+        """As :meth:`guarded` for callbacks that take ``(msg, message_info)``."""
+
+        def guarded_callback(msg: Any, info: Any) -> Any:
+            try:
+                return callback(msg, info)
+            except Exception as err:  # noqa: BLE001
+                return self._report_crash(what, msg, err)
+
+        return guarded_callback
+
+    def guarded_timer(self, what: str, callback: Callable[[], None]) -> Callable[[], None]:
+        def guarded_callback() -> None:
+            try:
+                callback()
+            except Exception as err:  # noqa: BLE001
+                self._report_crash(what, None, err)
+
+        return guarded_callback
+
+    def _report_crash(self, what: str, msg: Any, err: Exception) -> Optional[Estimate]:
+        self.get_logger().error(f"{what} callback failed: {type(err).__name__}: {err}")
+        header = getattr(msg, "header", None)
+        stamp = header.stamp if header is not None else self.get_clock().now().to_msg()
+        try:
+            return self.reject(f"internal error handling {what}: {type(err).__name__}: {err}",
+                               stamp, status="solver_error")
+        except Exception as inner:  # noqa: BLE001
+            self.get_logger().error(f"could not report the failure: {inner}")
+            return None

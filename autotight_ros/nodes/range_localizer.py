@@ -1,0 +1,125 @@
+"""``range_localizer``: certified UWB tag position per window of ranges (range-only, paper 000 eq 26).
+
+Subscribes ``ranges`` (``sensor_msgs/Range``, anchor id at the end of ``header.frame_id``) and the
+anchor map (``map_file`` or the ``map_topic`` cloud); groups ranges into windows (see
+``range_window.py``: by ``window_s`` of stamp time, a repeated anchor, or once every anchor
+reported) and publishes one ``pose`` (position, identity orientation, unknown rotation variance) and
+one ``certificate`` per window, stamped with the newest range of the window.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Optional
+
+import numpy as np
+from sensor_msgs.msg import Range
+
+from autotight_ros.types import Estimate
+from msg_adapters.errors import AdapterError
+from msg_adapters.ranges import range_reading_from_msg
+from msg_adapters.stamps import ns_to_stamp
+
+from .entry import run_node
+from .estimator_factory import EstimatorSetupError, make_range_localizer
+from .localizer_base import LocalizerNode, common_params
+from .params import Param, ParameterError, positive
+from .qos import sensor_input_qos
+from .range_window import RangeBatch, RangeWindow
+
+NODE_NAME = "range_localizer"
+RANGE_PARAMS = common_params(map_topic="anchors", min_measurements=4, qos_depth=50) + [
+    positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0"),
+    positive("window_s", 0.1, "longest stamp span of one window of ranges [s]"),
+    Param("close_on_all_anchors", True, "close a window as soon as every map anchor reported"),
+]
+
+
+class RangeLocalizerNode(LocalizerNode):
+    """UWB ranges + anchor map -> certified position (never raises from a callback)."""
+
+    def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+        self._localizer = None
+        self._estimator = None
+        self._setup_error = ""
+        self._window: Optional[RangeWindow] = None
+        self._last_arrival = time.monotonic()
+        super().__init__(node_name, RANGE_PARAMS, **node_kwargs)
+
+    def setup(self) -> None:
+        p = self.params
+        self._window = RangeWindow(p["window_s"], close_on_all_anchors=p["close_on_all_anchors"])
+        try:  # builds the estimator now: a bad constraint set / templates file refuses the start
+            self._estimator = make_range_localizer(self.params).estimator
+        except EstimatorSetupError as err:
+            raise ParameterError(str(err)) from err
+        if self.point_map is not None:
+            self.on_map_changed()
+        self.create_subscription(Range, "ranges", self.guarded_with_info("ranges", self._on_range),
+                                 sensor_input_qos(p["qos_depth"]))
+        self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale))
+        self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s")
+
+    def on_map_changed(self) -> None:
+        self._localizer, self._setup_error = None, ""
+        self._window.set_anchors(self.point_map.ids)
+        try:
+            self._localizer = make_range_localizer(self.params, self.point_map, self._estimator)
+        except EstimatorSetupError as err:
+            self._setup_error = str(err)
+            self.get_logger().error(f"estimator not ready: {err}")
+
+    # -- ranges ---------------------------------------------------------------------------------
+    def _on_range(self, msg: Range, info: Any = None) -> None:
+        self._last_arrival = time.monotonic()
+        self.count_queue_drops("ranges", info)
+        stamp = msg.header.stamp
+        backwards = self.stamp_went_backwards(stamp)
+        if backwards:
+            self.reject(backwards, stamp)
+            return
+        try:
+            reading = range_reading_from_msg(msg)
+        except AdapterError as err:
+            self.reject(f"range rejected: {err}", stamp)
+            return
+        self.accept_stamp(stamp)
+        for batch in self._window.add(reading):
+            self.process_batch(batch)
+
+    def _flush_stale(self) -> None:
+        """Close the open window when no range arrived for ``window_s`` of wall time."""
+        if len(self._window) and time.monotonic() - self._last_arrival >= self.params["window_s"]:
+            batch = self._window.flush()
+            if batch is not None:
+                self.process_batch(batch)
+
+    def flush(self) -> Optional[Estimate]:
+        """Solve the open window now (end of a replay); None when it is empty."""
+        batch = self._window.flush()
+        return None if batch is None else self.process_batch(batch)
+
+    def process_batch(self, batch: RangeBatch) -> Estimate:
+        """Solve one window of ranges and publish its certificate (and position)."""
+        stamp = ns_to_stamp(batch.stamp_ns)
+        if self._setup_error:
+            return self.reject(f"estimator not ready: {self._setup_error}", stamp, len(batch),
+                               status="solver_error")
+        if self._localizer is None:
+            return self.reject(f"no anchor map yet (waiting on '{self.params['map_topic']}')",
+                               stamp, len(batch))
+        sigma = self.params["range_sigma"]
+        variances = np.where(batch.variances > 0, batch.variances, sigma ** 2)
+        estimate = self._localizer.localize(batch.anchor_ids, batch.ranges,
+                                            stamp=batch.stamp_ns * 1e-9,
+                                            sigmas=np.sqrt(variances))
+        return self.publish_estimate(estimate, stamp)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Console entry point ``range_localizer`` (``ros2 run autotight_ros range_localizer``)."""
+    return run_node(RangeLocalizerNode, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

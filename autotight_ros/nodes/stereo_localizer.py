@@ -1,0 +1,176 @@
+"""``stereo_localizer``: certified stereo-keypoint pose per frame (matrix-weighted Wahba, paper 001).
+
+Subscribes ``keypoints`` (PointCloud2 ``id, u_l, v_l, u_r, v_r``), the landmark map (``map_file``
+or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes ``pose``
+(PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
+Overload: the keypoint callback only parks the newest message; a timer solves it. A message
+replaced before it was solved is dropped and counted (``dropped_overload``); messages lost in the
+DDS queue are counted from publication sequence gaps (``dropped_queue``, one publisher assumed).
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Optional
+
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import CameraInfo, PointCloud2
+
+from autotight_ros.types import Estimate, InvalidMeasurement, StereoCamera
+from msg_adapters.camera_info import stereo_camera_from_camera_info
+from msg_adapters.errors import AdapterError
+from msg_adapters.keypoints import keypoints_from_cloud
+from msg_adapters.stamps import stamp_to_sec
+
+from .entry import run_node
+from .estimator_factory import EstimatorSetupError, make_stereo_localizer
+from .localizer_base import LocalizerNode, common_params
+from .params import Param, ParameterError, positive
+from .qos import latched_map_qos, sensor_input_qos
+
+NODE_NAME = "stereo_localizer"
+# Defaults: the intrinsics of the starrynight dataset (dataset3.mat), rounded.
+STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_depth=5) + [
+    positive("fu", 484.5, "focal length u [px] (used when no CameraInfo topics are set)"),
+    positive("fv", 484.5, "focal length v [px]"),
+    Param("cu", 321.68, "principal point u [px]"),
+    Param("cv", 247.48, "principal point v [px]"),
+    positive("baseline", 0.24, "stereo baseline [m]"),
+    positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)"),
+    positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]"),
+    Param("camera_info_left_topic", "", "left CameraInfo topic; set with the right one to read "
+          "the intrinsics from CameraInfo instead of fu..baseline"),
+    Param("camera_info_right_topic", "", "right CameraInfo topic (baseline = -P[3]/P[0])"),
+    Param("camera_info_latched", False, "subscribe CameraInfo transient-local (latched) instead "
+          "of sensor-data QoS"),
+    positive("process_period_s", 0.005, "period of the timer that solves the newest keypoints"),
+]
+
+
+class StereoLocalizerNode(LocalizerNode):
+    """Stereo keypoints + landmark map -> certified pose (never raises from a callback)."""
+
+    def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+        self.camera: Optional[StereoCamera] = None
+        self._localizer = None
+        self._estimator = None
+        self._setup_error = ""
+        self._pending: Optional[PointCloud2] = None
+        self._camera_infos: dict[str, CameraInfo] = {}
+        super().__init__(node_name, STEREO_PARAMS, **node_kwargs)
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        p = self.params
+        left, right = p["camera_info_left_topic"], p["camera_info_right_topic"]
+        if bool(left) != bool(right):
+            raise ParameterError("parameters 'camera_info_left_topic' and "
+                                 "'camera_info_right_topic' must be set together")
+        if left:
+            qos = latched_map_qos() if p["camera_info_latched"] else sensor_input_qos(
+                p["qos_depth"])
+            for side, topic in (("left", left), ("right", right)):
+                self.create_subscription(
+                    CameraInfo, topic,
+                    self.guarded(f"{side} camera info",
+                                 lambda msg, side=side: self._on_camera_info(side, msg)), qos)
+        else:
+            self.camera = self._camera_from_params()
+        try:  # builds the estimator now: a bad constraint set / templates file refuses the start
+            probe = make_stereo_localizer(self.params, self.camera or self._camera_from_params())
+        except EstimatorSetupError as err:
+            raise ParameterError(str(err)) from err
+        self._estimator = probe.estimator
+        self._rebuild()
+        self.create_subscription(PointCloud2, "keypoints",
+                                 self.guarded_with_info("keypoints", self._on_keypoints),
+                                 sensor_input_qos(p["qos_depth"]))
+        self.create_timer(p["process_period_s"],
+                          self.guarded_timer("keypoint processing", self._process_pending))
+        source = f"CameraInfo on {left}/{right}" if left else "parameters"
+        self.get_logger().info(f"ready: strategy {p['strategy']}, intrinsics from {source}")
+
+    def _camera_from_params(self) -> StereoCamera:
+        p = self.params
+        try:
+            return StereoCamera(fu=p["fu"], fv=p["fv"], cu=p["cu"], cv=p["cv"],
+                                baseline=p["baseline"], sigma_u=p["pixel_sigma_u"],
+                                sigma_v=p["pixel_sigma_v"])
+        except InvalidMeasurement as err:
+            raise ParameterError(f"camera parameters fu..pixel_sigma_v: {err}") from err
+
+    def on_map_changed(self) -> None:
+        self._rebuild()
+
+    def _rebuild(self) -> None:
+        self._localizer, self._setup_error = None, ""
+        if self.camera is not None and self.point_map is not None:
+            try:
+                self._localizer = make_stereo_localizer(self.params, self.camera, self.point_map,
+                                                        self._estimator)
+            except EstimatorSetupError as err:
+                self._setup_error = str(err)
+                self.get_logger().error(f"estimator not ready: {err}")
+
+    def _on_camera_info(self, side: str, msg: CameraInfo) -> None:
+        self._camera_infos[side] = msg
+        if len(self._camera_infos) < 2:
+            return
+        try:
+            camera = stereo_camera_from_camera_info(
+                self._camera_infos["left"], self._camera_infos["right"],
+                self.params["pixel_sigma_u"], self.params["pixel_sigma_v"])
+        except AdapterError as err:
+            self.reject(f"camera info rejected: {err}", msg.header.stamp)
+            return
+        if camera != self.camera:
+            self.camera = camera
+            self.get_logger().info(f"intrinsics from CameraInfo: {camera}")
+            self._rebuild()
+
+    # -- keypoints ------------------------------------------------------------------------------
+    def _on_keypoints(self, msg: PointCloud2, info: Any) -> None:
+        self.count_queue_drops("keypoints", info)
+        if self._pending is not None:
+            self.counters["dropped_overload"] += 1
+        self._pending = msg
+
+    def _process_pending(self) -> None:
+        msg, self._pending = self._pending, None
+        if msg is not None:
+            self.process_keypoints(msg)
+
+    def process_keypoints(self, msg: PointCloud2) -> Estimate:
+        """Solve one keypoint message now and publish its certificate (and pose); for replays.
+        Never raises: an unexpected error becomes an ERROR certificate with the input's stamp."""
+        return self.guarded("keypoints", self._solve_keypoints)(msg)
+
+    def _solve_keypoints(self, msg: PointCloud2) -> Estimate:
+        stamp: Time = msg.header.stamp
+        backwards = self.stamp_went_backwards(stamp)
+        if backwards:
+            return self.reject(backwards, stamp)
+        try:
+            ids, pixels = keypoints_from_cloud(msg)
+        except AdapterError as err:
+            return self.reject(f"malformed keypoint cloud: {err}", stamp)
+        self.accept_stamp(stamp)
+        if self.camera is None:
+            return self.reject("no camera intrinsics yet (waiting for both CameraInfo messages)",
+                               stamp, len(ids))
+        if self._setup_error:
+            return self.reject(f"estimator not ready: {self._setup_error}", stamp, len(ids),
+                               status="solver_error")
+        if self._localizer is None:
+            return self.reject(f"no landmark map yet (waiting on '{self.params['map_topic']}')",
+                               stamp, len(ids))
+        estimate = self._localizer.localize(ids, pixels, stamp=stamp_to_sec(stamp))
+        return self.publish_estimate(estimate, stamp)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Console entry point ``stereo_localizer`` (``ros2 run autotight_ros stereo_localizer``)."""
+    return run_node(StereoLocalizerNode, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,20 @@
+# Parameters of the range_localizer node (ros2 run autotight_ros range_localizer
+#   --ros-args --params-file <share>/autotight_ros/config/range_localizer.yaml).
+# Topics (remap with --ros-args -r): ranges (in), anchors (in, unless map_file), pose, certificate.
+range_localizer:
+  ros__parameters:
+    map_file: ""                 # YAML map (anchors: [{id, xyz}]); empty: subscribe map_topic
+    map_topic: anchors           # PointCloud2 id, x, y, z; transient local
+    map_frame: map
+    range_sigma: 0.1             # m, used when sensor_msgs/Range.variance is 0
+    window_s: 0.1                # s of stamp time per position
+    close_on_all_anchors: true   # close the window once every anchor reported
+    strategy: local_certify      # local_certify | sdp
+    constraints: analytic        # templates | analytic | primary
+    templates_path: ""
+    svr_min: 1.0e+6
+    rdg_max: 1.0e-3
+    eps_max: 1.0e-3
+    min_measurements: 4
+    max_solve_ms: 0.0
+    qos_depth: 50

@@ -1,0 +1,29 @@
+# Parameters of the stereo_localizer node (ros2 run autotight_ros stereo_localizer
+#   --ros-args --params-file <share>/autotight_ros/config/stereo_localizer.yaml).
+# Topics (remap with --ros-args -r): keypoints (in), landmarks (in, unless map_file), pose, certificate.
+stereo_localizer:
+  ros__parameters:
+    map_file: ""                 # YAML map (landmarks: [{id, xyz}]); empty: subscribe map_topic
+    map_topic: landmarks         # PointCloud2 id, x, y, z; transient local
+    map_frame: map
+    # Intrinsics (starrynight dataset3.mat); ignored when both camera_info_*_topic are set.
+    fu: 484.5
+    fv: 484.5
+    cu: 321.68
+    cv: 247.48
+    baseline: 0.24
+    pixel_sigma_u: 1.0           # px
+    pixel_sigma_v: 1.0           # px
+    camera_info_left_topic: ""
+    camera_info_right_topic: ""
+    camera_info_latched: false
+    strategy: local_certify      # local_certify | sdp
+    constraints: analytic        # templates | analytic | primary
+    templates_path: ""           # empty: <share>/autotight_ros/config/templates
+    svr_min: 1.0e+6              # paper 001: eigenvalue ratio >= 1e6
+    rdg_max: 1.0e-3              # paper 000: RDG < 0.1 %
+    eps_max: 1.0e-3              # paper 000 VII-C certificate residual
+    min_measurements: 3
+    max_solve_ms: 0.0            # 0: no limit
+    qos_depth: 5
+    process_period_s: 0.005

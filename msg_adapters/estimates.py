@@ -1,0 +1,142 @@
+"""Estimate -> ``PoseWithCovarianceStamped`` and ``DiagnosticArray`` (and the diagnostic back to a dict).
+
+Pose message (REP-103): position = camera (or UWB tag) position in ``map_frame``; orientation =
+quaternion ``x, y, z, w`` of ``R_world_cam = C^T`` (paper 001 eq 5 convention, see types.py);
+covariance = 6x6 row-major over ``[x, y, z, rot_x, rot_y, rot_z]`` in the map frame, taken from the
+estimate (paper 001 Lemma 1 FIM relation, computed by the estimator). Range-only estimates have no
+orientation: identity quaternion and ``UNKNOWN_VARIANCE`` on the rotation block.
+
+Diagnostic levels: OK = certified, WARN = estimate not certified or input rejected, ERROR = the
+solver failed (status ``solver_error``).
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from scipy.spatial.transform import Rotation
+from std_msgs.msg import Header
+
+from autotight_ros.types import Estimate
+
+# Variance [m^2 or rad^2] written for components the estimate does not determine (range-only
+# orientation) or when no covariance could be formed; a common ROS convention for "unknown".
+UNKNOWN_VARIANCE = 1.0e6
+
+STATUS_LEVELS = {
+    "certified": DiagnosticStatus.OK,
+    "not_certified": DiagnosticStatus.WARN,
+    "invalid_input": DiagnosticStatus.WARN,
+    "solver_error": DiagnosticStatus.ERROR,
+}
+# Key/values every certificate diagnostic carries (design.md), in this order.
+CERTIFICATE_KEYS = ("certified", "status", "svr", "rdg", "cost", "dual_cost", "n_measurements",
+                    "n_rejected", "method", "solve_ms", "reason")
+
+
+def has_pose(estimate: Estimate) -> bool:
+    """True when ``estimate`` carries a pose or position that may be published."""
+    return estimate.ok and (estimate.pose is not None or estimate.position is not None)
+
+
+def pose_msg_from_estimate(estimate: Estimate, stamp: Time, frame_id: str
+                           ) -> Optional[PoseWithCovarianceStamped]:
+    """Pose message of ``estimate`` stamped ``stamp`` in ``frame_id``; None when it has no pose."""
+    if not has_pose(estimate):
+        return None
+    if estimate.pose is not None:
+        position = np.asarray(estimate.pose.position, dtype=float)
+        quat = Rotation.from_matrix(estimate.pose.R_world_cam).as_quat()  # x, y, z, w
+    else:
+        position = np.asarray(estimate.position, dtype=float).reshape(3)
+        quat = np.array([0.0, 0.0, 0.0, 1.0])
+    msg = PoseWithCovarianceStamped(header=Header(stamp=stamp, frame_id=frame_id))
+    p = msg.pose.pose
+    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in quat)
+    msg.pose.covariance = covariance_6x6(estimate).reshape(-1).tolist()
+    return msg
+
+
+def covariance_6x6(estimate: Estimate) -> np.ndarray:
+    """REP-103 6x6 covariance of ``estimate`` (3x3 position-only blocks padded as unknown)."""
+    full = np.diag(np.full(6, UNKNOWN_VARIANCE))
+    cov = None if estimate.covariance is None else np.asarray(estimate.covariance, dtype=float)
+    if cov is None or not np.all(np.isfinite(cov)):
+        return full
+    if cov.shape == (6, 6):
+        return cov.copy()
+    if cov.shape == (3, 3):
+        full[:3, :3] = cov
+        return full
+    return full
+
+
+def pose_from_msg(msg: PoseWithCovarianceStamped) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(position (3,), R_world_cam (3, 3), covariance (6, 6))`` of a pose message."""
+    p = msg.pose.pose
+    position = np.array([p.position.x, p.position.y, p.position.z])
+    rotation = Rotation.from_quat([p.orientation.x, p.orientation.y, p.orientation.z,
+                                   p.orientation.w]).as_matrix()
+    return position, rotation, np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bool) or isinstance(value, np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return format(float(value), ".9g")
+    return str(value)
+
+
+def diagnostic_status_from_estimate(estimate: Estimate, name: str, hardware_id: str = "",
+                                    extra: Optional[Mapping[str, Any]] = None) -> DiagnosticStatus:
+    """Certificate status: level from the estimate status, message = 'certified' or the reason."""
+    level = STATUS_LEVELS.get(estimate.status, DiagnosticStatus.ERROR)
+    if estimate.status == "certified":
+        message = "certified"
+    else:
+        message = f"{estimate.status}: {estimate.reason}" if estimate.reason else estimate.status
+    solve_ms = estimate.timings.get("total", float("nan")) if estimate.timings else float("nan")
+    values = {
+        "certified": bool(estimate.certified), "status": estimate.status, "svr": estimate.svr,
+        "rdg": estimate.rdg, "cost": estimate.cost, "dual_cost": estimate.dual_cost,
+        "n_measurements": int(estimate.n_measurements), "n_rejected": int(estimate.n_rejected),
+        "method": estimate.method, "solve_ms": float(solve_ms), "reason": estimate.reason,
+    }
+    for stage, ms in (estimate.timings or {}).items():
+        if stage != "total":
+            values[f"{stage}_ms"] = float(ms)
+    values.update(extra or {})
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+
+
+def diagnostic_array_from_estimate(estimate: Estimate, stamp: Time, name: str,
+                                   hardware_id: str = "",
+                                   extra: Optional[Mapping[str, Any]] = None) -> DiagnosticArray:
+    """DiagnosticArray with one certificate status, stamped like the input."""
+    return DiagnosticArray(header=Header(stamp=stamp),
+                           status=[diagnostic_status_from_estimate(estimate, name, hardware_id, extra)])
+
+
+def diagnostic_values(status: DiagnosticStatus) -> dict[str, Any]:
+    """Key/values of a certificate status parsed back: booleans, ints and floats where they parse."""
+    out: dict[str, Any] = {}
+    for kv in status.values:
+        out[kv.key] = _parse(kv.value)
+    return out
+
+
+def _parse(text: str) -> Any:
+    if text in ("true", "false"):
+        return text == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text

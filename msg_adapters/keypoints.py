@@ -1,0 +1,51 @@
+"""Stereo keypoint clouds <-> (ids, pixels).
+
+Layout (design.md): one point per matched keypoint, fields ``id`` (int32 or uint32, landmark id)
+and ``u_l, v_l, u_r, v_r`` (float32 or float64, rectified pixels of the left and right image).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+
+from .errors import CloudFormatError
+from .pointcloud import FLOATS, INTEGER_32, read_fields, write_cloud
+
+PIXEL_FIELDS = ("u_l", "v_l", "u_r", "v_r")
+KEYPOINT_FIELDS = {"id": INTEGER_32, **{name: FLOATS for name in PIXEL_FIELDS}}
+
+
+def keypoints_from_cloud(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
+    """``(ids (N,) int64, pixels (N, 4) float64 [u_l, v_l, u_r, v_r])`` of a keypoint cloud.
+
+    Raises CloudFormatError when the layout is wrong; values (NaN, unknown ids) are not judged here.
+    """
+    records = read_fields(msg, KEYPOINT_FIELDS)
+    ids = records["id"].astype(np.int64)
+    pixels = np.column_stack([records[name].astype(np.float64) for name in PIXEL_FIELDS]) \
+        if len(records) else np.zeros((0, 4))
+    return ids, pixels
+
+
+def cloud_from_keypoints(ids, pixels, stamp: Optional[Time] = None, frame_id: str = "",
+                         float_type=np.float32, id_type=np.int32) -> PointCloud2:
+    """Keypoint cloud for ``ids`` (N,) and ``pixels`` (N, 4); inverse of keypoints_from_cloud."""
+    ids = np.asarray(ids).reshape(-1)
+    pixels = np.asarray(pixels, dtype=float).reshape(-1, 4)
+    if len(ids) != len(pixels):
+        raise CloudFormatError(f"{len(ids)} ids but {len(pixels)} pixel rows")
+    if np.dtype(id_type) not in (np.dtype(np.int32), np.dtype(np.uint32)):
+        raise CloudFormatError("keypoint ids must be int32 or uint32")
+    if np.dtype(float_type) not in (np.dtype(np.float32), np.dtype(np.float64)):
+        raise CloudFormatError("keypoint pixels must be float32 or float64")
+    columns = {"id": ids.astype(id_type)}
+    for k, name in enumerate(PIXEL_FIELDS):
+        columns[name] = pixels[:, k].astype(float_type)
+    header = Header(frame_id=frame_id)
+    if stamp is not None:
+        header.stamp = stamp
+    return write_cloud(columns, header)

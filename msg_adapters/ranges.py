@@ -1,0 +1,74 @@
+"""``sensor_msgs/Range`` (one UWB range, anchor named by ``header.frame_id``) <-> RangeReading.
+
+The anchor id is the integer at the end of ``header.frame_id``: ``"3"``, ``"anchor_3"`` and
+``"uwb/anchor3"`` all name anchor 3 (the id of the map entry).
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from sensor_msgs.msg import Range
+from std_msgs.msg import Header
+
+from .errors import RangeFormatError
+from .stamps import sec_to_stamp, stamp_to_ns
+
+_TRAILING_INT = re.compile(r"(\d+)$")
+
+
+@dataclass(frozen=True)
+class RangeReading:
+    """One range reading as plain values (stamp in integer nanoseconds, range in metres)."""
+
+    anchor_id: int
+    range: float
+    stamp_ns: int
+    variance: float = 0.0
+    min_range: float = 0.0
+    max_range: float = math.inf
+
+    @property
+    def stamp(self) -> float:
+        return self.stamp_ns * 1e-9
+
+    @property
+    def within_limits(self) -> bool:
+        """REP-117: values outside [min_range, max_range] are not measurements."""
+        return self.min_range <= self.range <= self.max_range
+
+
+def anchor_id_from_frame(frame_id: str) -> int:
+    """Anchor id named by a frame id (trailing integer); RangeFormatError when there is none."""
+    match = _TRAILING_INT.search(frame_id.strip())
+    if match is None:
+        raise RangeFormatError(
+            f"range header.frame_id '{frame_id}' does not end in an anchor id (e.g. 'anchor_3')")
+    return int(match.group(1))
+
+
+def range_reading_from_msg(msg: Range) -> RangeReading:
+    """RangeReading of ``msg``; values are copied as they are (validation is the estimator's)."""
+    return RangeReading(
+        anchor_id=anchor_id_from_frame(msg.header.frame_id),
+        range=float(msg.range),
+        stamp_ns=stamp_to_ns(msg.header.stamp),
+        variance=float(msg.variance),
+        min_range=float(msg.min_range),
+        max_range=float(msg.max_range),
+    )
+
+
+def msg_from_range_reading(anchor_id: int, value: float, stamp: float,
+                           frame_prefix: str = "anchor_", variance: float = 0.0,
+                           min_range: float = 0.0, max_range: float = math.inf) -> Range:
+    """Range message for anchor ``anchor_id`` at ``stamp`` seconds; inverse of the reader."""
+    msg = Range(header=Header(stamp=sec_to_stamp(stamp), frame_id=f"{frame_prefix}{int(anchor_id)}"))
+    msg.radiation_type = Range.INFRARED  # UWB has no constant of its own; radio, not ultrasound
+    msg.field_of_view = float(2 * math.pi)
+    msg.min_range = float(min_range)
+    msg.max_range = float(max_range)
+    msg.range = float(value)
+    msg.variance = float(variance)
+    return msg
