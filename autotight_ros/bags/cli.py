@@ -1,0 +1,86 @@
+"""``autotight-bag``: turn datasets (or a simulation) into MCAP recordings.
+
+    autotight-bag convert starloc --root DIR --run NAME --out FILE.mcap [--kinds stereo uwb]
+    autotight-bag convert starrynight --mat FILE --out FILE.mcap [--start K --stop K]
+    autotight-bag simulate --out FILE.mcap [--seed S] [--n-frames N] [--noise-free] [...]
+
+An ``--out`` ending in ``.mcap`` is one MCAP file; anything else a rosbag2 directory.
+Errors (missing/partial dataset, unknown run, existing output) end with one line and status 1.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Optional
+
+from .recording import Recording
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="autotight-bag", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    conv = sub.add_parser("convert", help="convert a dataset into an MCAP recording")
+    csub = conv.add_subparsers(dest="dataset", required=True)
+    sl = csub.add_parser("starloc", help="one STAR-loc run")
+    sl.add_argument("--root", required=True, type=Path, help="STAR-loc directory (has dataset_params.json)")
+    sl.add_argument("--run", required=True, help="run name, e.g. loop-2d_s4")
+    sl.add_argument("--out", required=True, type=Path)
+    sl.add_argument("--kinds", nargs="+", default=["stereo", "uwb"], choices=["stereo", "uwb"])
+    sl.add_argument("--tag", type=int, default=1, help="UWB tag (from_id) whose ranges to convert")
+    sl.add_argument("--raw-ranges", action="store_true", help="use 'range' even where 'range_calib' exists")
+    sl.add_argument("--start-s", type=float, default=0.0, help="slice start [s from run start]")
+    sl.add_argument("--duration-s", type=float, default=None, help="slice length [s]")
+    sn = csub.add_parser("starrynight", help="the starrynight dataset3.mat")
+    sn.add_argument("--mat", required=True, type=Path)
+    sn.add_argument("--out", required=True, type=Path)
+    sn.add_argument("--start", type=int, default=0, help="first time step")
+    sn.add_argument("--stop", type=int, default=None, help="one past the last time step")
+    sim = sub.add_parser("simulate", help="synthetic stereo + UWB recording with ground truth")
+    sim.add_argument("--out", required=True, type=Path)
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--n-frames", type=int, default=50)
+    sim.add_argument("--n-landmarks", type=int, default=30)
+    sim.add_argument("--n-anchors", type=int, default=8)
+    sim.add_argument("--max-per-frame", type=int, default=8)
+    sim.add_argument("--pixel-sigma", type=float, default=1.0, help="pixel noise std [px]")
+    sim.add_argument("--range-sigma", type=float, default=0.05, help="range noise std [m]")
+    sim.add_argument("--noise-free", action="store_true", help="exact measurements (noise model kept)")
+    return p
+
+
+def build_recording(args) -> Recording:
+    if args.command == "simulate":
+        from .simulate import SimulationConfig, simulate
+
+        return simulate(SimulationConfig(seed=args.seed, n_frames=args.n_frames, n_landmarks=args.n_landmarks,
+                                         n_anchors=args.n_anchors, max_per_frame=args.max_per_frame,
+                                         pixel_sigma_u=args.pixel_sigma, pixel_sigma_v=args.pixel_sigma,
+                                         range_sigma=args.range_sigma, noise_free=args.noise_free))
+    if args.dataset == "starloc":
+        from .convert_starloc import convert_starloc
+
+        return convert_starloc(args.root, args.run, kinds=args.kinds, tag_id=args.tag,
+                               calibrated_ranges=not args.raw_ranges, start_s=args.start_s,
+                               duration_s=args.duration_s)
+    from .convert_starrynight import convert_starrynight
+
+    return convert_starrynight(args.mat, args.start, args.stop)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    args = _parser().parse_args(argv)
+    from .mcap_io import write_recording
+
+    try:
+        rec = build_recording(args)
+        out = write_recording(rec, args.out)
+    except (ValueError, OSError) as err:   # StarlocError, BagError, InvalidMeasurement are ValueErrors
+        print(f"autotight-bag: error: {err}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}: {len(rec.frames)} stereo frames, {len(rec.ranges)} ranges ({rec.source})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""PNG plots of a replay (matplotlib, Agg backend): trajectory, errors, paper 000 figs. 18 and 19."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import CLASSES, PoseRecord  # noqa: E402
+
+CLASS_COLORS = {"tp": "tab:green", "tn": "tab:blue", "fn": "tab:orange", "fp": "tab:red"}
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _arr(records, attr):
+    return np.array([getattr(r, attr) for r in records], dtype=float)
+
+
+def trajectory(records: list[PoseRecord], path: Path, title: str) -> Path:
+    fig, ax = plt.subplots(figsize=(6, 5))
+    gt = np.array([r.gt_position for r in records if r.gt_position is not None]).reshape(-1, 3)
+    if len(gt):
+        ax.plot(gt[:, 0], gt[:, 1], "k-", lw=1, label="ground truth")
+    for cert, color, label in ((True, "tab:green", "certified"), (False, "tab:red", "not certified")):
+        est = np.array([r.position for r in records if r.position is not None and r.certified == cert])
+        if len(est):
+            ax.plot(est[:, 0], est[:, 1], ".", color=color, ms=4, label=label)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def errors_over_time(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
+    recs = [r for r in records if r.position is not None]
+    t = (np.array([r.stamp_ns for r in recs]) - (recs[0].stamp_ns if recs else 0)) * 1e-9
+    fig, axes = plt.subplots(2 if stereo else 1, 1, figsize=(7, 4.5 if stereo else 3), squeeze=False)
+    axes[0, 0].semilogy(t, np.maximum(_arr(recs, "position_error_m"), 1e-12), ".", ms=3)
+    axes[0, 0].set_ylabel("position error [m]")
+    if stereo:
+        axes[1, 0].semilogy(t, np.maximum(_arr(recs, "rotation_error_deg"), 1e-12), ".", ms=3)
+        axes[1, 0].set_ylabel("rotation error [deg]")
+    axes[-1, 0].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def tightness(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
+    """Fig. 18: RDG (cost tightness, top) and SVR (rank tightness, bottom) vs max residual.
+
+    Uses the SDP's own SVR/RDG from the local-start study where present (``sdp_*``), else what
+    the node reported (its local path reports no SVR).
+    """
+    recs = [r for r in records if r.position is not None]
+    use_sdp = any(np.isfinite(r.sdp_svr) for r in recs)
+    x = _arr(recs, "max_residual")
+    fig, axes = plt.subplots(2, 1, figsize=(5, 6), sharex=True)
+    cert = np.array([r.certified for r in recs], dtype=bool)
+    for ax, attr, label in ((axes[0], "rdg", "RDG"), (axes[1], "svr", "SVR")):
+        y = np.abs(_arr(recs, f"sdp_{attr}" if use_sdp else attr))
+        ok = np.isfinite(x) & np.isfinite(y) & (y > 0)
+        ax.loglog(x[ok & cert], y[ok & cert], "o", ms=3, color="tab:green", label="certified")
+        ax.loglog(x[ok & ~cert], y[ok & ~cert], "x", ms=4, color="tab:red", label="not certified")
+        ax.set_ylabel(label + (" (SDP)" if use_sdp else " (node)"))
+        if not np.any(ok):
+            ax.text(0.5, 0.5, f"no {label} reported (local path)", transform=ax.transAxes, ha="center")
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
+    return _save(fig, path)
+
+
+def certification_classes(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
+    """Fig. 19: counts of tp/tn/fn/fp of local starts binned by max residual."""
+    recs = [r for r in records if r.local_classes and np.isfinite(r.max_residual)]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    if not recs:
+        ax.text(0.5, 0.5, "no local starts (run with --local-inits K)", ha="center", transform=ax.transAxes)
+        return _save(fig, path)
+    x = np.array([r.max_residual for r in recs])
+    lo, hi = max(x.min(), 1e-9), max(x.max(), 1e-9) * 1.001
+    edges = np.geomspace(lo, hi, 9) if hi > lo * 1.01 else np.array([lo * 0.9, hi * 1.1])
+    idx = np.clip(np.digitize(x, edges) - 1, 0, len(edges) - 2)
+    bottom = np.zeros(len(edges) - 1)
+    centres = np.sqrt(edges[:-1] * edges[1:])
+    widths = np.diff(edges) * 0.8
+    for c in CLASSES:
+        counts = np.zeros(len(edges) - 1)
+        for r, b in zip(recs, idx):
+            counts[b] += r.local_classes.get(c, 0)
+        ax.bar(centres, counts, widths, bottom=bottom, color=CLASS_COLORS[c], label=c)
+        bottom += counts
+    ax.set_xscale("log")
+    ax.set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
+    ax.set_ylabel("local solutions")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def solve_times(records: list[PoseRecord], path: Path) -> Path:
+    t = _arr([r for r in records if r.position is not None], "solve_ms")
+    t = t[np.isfinite(t)]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    if len(t):
+        ax.hist(t, bins=min(40, max(5, len(t) // 5)))
+    ax.set_xlabel("solve time [ms]")
+    ax.set_ylabel("poses")
+    return _save(fig, path)
+
+
+def write_all(records: list[PoseRecord], out_dir: Path, stereo: bool, title: str) -> list[Path]:
+    out_dir = Path(out_dir)
+    return [
+        trajectory(records, out_dir / "trajectory.png", title),
+        errors_over_time(records, out_dir / "errors.png", stereo),
+        tightness(records, out_dir / "tightness.png", stereo),
+        certification_classes(records, out_dir / "certification_classes.png", stereo),
+        solve_times(records, out_dir / "solve_times.png"),
+    ]
