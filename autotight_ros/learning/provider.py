@@ -1,0 +1,81 @@
+"""Learned templates as a constraint provider for the estimators (issue 3, paper 000 VII-A).
+
+:class:`TemplateConstraints` implements the ``ConstraintProvider`` protocol of
+:mod:`autotight_ros.estimators.constraints`: ``constraints(lifter, parameters)`` returns the
+lifter's primary constraints followed by the applied templates (eq 20 with that pose's
+parameters), linearly dependent ones removed, A0 excluded. Importing this module registers the
+factory under the name ``"templates"`` (``EstimatorConfig(constraints="templates")``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import scipy.sparse as sp
+
+from autotight_ros.estimators.constraints import ConstraintProvider, register_provider
+from autotight_ros.learning.templates import TemplateError, TemplateSet, load_templates, prune
+from autotight_ros.paths import templates_dir
+
+#: lifter.name -> (problem, lifting) of the shipped template file
+_LIFTER_TEMPLATES = {"wahba": ("wahba", None), "range_only_z": ("range-only", "z"),
+                     "range_only_y": ("range-only", "y")}
+
+
+def template_file_name(problem: str, lifting: Optional[str] = None) -> str:
+    """``wahba.json``, ``point-line.json``, ``range-only-z.json``, ``range-only-y.json``."""
+    return f"{problem}-{lifting}.json" if lifting else f"{problem}.json"
+
+
+def default_template_path(problem: str, lifting: Optional[str] = None, directory=None) -> Path:
+    """Shipped templates of a problem: ``templates_dir()`` (ament share dir, else source tree)."""
+    base = Path(directory) if directory is not None else templates_dir()
+    return base / template_file_name(problem, lifting)
+
+
+def template_path_for_lifter(lifter, directory=None) -> Path:
+    key = _LIFTER_TEMPLATES.get(lifter.name)
+    if key is None:
+        raise TemplateError(f"no shipped templates for lifter {lifter.name!r} (known: {sorted(_LIFTER_TEMPLATES)})")
+    return default_template_path(*key, directory=directory)
+
+
+class TemplateConstraints(ConstraintProvider):
+    """Primary constraints + learned templates applied to the lifter (issue 3)."""
+
+    name = "templates"
+
+    def __init__(self, template_set: TemplateSet, subset: str = "all"):
+        self.template_set = template_set
+        self.subset = subset
+        template_set.selected(subset)  # validates the subset name
+        self.depends_on_parameters = template_set.depends_on_parameters
+        self._cache: dict = {}
+
+    @classmethod
+    def from_file(cls, path, subset: str = "all") -> "TemplateConstraints":
+        return cls(load_templates(path), subset)
+
+    def constraints(self, lifter, parameters: Optional[dict] = None) -> list[sp.csr_matrix]:
+        key = tuple(lifter.var_dims.items())
+        if not self.depends_on_parameters and key in self._cache:
+            return list(self._cache[key])
+        mats = prune(list(lifter.get_A_primary()) +
+                     self.template_set.apply(lifter, parameters, self.subset, prune=False))
+        if not self.depends_on_parameters:
+            self._cache[key] = mats
+        return list(mats)
+
+    def redundant(self, lifter, parameters: Optional[dict] = None) -> list[sp.csr_matrix]:
+        n_primary = len(lifter.get_A_primary())
+        return self.constraints(lifter, parameters)[n_primary:]
+
+
+def provider_from_config(config, lifter) -> TemplateConstraints:
+    """Factory registered under "templates": the lifter's template file from
+    ``config.templates_dir`` (or the shipped ``config/templates``)."""
+    path = template_path_for_lifter(lifter, getattr(config, "templates_dir", None))
+    return TemplateConstraints.from_file(path, getattr(config, "template_subset", "all"))
+
+
+register_provider("templates", provider_from_config)

@@ -1,0 +1,140 @@
+"""What to learn for each problem: lifter, variable groups (table II), random example problem
+(VII-A: random setups only) and the local solver used for the tightness check (IV-C).
+
+- ``wahba``: point-point registration (paper 000 VI-D, PPR): single-pose Wahba
+  (:class:`~autotight_ros.problems.wahba.WahbaLifter`, ``x = [vec(C), t, h]``) with ``W_k = I``,
+  N = 3 landmarks, noise 1e-2 (table II).
+- ``point-line``: point-line registration (PLR): the same lifter with degenerate weights
+  ``W_k = I - v_k v_k^T`` (eq 36b), N = 5, noise 1e-3.
+- ``stereo-2d`` (stretch, AutoTight only): 2-D stereo localization with the reprojection error
+  (VI-C), lifting ``u`` or ``ut`` (u and u kron t), N = 3 fixed landmarks, 1 px noise
+  (:mod:`autotight_ros.learning.stereo2d`); the landmark-specific constraints are reported, not
+  shipped.
+- ``range-only``: :class:`~autotight_ros.problems.range_only.RangeOnlyLifter` with lifting z (eq 27)
+  or y (eq 28), N = 3 positions, N_m = 10 anchors, noise 1e-2, unit cube; groups
+  ``{h, x_0}, {h, s_0}, {h, x_0, s_0}`` (s = z or y).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from autotight_ros.geometry.so3 import random_rotation
+from autotight_ros.learning.autotemplate import VariableGroup
+from autotight_ros.local.range_gn import gauss_newton_range
+from autotight_ros.local.wahba_gn import gauss_newton_se3
+from autotight_ros.problems.range_only import RangeOnlyLifter
+from autotight_ros.problems.wahba import WahbaLifter
+from autotight_ros.types import Pose, WahbaMeasurements
+
+PROBLEMS = ("wahba", "range-only", "point-line", "stereo-2d")
+#: Side of the cube that range-only positions and anchors are drawn from when learning. A unit
+#: cube keeps Q well scaled (with the lifter's default 10 m box, |Q| ~ 1e5 q_hat and Clarabel's
+#: SDP answers are off by more than the 0.1 % RDG threshold). The templates are scale-free, and
+#: the estimators condition real data to unit scale as well (``condition_ranges``).
+LEARNING_BOX = 1.0
+
+
+@dataclass
+class LearningSpec:
+    """Everything the learning CLI needs for one problem."""
+
+    problem: str
+    lifting: Optional[str]
+    lifter: object
+    groups: list[VariableGroup]
+    simulate: Callable            # rng -> (theta_gt, measurements)
+    local_solve: Callable         # (measurements, init) -> theta
+    setup_info: dict = field(default_factory=dict)
+    parameter_lifting: str = "none"
+    use_primary: bool = True
+    target: str = "rank"
+    mode: str = "autotemplate"   # "autotight": learn on the whole example only (no templates)
+
+    @property
+    def name(self) -> str:
+        return template_name(self.problem, self.lifting)
+
+
+def template_name(problem: str, lifting: Optional[str] = None) -> str:
+    """File stem of a template set: ``wahba``, ``point-line``, ``range-only-z``, ``range-only-y``."""
+    return f"{problem}-{lifting}" if lifting else problem
+
+
+def _registration(rng, n_landmarks: int, noise: float, point_line: bool):
+    """Random PPR / PLR instance in the Wahba convention (paper 001 eq 18: e = m~ - C m + t)."""
+    pose = Pose(C=random_rotation(rng), t=rng.uniform(-3.0, 3.0, size=3))
+    landmarks = rng.uniform(-1.0, 1.0, size=(n_landmarks, 3))
+    points = landmarks @ pose.C.T - pose.t + noise * rng.normal(size=(n_landmarks, 3))
+    if point_line:  # the measured point lies somewhere on a line of direction v through C m - t
+        v = rng.normal(size=(n_landmarks, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        points = points + rng.uniform(-1.0, 1.0, size=(n_landmarks, 1)) * v
+        weights = np.eye(3)[None] - v[:, :, None] * v[:, None, :]
+    else:
+        weights = np.broadcast_to(np.eye(3), (n_landmarks, 3, 3)).copy()
+    return pose, WahbaMeasurements(landmarks=landmarks, points=points, weights=weights,
+                                   ids=np.arange(n_landmarks))
+
+
+def wahba_local_solve(meas, init):
+    return gauss_newton_se3(meas, init=init).pose
+
+
+def range_local_solve(meas_list, init):
+    init = np.asarray(init, dtype=float)
+    return np.stack([gauss_newton_range(m, init=init[n]).position for n, m in enumerate(meas_list)])
+
+
+def make_spec(problem: str, lifting: Optional[str] = None, n_positions: Optional[int] = None,
+              n_landmarks: Optional[int] = None, noise: Optional[float] = None) -> LearningSpec:
+    """Spec for ``problem`` with the paper's toy sizes unless overridden."""
+    if problem in ("wahba", "point-line"):
+        if lifting not in (None, ""):
+            raise ValueError(f"{problem} has no lifting option (got {lifting!r})")
+        point_line = problem == "point-line"
+        n_l = n_landmarks or (5 if point_line else 3)
+        sigma = noise if noise is not None else (1e-3 if point_line else 1e-2)
+        if n_l < 3:
+            raise ValueError("registration needs at least 3 landmarks")
+        lifter = WahbaLifter()
+        return LearningSpec(
+            problem=problem, lifting=None, lifter=lifter,
+            groups=[VariableGroup(tuple(lifter.var_dims))],
+            simulate=lambda rng: _registration(rng, n_l, sigma, point_line),
+            local_solve=wahba_local_solve,
+            setup_info={"n_landmarks": n_l, "noise": sigma,
+                        "weights": "I - v v^T (point-line)" if point_line else "I (point-point)"})
+    if problem == "range-only":
+        lifting = lifting or "z"
+        if lifting not in ("z", "y"):
+            raise ValueError(f"range-only lifting must be 'z' or 'y', got {lifting!r}")
+        n_p, n_a = n_positions or 3, n_landmarks or 10
+        sigma = 1e-2 if noise is None else noise
+        if n_a < 4:
+            raise ValueError("range-only needs at least 4 anchors in 3-D")
+        lifter = RangeOnlyLifter(n_positions=n_p, lifting=lifting, box=LEARNING_BOX)
+        groups = [VariableGroup(("h", "x_0")), VariableGroup(("h", f"{lifting}_0")),
+                  VariableGroup(("h", "x_0", f"{lifting}_0"))]
+        return LearningSpec(
+            problem=problem, lifting=lifting, lifter=lifter, groups=groups,
+            simulate=lambda rng: lifter.simulate(rng, noise=sigma, n_anchors=n_a),
+            local_solve=range_local_solve,
+            setup_info={"n_positions": n_p, "n_landmarks": n_a, "noise": sigma, "box": lifter.box})
+    if problem == "stereo-2d":
+        from autotight_ros.learning.stereo2d import LIFTINGS, PIXEL_NOISE, Stereo2DLifter, random_landmarks
+
+        lifting = lifting or "u"
+        if lifting not in LIFTINGS:
+            raise ValueError(f"stereo-2d lifting must be one of {LIFTINGS}, got {lifting!r}")
+        n_l = n_landmarks or 3
+        sigma = PIXEL_NOISE if noise is None else noise
+        lifter = Stereo2DLifter(random_landmarks(np.random.default_rng(1234), n_l), lifting)
+        return LearningSpec(
+            problem=problem, lifting=lifting, lifter=lifter, groups=[VariableGroup(tuple(lifter.var_dims))],
+            simulate=lambda rng: lifter.simulate(rng, noise=sigma), local_solve=lifter.local_solve,
+            setup_info={"n_landmarks": n_l, "noise_normalised_px": sigma, "landmarks": lifter.landmarks.tolist()},
+            target="cost", mode="autotight")
+    raise ValueError(f"unknown problem {problem!r}; choose one of {PROBLEMS}")
