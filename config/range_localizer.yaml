@@ -10,7 +10,7 @@ range_localizer:
     window_s: 0.1                # s of stamp time per position
     close_on_all_anchors: true   # close the window once every anchor reported
     strategy: local_certify      # local_certify | sdp
-    constraints: analytic        # templates | analytic | primary
+    constraints: templates       # templates | analytic | primary
     templates_path: ""
     svr_min: 1.0e+6
     rdg_max: 1.0e-3

@@ -18,7 +18,7 @@ stereo_localizer:
     camera_info_right_topic: ""
     camera_info_latched: false
     strategy: local_certify      # local_certify | sdp
-    constraints: analytic        # templates | analytic | primary
+    constraints: templates       # templates | analytic | primary
     templates_path: ""           # empty: <share>/autotight_ros/config/templates
     svr_min: 1.0e+6              # paper 001: eigenvalue ratio >= 1e6
     rdg_max: 1.0e-3              # paper 000: RDG < 0.1 %

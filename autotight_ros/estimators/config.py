@@ -16,8 +16,9 @@ class EstimatorConfig:
 
     strategy: ``local_certify`` (closed form -> Gauss-Newton -> certificate, SDP fallback) or
     ``sdp`` (solve the relaxation, extract the rank-one solution, certify by SVR and RDG).
-    constraints: redundant set: ``analytic`` (paper 001 eq 25, Wahba), ``primary`` (none), or
-    ``templates`` (learned, issue 3; needs a registered provider, see estimators.constraints).
+    constraints: redundant set: ``templates`` (default: the learned templates shipped in
+    ``config/templates``, paper 000 V; registered by ``autotight_ros.learning.provider``),
+    ``analytic`` (paper 001 eq 25 for Wahba; kept as a test oracle) or ``primary`` (none).
     min_measurements: None means the estimator default (4 landmarks / 4 anchors).
     max_solve_ms: optional budget for one estimate; exceeding it gives status ``solver_error``.
     """
@@ -25,7 +26,7 @@ class EstimatorConfig:
     strategy: str = "local_certify"
     thresholds: TightnessThresholds = field(default_factory=TightnessThresholds)
     sdp: SdpSettings = field(default_factory=SdpSettings)
-    constraints: str = "analytic"
+    constraints: str = "templates"
     templates_dir: Optional[str] = None
     max_solve_ms: Optional[float] = None
     min_measurements: Optional[int] = None

@@ -38,7 +38,7 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
               check=lambda v: "must not be empty" if not v.strip() else None),
         Param("strategy", "local_certify", "local solve + certificate, or the SDP relaxation",
               choices=STRATEGIES),
-        Param("constraints", "analytic", "redundant constraints of the SDP: learned templates, "
+        Param("constraints", "templates", "redundant constraints of the SDP: learned templates, "
               "analytic (paper 001 eq 25) or primary only", choices=CONSTRAINT_SETS),
         Param("templates_path", "", "directory of learned templates; empty: installed share dir"),
         Param("svr_min", 1.0e6, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
