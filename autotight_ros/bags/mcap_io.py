@@ -210,8 +210,13 @@ def recording_from_raw(messages: list[RawMessage], name: str = "") -> Recording:
     ranges: list[RangeSample] = []
     pending_tag: dict[int, np.ndarray] = {}
     for raw in messages:
+        expected = T.TYPES.get(raw.topic)
+        if expected is not None and raw.msgtype != expected:
+            raise BagError(f"topic {raw.topic} carries {raw.msgtype}, expected {expected}")
         if raw.topic == T.INFO:
             info = json.loads(deserialize(raw).data)
+            if not isinstance(info, dict):
+                raise BagError(f"{T.INFO} must hold a JSON object, got {type(info).__name__}")
         elif raw.topic == T.LANDMARK_MAP:
             landmarks = point_map_from_cloud(deserialize(raw))
         elif raw.topic == T.ANCHOR_MAP:

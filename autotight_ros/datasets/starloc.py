@@ -116,7 +116,7 @@ class StarlocRun:
 
     def stereo_frames(self):
         """Group detections sharing a timestamp into frames: yields (time_s, ids, pixels, Pose)."""
-        if self.stereo is None:
+        if self.stereo is None or len(self.stereo) == 0:
             return
         det = self.stereo
         order = np.argsort(det.time_s, kind="stable")
@@ -152,6 +152,8 @@ def _read_table(path: Path) -> dict[str, np.ndarray]:
         except StopIteration:
             raise StarlocError(f"{path} is empty") from None
         rows = [r for r in reader if r]
+    if not rows:
+        raise StarlocError(f"{path} has a header but no data rows (truncated file?)")
     try:
         data = np.array(rows, dtype=float).reshape(len(rows), -1) if rows else np.zeros((0, len(header)))
     except ValueError as err:
