@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval bench bench-quick templates clean
+.PHONY: venv test demo eval bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
@@ -42,6 +42,12 @@ templates: $(STAMP)
 	$(PY) -m autotight_ros.learning.cli wahba --out config/templates
 	$(PY) -m autotight_ros.learning.cli range-only --lifting z --out config/templates
 	$(PY) -m autotight_ros.learning.cli range-only --lifting y --out config/templates
+
+soundness: $(STAMP)
+	$(PY) tools/soundness_at_scale.py --n 10000 --out tools/results/soundness_10k.json
+
+overload: $(STAMP)
+	$(PY) tools/overload.py --seconds 30 --out tools/results/overload_30s.json
 
 clean:
 	rm -rf build install log $(OUT) .pytest_cache

@@ -82,8 +82,9 @@ class SolverCore:
 
     def _certify(self, prob, theta, use_sdp: bool):
         x = prob.lift(theta)
-        f = float(x @ prob.Q @ x)
-        return self.certifier.certify(prob.Q, x, prob.x_norm_sq_bound(f), use_sdp=use_sdp)
+        # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
+        return self.certifier.certify(prob.Q, x, lambda: prob.x_norm_sq_bound(float(x @ prob.Q @ x)),
+                                      use_sdp=use_sdp)
 
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
         out = CoreResult(method="local_certify")
@@ -99,6 +100,10 @@ class SolverCore:
         if cert.certified:
             out.certified, out.status, out.fast_certificate = True, "certified", True
             out.method = f"local_certify/{cert.method}"
+            if cert.second_eig > self.config.thresholds.unique_eig_min:
+                # H >= 0 (certified) with corank 1: X* = x_hat x_hat^T is the unique SDP
+                # solution, i.e. rank one (docs/core-sdp.md, "SVR of local_certify")
+                out.svr = float("inf")
             return out
         out.reason = f"local solution: {cert.reason}"
         if not self.config.sdp_fallback:

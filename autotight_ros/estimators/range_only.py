@@ -8,6 +8,7 @@ Lemma 1 of paper 001 is that of this unweighted cost, scaled by the residual var
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Optional
 
@@ -16,29 +17,60 @@ import numpy as np
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import BudgetExceeded, SolverCore
+from autotight_ros import small_linalg
+from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
-from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges, validate_ranges
+from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
 from autotight_ros.sdp.covariance import fim_covariance
 from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements
 
 DEFAULT_MIN_ANCHORS = 4
+#: the Q-based linear trilateration is used when the anchor scatter (Q's theta block, 4 sum a a^T)
+#: has lambda_min / lambda_max above this; else range_gn.linear_trilateration (coplanar anchors)
+LINEAR_INIT_RCOND = 1e-9
 
 
 class _RangeAdapter:
+    """ProblemAdapter of core.py on the conditioned Q (5x5 for the z lifting: O(1) after Q)."""
+
     def __init__(self, lifter: RangeOnlyLifter, cm: RangeMeasurements):
         self.lifter, self.meas = lifter, cm
-        self.Q = lifter.get_Q(cm)
-        self._anchor_norms = np.linalg.norm(cm.anchors, axis=1)
-        self._r2 = np.asarray(cm.ranges, dtype=float) ** 2
+        a = cm.anchors
+        self._r2 = cm.ranges * cm.ranges
+        self._anchor_norms = np.sqrt((a * a).sum(axis=1))
+        self.Q = self._cost_matrix(a, self._r2) if lifter.lifting == "z" else lifter.get_Q(cm)
+
+    def _cost_matrix(self, a, r2) -> np.ndarray:
+        """Q = R^T R with rows [d_k^2 - |m_k|^2, 2 m_k, -1] (RangeOnlyLifter.residual_rows, z)."""
+        R = np.empty((len(a), 5))
+        R[:, 0] = r2 - self._anchor_norms**2
+        R[:, 1:4] = 2.0 * a
+        R[:, 4] = -1.0
+        return R.T @ R
+
+    def _initial_position(self):
+        """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
+        centring of ``range_gn.linear_trilateration``); that function for coplanar anchors."""
+        if self.lifter.lifting == "z":
+            sol, ok = small_linalg.spd_solve(self.Q[1:, 1:], -self.Q[1:, 0])
+            if ok and math.isfinite(float(sol.sum())):
+                d = small_linalg.eigvalsh(self.Q[1:4, 1:4])
+                if d[0] > LINEAR_INIT_RCOND * d[-1]:
+                    return sol[:3]
+        return linear_trilateration(self.meas)
 
     def local_solve(self, init):
-        start = init if init is not None else linear_trilateration(self.meas)
+        start = init if init is not None else self._initial_position()
+        if self.lifter.lifting == "z":
+            return levenberg_marquardt_range_q(self.Q, start)[0]
         return gauss_newton_range(self.meas, init=start).position
 
     def refine(self, theta):
-        return gauss_newton_range(self.meas, init=np.asarray(theta).reshape(-1)).position
+        return self.local_solve(np.asarray(theta, dtype=float).reshape(-1))
 
     def lift(self, theta) -> np.ndarray:
+        if self.lifter.lifting == "z":
+            return range_x(np.asarray(theta, dtype=float).reshape(3))
         return self.lifter.lift(np.asarray(theta).reshape(1, -1))
 
     def theta_from_x(self, x):
@@ -48,8 +80,22 @@ class _RangeAdapter:
         """f(theta) <= f_hat implies (d_k^2 - |m_k - theta|^2)^2 <= f_hat for every k, so
         |theta| <= min_k |m_k| + sqrt(d_k^2 + sqrt(f_hat)); |x|^2 = 1 + |theta|^2 + |theta|^4
         for both liftings (|vech(theta theta^T)| = |theta|^2)."""
-        r = float(np.min(self._anchor_norms + np.sqrt(self._r2 + np.sqrt(max(cost_upper, 0.0)))))
+        r = float(np.min(self._anchor_norms + np.sqrt(self._r2 + math.sqrt(max(cost_upper, 0.0)))))
         return 1.0 + r**2 + r**4
+
+
+def _condition(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeConditioning]:
+    """``problems.range_only.condition_ranges`` on validated data (no second validation)."""
+    a = np.asarray(meas.anchors, dtype=float)
+    abar = a.sum(axis=0) * (1.0 / len(a))
+    ac = a - abar
+    s = math.sqrt(float((ac * ac).sum()) / len(a))
+    if not math.isfinite(s) or s < 1e-9:
+        s = 1.0
+    sig = None if meas.sigmas is None else np.asarray(meas.sigmas) / s
+    cm = RangeMeasurements(anchors=ac / s, ranges=np.asarray(meas.ranges, dtype=float) / s,
+                           sigmas=sig, ids=meas.ids)
+    return cm, RangeConditioning(abar=abar, scale=s)
 
 
 class RangeOnlyEstimator:
@@ -96,7 +142,7 @@ class RangeOnlyEstimator:
 
     def _estimate(self, meas, init, t_start) -> Estimate:
         t0 = time.perf_counter()
-        cm, cond = condition_ranges(meas)
+        cm, cond = _condition(meas)
         prob = _RangeAdapter(self.lifter, cm)
         core = self._core or SolverCore(self.lifter.get_A0(), self.provider.constraints(
             self.lifter, {"anchors": meas.anchors}), self.config)

@@ -25,8 +25,19 @@ def _reason_summary(counter: Counter) -> str:
 
 def information_matrices(covariances) -> tuple[np.ndarray, np.ndarray]:
     """(W_k = Sigma_k^-1 (N,3,3), usable (N,)): rows whose covariance is non-finite or not
-    numerically invertible to a positive definite W (tiny disparity: Sigma ~ 1/d^4) are unusable."""
+    numerically invertible to a positive definite W (tiny disparity: Sigma ~ 1/d^4) are unusable.
+    Positive definite means: the Cholesky factorisation of W succeeds (the estimator's test).
+    One batched inverse and one batched Cholesky; row by row only when one of them fails."""
     covs = np.asarray(covariances, dtype=float).reshape(-1, 3, 3)
+    if len(covs) and np.isfinite(covs).all():
+        try:
+            W = np.linalg.inv(covs)
+            W = 0.5 * (W + np.swapaxes(W, 1, 2))
+            if np.isfinite(W).all():
+                np.linalg.cholesky(W)
+                return W, np.ones(len(covs), dtype=bool)
+        except np.linalg.LinAlgError:
+            pass
     W = np.zeros_like(covs)
     usable = np.zeros(len(covs), dtype=bool)
     for k, S in enumerate(covs):
@@ -34,11 +45,12 @@ def information_matrices(covariances) -> tuple[np.ndarray, np.ndarray]:
             continue
         try:
             Wk = np.linalg.inv(S)
+            Wk = 0.5 * (Wk + Wk.T)
+            if np.all(np.isfinite(Wk)):
+                np.linalg.cholesky(Wk)
+                W[k], usable[k] = Wk, True
         except np.linalg.LinAlgError:
             continue
-        Wk = 0.5 * (Wk + Wk.T)
-        if np.all(np.isfinite(Wk)) and np.linalg.eigvalsh(Wk)[0] > 0:
-            W[k], usable[k] = Wk, True
     return W, usable
 
 

@@ -1,84 +1,228 @@
 """Certified matrix-weighted Wahba pose estimation (paper 001 Problem 18).
 
-Conditioning (documented in docs/core-sdp.md): ``problems.wahba.condition_wahba`` centres the
-landmarks and scales lengths by their RMS spread s (W' = s^2 W, cost value unchanged); in addition
-the measured points are shifted by the translation t_svd of the scalar-weighted closed form
-(p_bar = -t_svd), so that the conditioned translation t'' = (t - C m_bar)/s + p_bar is ~0 at the
-solution (|x|^2 ~ 4) and Q is well scaled. The sdp layer further divides Q by its Frobenius norm.
+Conditioning (documented in docs/core-sdp.md): landmarks centred and lengths scaled by their RMS
+spread s (as ``problems.wahba.condition_wahba``: W' = s^2 W, cost value unchanged); in addition
+the measured points are shifted (p_bar) so that the conditioned translation
+t'' = (t - C m_bar)/s + p_bar is ~0 at the solution (|x|^2 ~ 4) and Q is well scaled: by the
+translation of the scalar-weighted closed form for the ``sdp`` strategy, and for ``local_certify``
+by that of the initial guess, then exactly onto the local solution (t'' = 0) before certifying.
+The sdp layer further divides Q by its Frobenius norm.
+
+Hot path (docs/performance.md): the inputs are validated once, Q is built once (the only O(N)
+work: validation, centring, one Cholesky per W_k, two small matrix products), and everything
+after it (initial guess, Newton / Gauss-Newton, certificate, bound, covariance) works on 13x13
+matrices. Initial guess: the minimiser of x^T Q x over unconstrained (C, t) (a 12x12 solve),
+projected onto SO(3), with t re-optimised for that C; for coplanar landmarks (Q[:12, :12]
+singular) the scalar-weighted closed form ``local.wahba_gn.svd_closed_form`` instead, and with
+fewer than ``BOTH_STARTS_BELOW`` landmarks both (the lower local minimum is kept).
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Optional
 
 import numpy as np
 
+from autotight_ros import small_linalg
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import BudgetExceeded, CoreResult, SolverCore
 from autotight_ros.geometry.so3 import hat
-from autotight_ros.local.wahba_gn import gauss_newton_se3, svd_closed_form
-from autotight_ros.problems.wahba import WahbaLifter, condition_wahba, validate_measurements
-from autotight_ros.sdp.covariance import fim_covariance
+from autotight_ros.local.q_solvers import gauss_newton_wahba_q
+from autotight_ros.local.wahba_gn import weighted_closed_form
+from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.types import Estimate, InvalidMeasurement, Pose, WahbaMeasurements
 
 DEFAULT_MIN_LANDMARKS = 4
+#: with fewer landmarks than this, Newton runs from both the Q-based and the closed-form start
+BOTH_STARTS_BELOW = 12
 #: relative singular value of the centred landmark matrix below which it counts as rank-deficient
 RANK_TOL = 1e-6
 #: certified poses need a Fisher information with lambda_min / lambda_max above this (conditioned
 #: units): a global optimum of an unobservable problem is not a usable pose
 OBSERVABILITY_RCOND = 1e-9
-_GENERATORS = np.stack([hat(e).reshape(-1, order="F") for e in np.eye(3)], axis=1)  # vec(e_i^)
+_HATS = np.stack([hat(e) for e in np.eye(3)])  # E_i = e_i^, (3, 3, 3)
+# (27, 9): maps row-major vec(C) to the rotation block [-vec(C E_0), -vec(C E_1), -vec(C E_2)]
+_ROT_BLOCK = np.stack([-np.matmul(B, _HATS).transpose(0, 2, 1).reshape(3, 9).T.reshape(27)
+                       for B in np.eye(9).reshape(9, 3, 3)], axis=1)
+#: as sdp.covariance.fim_covariance: L^T H L must have lambda_min > FIM_RCOND lambda_max
+FIM_RCOND = 1e-12
+
+
+def _position_scaling(s: float) -> np.ndarray:
+    """d d^T with d = [s, s, s, 1, 1, 1]: information with positions in conditioned units."""
+    d = np.array([s, s, s, 1.0, 1.0, 1.0])
+    return d[:, None] * d
+_COPLANAR_NOTE = ("landmarks are coplanar: tightness is not guaranteed (paper 001 theorem 4 "
+                  "needs non-coplanar landmarks)")
+
+
+class _Checked:
+    """Validated arrays of one WahbaMeasurements (validation runs once per estimate)."""
+
+    def __init__(self, meas: WahbaMeasurements, min_landmarks: int):
+        if meas is None:
+            raise InvalidMeasurement("no measurements")
+        m, p, W = (np.asarray(a, dtype=float) for a in (meas.landmarks, meas.points, meas.weights))
+        n = len(m)
+        if m.shape != (n, 3) or p.shape != (n, 3) or W.shape != (n, 3, 3):
+            raise InvalidMeasurement(
+                f"Wahba data needs landmarks (N,3), points (N,3), weights (N,3,3); got {m.shape}, "
+                f"{p.shape}, {W.shape}")
+        if n == 0:
+            raise InvalidMeasurement("Wahba problem has no measurements")
+        # one reduction each; only when a sum is not finite are the entries checked one by one
+        # (a sum of huge finite values may overflow without any entry being non-finite)
+        if not math.isfinite(float(m.sum()) + float(p.sum()) + float(W.sum())):
+            if not (np.all(np.isfinite(m)) and np.all(np.isfinite(p)) and np.all(np.isfinite(W))):
+                raise InvalidMeasurement("Wahba data contains non-finite values")
+        if n < min_landmarks:
+            raise InvalidMeasurement(f"{n} landmarks, need at least {min_landmarks}")
+        Ws = 0.5 * (W + np.swapaxes(W, 1, 2))
+        try:
+            np.linalg.cholesky(Ws)
+        except np.linalg.LinAlgError:
+            raise InvalidMeasurement("weights W_k must be positive definite") from None
+        mbar = m.sum(axis=0) * (1.0 / n)
+        mc = m - mbar
+        ev = small_linalg.eigvalsh(mc.T @ mc).tolist()  # squared singular values of mc
+        sv = [math.sqrt(max(v, 0.0)) for v in ev]
+        self.rank = sum(v > RANK_TOL * sv[-1] for v in sv) if (sv[-1] > 0 and n >= 2) else 0
+        if self.rank < 2:
+            raise InvalidMeasurement("landmarks are collinear (rank of centred landmarks < 2): "
+                                     "rotation about their line is not observable")
+        self.note = _COPLANAR_NOTE if self.rank == 2 else ""
+        self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
+        s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
+        self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0
 
 
 class _Conditioned:
-    """Measurements in conditioned coordinates and the map back to the original pose."""
+    """Conditioned problem: Q' (13x13) of the centred, scaled data, an initial pose, and the
+    shifted Q'' = T^T Q' T (x' = T x'': t' = t'' - p_bar h) with the map back to the original
+    pose. The constraints involve only C and h, so every shift maps the feasible set onto itself
+    and leaves the certificate unchanged in exact arithmetic; it only improves the scaling.
 
-    def __init__(self, meas: WahbaMeasurements):
-        cm, self.cond = condition_wahba(meas)
-        # shift the points by the closed-form translation so that t'' ~ 0 at the solution
-        self.p_bar = -svd_closed_form(cm).t
-        self.meas = WahbaMeasurements(cm.landmarks, cm.points - self.p_bar, cm.weights, cm.ids)
+    ``shift="closed_form"``: p_bar = -t of the scalar-weighted closed form (the estimators' SDP
+    strategy, as before); ``shift="initial"``: p_bar = -t of the initial guess (local_certify,
+    which re-centres on its local solution with :meth:`recentre`). ``meas`` gives the shifted
+    problem as measurements (x^T Q x = their cost)."""
+
+    def __init__(self, meas: WahbaMeasurements, checked: Optional[_Checked] = None,
+                 shift: str = "closed_form"):
+        ck = checked or _Checked(meas, 1)
+        s = self.scale = ck.scale
+        self.mbar = ck.mbar
+        self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
+        self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
+        closed = None
+        if shift == "closed_form" or ck.rank < 3 or ck.n < BOTH_STARTS_BELOW:
+            closed = weighted_closed_form(self._m_c, self._p_c, ck.W)
+        self.C0, self._t0 = self._initial_guess(self.Q1, closed, ck)
+        # few landmarks: the unconstrained fit is poor (starrynight steps with 5-9 landmarks
+        # ended in local minima from it, not from the closed form), so both starts are tried
+        self._starts = [(self.C0, self._t0)]
+        if closed is not None and ck.n < BOTH_STARTS_BELOW and self.C0 is not closed.C:
+            self._starts.append((closed.C, closed.t))
+        self.shift_to(-(closed.t if shift == "closed_form" else self._t0))
+        self._meas = None
+
+    def shift_to(self, p_bar: np.ndarray) -> None:
+        self.p_bar = np.asarray(p_bar, dtype=float)
+        T = np.eye(13)
+        T[9:12, 12] = -self.p_bar
+        self.Q = T.T @ self.Q1 @ T
+        self._meas = None
+
+    def recentre(self, t: np.ndarray) -> None:
+        """Shift so that the conditioned translation t (current coordinates) becomes 0."""
+        self.shift_to(self.p_bar - t)
+
+    @property
+    def initial_pose(self) -> Pose:
+        return Pose(C=self.C0, t=self._t0 + self.p_bar)
+
+    @property
+    def initial_poses(self) -> list[Pose]:
+        """Local-solve starts in the current coordinates (one, or two with few landmarks)."""
+        return [Pose(C=C, t=t + self.p_bar) for C, t in self._starts]
+
+    def _initial_guess(self, Q1, closed: Optional[Pose], ck):
+        """argmin over unconstrained (C, t) of x^T Q x, C projected onto SO(3), t re-optimised
+        (rank-3 landmarks); the scalar-weighted closed form otherwise or if that fails."""
+        if ck.rank == 3:
+            y, ok = small_linalg.spd_solve(Q1[:12, :12], -Q1[:12, 12])
+            if ok and math.isfinite(float(y.sum())):
+                C = small_linalg.nearest_rotation(y[:9].reshape(3, 3).T)
+                t, ok = small_linalg.spd_solve(Q1[9:12, 9:12],
+                                               -(Q1[9:12, :9] @ C.T.reshape(9) + Q1[9:12, 12]))
+                if ok and math.isfinite(float(t.sum())):
+                    return C, t
+        if closed is None:
+            closed = weighted_closed_form(self._m_c, self._p_c, ck.W)
+        return closed.C, closed.t
+
+    @property
+    def meas(self) -> WahbaMeasurements:
+        """The conditioned, shifted problem as measurements (x^T Q x = their cost)."""
+        if self._meas is None:
+            s2 = self.scale**2
+            self._meas = WahbaMeasurements(self._m_c, self._p_c - self.p_bar, self._W * s2)
+        return self._meas
 
     def to_original(self, pose: Pose) -> Pose:
-        return self.cond.to_original(Pose(C=pose.C, t=pose.t - self.p_bar))
+        t1 = pose.t - self.p_bar
+        return Pose(C=pose.C.copy(), t=self.scale * t1 + pose.C @ self.mbar)
 
     def to_conditioned(self, pose: Pose) -> Pose:
-        p = self.cond.to_conditioned(pose)
-        return Pose(C=p.C, t=p.t + self.p_bar)
+        t1 = (pose.t - pose.C @ self.mbar) / self.scale
+        return Pose(C=pose.C.copy(), t=t1 + self.p_bar)
 
     def chart_jacobian(self, pose_orig: Pose) -> np.ndarray:
         """L = dx''/d[delta p_world, psi_world] (paper 001 eq 35 adapted to world-frame
         perturbations C = C_bar exp(-psi^), p = p_bar + delta p, and to the conditioned x'')."""
-        C, s = pose_orig.C, self.cond.scale
+        C, inv_s = pose_orig.C, 1.0 / self.scale
+        v0, v1, v2 = (C.T @ pose_orig.t - self.mbar).tolist()
         L = np.zeros((13, 6))
-        L[:9, 3:] = -np.kron(np.eye(3), C) @ _GENERATORS
-        L[9:12, :3] = C / s
-        L[9:12, 3:] = C @ hat(pose_orig.position - self.cond.mbar) / s
+        # column i of the rotation block: -vec(C e_i^) (column-major vec), linear in vec(C)
+        L[:9, 3:] = (_ROT_BLOCK @ C.reshape(9)).reshape(9, 3)
+        L[9:12, :3] = C * inv_s
+        L[9:12, 3:] = C @ np.array([[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]]) * inv_s
         return L
 
 
 class _WahbaAdapter:
-    def __init__(self, lifter: WahbaLifter, cm: WahbaMeasurements):
-        self.lifter, self.meas = lifter, cm
-        self.Q = lifter.get_Q(cm)
-        W = cm.weights
-        self._Wsum_min = float(np.linalg.eigvalsh(W.sum(axis=0))[0])
-        # t_C = (sum W)^-1 sum_k W_k (C m_k - m~_k) = M vec(C) - t_0, linear in vec(C), |vec C| = sqrt 3
-        Wsum_inv = np.linalg.inv(W.sum(axis=0))
-        M = Wsum_inv @ np.tensordot(W, cm.landmarks, axes=([0], [0])).transpose(0, 2, 1).reshape(3, 9)
-        t0 = Wsum_inv @ (W @ cm.points[:, :, None]).sum(axis=0)[:, 0]
-        self._t_c = float(np.linalg.norm(M, 2) * np.sqrt(3.0) + np.linalg.norm(t0))
+    """ProblemAdapter of core.py on the conditioned Q'' (13x13 only). ``Q`` follows the shift of
+    the conditioning: :meth:`local_solve` re-centres it on its solution (returned with t = 0)."""
+
+    def __init__(self, lifter: WahbaLifter, cond: _Conditioned):
+        self.lifter, self.cond = lifter, cond
+        self._bound_consts, self._bound_Q = None, None
+
+    @property
+    def Q(self) -> np.ndarray:
+        return self.cond.Q
 
     def local_solve(self, init: Optional[Pose]) -> Pose:
-        start = init if init is not None else svd_closed_form(self.meas)
-        return gauss_newton_se3(self.meas, start).pose
+        """Newton from ``init`` (or from each initial guess, keeping the lowest cost), then the
+        conditioning is re-centred on the solution, which is returned with t = 0."""
+        starts = [init] if init is not None else self.cond.initial_poses
+        best = None
+        for start in starts:
+            C, t, f, _, _ = gauss_newton_wahba_q(self.cond.Q, start.C, start.t)
+            if best is None or f < best[2]:
+                best = (C, t, f)
+        C, t, _ = best
+        self.cond.recentre(t)
+        return Pose(C=C, t=np.zeros(3))
 
     def refine(self, pose: Pose) -> Pose:
-        return gauss_newton_se3(self.meas, pose).pose
+        C, t, _, _, _ = gauss_newton_wahba_q(self.cond.Q, pose.C, pose.t)
+        return Pose(C=C, t=t)
 
     def lift(self, pose: Pose) -> np.ndarray:
-        return self.lifter.lift(pose)
+        return np.concatenate((pose.C.T.reshape(9), pose.t, (1.0,)))
 
     def theta_from_x(self, x) -> Pose:
         return self.lifter.theta_from_x(x)
@@ -86,8 +230,22 @@ class _WahbaAdapter:
     def x_norm_sq_bound(self, cost_upper: float) -> float:
         """|x*|^2 = |C|_F^2 + |t*|^2 + 1 <= 4 + (sqrt(f_hat / lambda_min(sum W)) + |t_C|max)^2,
         since for fixed C the cost is >= (t - t_C)^T (sum W) (t - t_C) and
-        t_C = M vec(C) - t_0 with |vec(C)| = sqrt(3), so |t_C| <= |M|_2 sqrt(3) + |t_0|."""
-        t_max = np.sqrt(max(cost_upper, 0.0) / self._Wsum_min) + self._t_c
+        t_C = M vec(C) - t_0 with |vec(C)| = sqrt(3), so |t_C| <= |M|_2 sqrt(3) + |t_0|.
+        From Q: sum W = Q_tt, M = -Q_tt^-1 Q_tc, t_0 = Q_tt^-1 Q_th (O(1), once per shift)."""
+        Q = self.cond.Q
+        if self._bound_Q is not Q:
+            Wsum = 0.5 * (Q[9:12, 9:12] + Q[9:12, 9:12].T)
+            Mt, ok = small_linalg.spd_solve(Wsum, Q[9:12, :])    # [-M | I | t_0]
+            if not ok:
+                raise np.linalg.LinAlgError("sum of the weights is not positive definite")
+            M, t0 = -Mt[:, :9], Mt[:, 12]
+            m2 = float(small_linalg.eigvalsh(M @ M.T)[-1])       # |M|_2^2
+            self._bound_consts = (float(small_linalg.eigvalsh(Wsum)[0]),
+                                  math.sqrt(max(m2, 0.0)) * math.sqrt(3.0)
+                                  + math.sqrt(float(t0 @ t0)))
+            self._bound_Q = Q
+        wsum_min, t_c = self._bound_consts
+        t_max = math.sqrt(max(cost_upper, 0.0) / wsum_min) + t_c
         return 4.0 + t_max**2
 
 
@@ -127,12 +285,13 @@ class WahbaEstimator:
         t_start = time.perf_counter()
         n = len(meas) if meas is not None else 0
         try:
-            note = self._validate(meas)
+            checked = _Checked(meas, self.min_measurements)
         except InvalidMeasurement as exc:
             return Estimate(status="invalid_input", reason=str(exc), n_measurements=n, stamp=stamp,
                             method=self.config.strategy)
+        note = checked.note
         try:
-            est = self._estimate(meas, init, t_start)
+            est = self._estimate(meas, checked, init, t_start)
         except BudgetExceeded as exc:
             est = Estimate(status="solver_error", reason=str(exc), method=self.config.strategy)
         except InvalidMeasurement as exc:
@@ -151,40 +310,31 @@ class WahbaEstimator:
         return est
 
     @staticmethod
-    def _observable(H, cond: _Conditioned, pose: Pose) -> bool:
-        """Fisher information (paper 001 Lemma 1) in conditioned units must be well conditioned:
-        lambda_min / lambda_max >= OBSERVABILITY_RCOND."""
-        if H is None:
-            return False
+    def _information(H, cond: _Conditioned, pose: Pose):
+        """(covariance or None, why-not text, observable) from the Fisher information L^T H L
+        (paper 001 Lemma 1). Observable: lambda_min / lambda_max >= OBSERVABILITY_RCOND of the
+        information in conditioned units (positions scaled by 1/s)."""
         L = cond.chart_jacobian(pose)
-        L[:, :3] *= cond.cond.scale  # position in conditioned length units
-        info = L.T @ (0.5 * (H + H.T)) @ L
-        ev = np.linalg.eigvalsh(0.5 * (info + info.T))
-        return bool(ev[-1] > 0 and ev[0] >= OBSERVABILITY_RCOND * ev[-1])
+        info = L.T @ H @ L
+        info = 0.5 * (info + info.T)
+        s = cond.scale
+        ev_c = small_linalg.eigvalsh(info * _position_scaling(s))  # conditioned length units
+        observable = bool(ev_c[-1] > 0 and ev_c[0] >= OBSERVABILITY_RCOND * ev_c[-1])
+        # fim_covariance(H, L) = (L^T H L)^-1 with its positive-definiteness test, through one
+        # eigen-decomposition (the inverse of a symmetric matrix is V diag(1/w) V^T)
+        w, V = small_linalg.eigh(info)
+        if not np.all(np.isfinite(w)) or w[0] <= FIM_RCOND * max(w[-1], 0.0) or w[-1] <= 0:
+            return None, (f"no covariance: information matrix L^T H L is not positive definite "
+                          f"(eigs {w[0]:.3g}..{w[-1]:.3g})"), observable
+        cov = (V / w) @ V.T
+        return 0.5 * (cov + cov.T), "", observable
 
-    def _validate(self, meas) -> str:
-        if meas is None:
-            raise InvalidMeasurement("no measurements")
-        validate_measurements(meas)
-        if len(meas) < self.min_measurements:
-            raise InvalidMeasurement(
-                f"{len(meas)} landmarks, need at least {self.min_measurements}")
-        ev = np.linalg.eigvalsh(0.5 * (meas.weights + np.swapaxes(meas.weights, 1, 2)))
-        if np.any(ev[:, 0] <= 0):
-            raise InvalidMeasurement("weights W_k must be positive definite")
-        rank = landmark_rank(meas.landmarks)
-        if rank < 2:
-            raise InvalidMeasurement("landmarks are collinear (rank of centred landmarks < 2): "
-                                     "rotation about their line is not observable")
-        if rank == 2:
-            return ("landmarks are coplanar: tightness is not guaranteed (paper 001 theorem 4 "
-                    "needs non-coplanar landmarks)")
-        return ""
-
-    def _estimate(self, meas: WahbaMeasurements, init: Optional[Pose], t_start: float) -> Estimate:
+    def _estimate(self, meas: WahbaMeasurements, checked: _Checked, init: Optional[Pose],
+                  t_start: float) -> Estimate:
         t0 = time.perf_counter()
-        cond = _Conditioned(meas)
-        prob = _WahbaAdapter(self.lifter, cond.meas)
+        shift = "closed_form" if self.config.strategy == "sdp" else "initial"
+        cond = _Conditioned(meas, checked, shift=shift)
+        prob = _WahbaAdapter(self.lifter, cond)
         core = self._core or self._build_core({"landmarks": meas.landmarks})
         timings = {"condition": (time.perf_counter() - t0) * 1e3}
         init_c = cond.to_conditioned(init) if init is not None else None
@@ -198,12 +348,12 @@ class WahbaEstimator:
                        position=pose.position, svr=res.svr, rdg=res.rdg, cost=res.cost,
                        dual_cost=res.dual_cost, reason=res.reason, timings=timings)
         t0 = time.perf_counter()
+        observable = False
         if res.H is not None:
-            try:
-                est.covariance = fim_covariance(res.H, cond.chart_jacobian(pose))
-            except ValueError as exc:
-                est.reason = (est.reason + "; " if est.reason else "") + f"no covariance: {exc}"
-        if est.certified and not self._observable(res.H, cond, pose):
+            est.covariance, why, observable = self._information(res.H, cond, pose)
+            if why:
+                est.reason = (est.reason + "; " if est.reason else "") + why
+        if est.certified and not observable:
             est.status, est.certified = "not_certified", False
             est.reason = (est.reason + "; " if est.reason else "") + (
                 "pose not observable: the information matrix L^T H L is (nearly) singular, "

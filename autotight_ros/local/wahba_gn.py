@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autotight_ros import small_linalg
 from autotight_ros.geometry.so3 import exp_so3, hat
 from autotight_ros.problems.wahba import validate_measurements
 from autotight_ros.types import InvalidMeasurement, Pose, WahbaMeasurements
@@ -36,8 +37,40 @@ class LocalResult:
 
 
 def scalar_weights(weights: np.ndarray) -> np.ndarray:
-    """w_k = 3 / trace(W_k^{-1}) (trace-based scalar per point)."""
-    return 3.0 / np.trace(np.linalg.inv(weights), axis1=1, axis2=2)
+    """w_k = 3 / trace(W_k^{-1}) (trace-based scalar per point), without inverting: for a 3x3
+    matrix trace(W^-1) = (sum of the principal 2x2 minors) / det(W) (adjugate diagonal)."""
+    W = np.asarray(weights, dtype=float)
+    a, b, c = W[:, 0, 0], W[:, 1, 1], W[:, 2, 2]
+    m01 = a * b - W[:, 0, 1] * W[:, 1, 0]
+    m02 = a * c - W[:, 0, 2] * W[:, 2, 0]
+    m12 = b * c - W[:, 1, 2] * W[:, 2, 1]
+    det = (a * m12 - W[:, 0, 1] * (W[:, 1, 0] * c - W[:, 1, 2] * W[:, 2, 0])
+           + W[:, 0, 2] * (W[:, 1, 0] * W[:, 2, 1] - b * W[:, 2, 0]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 3.0 * det / (m01 + m02 + m12)
+
+
+def weighted_closed_form(landmarks, points, weights) -> Pose:
+    """:func:`svd_closed_form` on already validated arrays (no validation, no copies)."""
+    w = scalar_weights(weights)
+    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise InvalidMeasurement("weights must be positive definite")
+    return _procrustes(np.asarray(landmarks, dtype=float), np.asarray(points, dtype=float),
+                       w / w.sum())
+
+
+def _procrustes(m: np.ndarray, p: np.ndarray, w: np.ndarray) -> Pose:
+    mbar, pbar = w @ m, w @ p
+    M = (p - pbar).T @ (w[:, None] * (m - mbar))  # sum w p m^T
+    U, S, Vt = small_linalg.svd(M)
+    if S[1] <= 1e-12 * max(S[0], 1e-300):
+        raise InvalidMeasurement("landmarks are collinear; rotation is not determined")
+    C = U @ Vt
+    if small_linalg.det3(C) < 0:  # reflection: flip the last singular direction (det = +1)
+        U = U.copy()
+        U[:, 2] = -U[:, 2]
+        C = U @ Vt
+    return Pose(C=C, t=C @ mbar - pbar)
 
 
 def svd_closed_form(meas: WahbaMeasurements) -> Pose:
@@ -51,15 +84,8 @@ def svd_closed_form(meas: WahbaMeasurements) -> Pose:
     w = scalar_weights(meas.weights)
     if not np.all(np.isfinite(w)) or np.any(w <= 0):
         raise InvalidMeasurement("weights must be positive definite")
-    w = w / w.sum()
-    mbar, pbar = w @ meas.landmarks, w @ meas.points
-    M = (meas.points - pbar).T @ (w[:, None] * (meas.landmarks - mbar))  # sum w p m^T
-    U, S, Vt = np.linalg.svd(M)
-    if S[1] <= 1e-12 * max(S[0], 1e-300):
-        raise InvalidMeasurement("landmarks are collinear; rotation is not determined")
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    C = U @ D @ Vt
-    return Pose(C=C, t=C @ mbar - pbar)
+    return _procrustes(np.asarray(meas.landmarks, dtype=float),
+                       np.asarray(meas.points, dtype=float), w / w.sum())
 
 
 def _residuals(meas, C, t):

@@ -3,13 +3,16 @@
 Subscribes ``keypoints`` (PointCloud2 ``id, u_l, v_l, u_r, v_r``), the landmark map (``map_file``
 or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes ``pose``
 (PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
-Overload: the keypoint callback only parks the newest message; a timer solves it. A message
-replaced before it was solved is dropped and counted (``dropped_overload``); messages lost in the
-DDS queue are counted from publication sequence gaps (``dropped_queue``, one publisher assumed).
+Schedule: a message that arrives while the node is idle is solved at once in the keypoint
+callback. Overload (newest input wins): a message that arrived during a solve is only parked, and a
+timer (``process_period_s``) solves the newest parked one; a parked message replaced before it was
+solved is dropped and counted (``dropped_overload``); messages lost in the DDS queue are counted
+from publication sequence gaps (``dropped_queue``, one publisher assumed).
 """
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any, Optional
 
 from builtin_interfaces.msg import Time
@@ -42,7 +45,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("camera_info_right_topic", "", "right CameraInfo topic (baseline = -P[3]/P[0])"),
     Param("camera_info_latched", False, "subscribe CameraInfo transient-local (latched) instead "
           "of sensor-data QoS"),
-    positive("process_period_s", 0.005, "period of the timer that solves the newest keypoints"),
+    positive("process_period_s", 0.005, "period of the timer that solves the newest keypoints "
+             "parked during a solve (idle arrivals are solved at once)"),
 ]
 
 
@@ -55,6 +59,7 @@ class StereoLocalizerNode(LocalizerNode):
         self._estimator = None
         self._setup_error = ""
         self._pending: Optional[PointCloud2] = None
+        self._idle_since_ns = 0  # wall time [ns] at which the last solve ended
         self._camera_infos: dict[str, CameraInfo] = {}
         super().__init__(node_name, STEREO_PARAMS, **node_kwargs)
 
@@ -129,15 +134,32 @@ class StereoLocalizerNode(LocalizerNode):
 
     # -- keypoints ------------------------------------------------------------------------------
     def _on_keypoints(self, msg: PointCloud2, info: Any) -> None:
+        """Newest input wins: a message that arrived while the node was idle (its DDS reception
+        time is after the end of the last solve, and nothing is parked) is solved right here;
+        one that arrived during a solve is parked, replacing (and counting) an older parked one,
+        and the processing timer solves the newest. Without a reception time (e.g. a direct call)
+        the message is parked."""
         self.count_queue_drops("keypoints", info)
         if self._pending is not None:
             self.counters["dropped_overload"] += 1
+            self._pending = msg
+            return
+        received = info.get("received_timestamp") if isinstance(info, dict) else None
+        if received and received >= self._idle_since_ns:
+            self._solve_now(msg)
+            return
         self._pending = msg
 
     def _process_pending(self) -> None:
         msg, self._pending = self._pending, None
         if msg is not None:
+            self._solve_now(msg)
+
+    def _solve_now(self, msg: PointCloud2) -> None:
+        try:
             self.process_keypoints(msg)
+        finally:
+            self._idle_since_ns = time.time_ns()  # same clock as the DDS reception stamps
 
     def process_keypoints(self, msg: PointCloud2) -> Estimate:
         """Solve one keypoint message now and publish its certificate (and pose); for replays.

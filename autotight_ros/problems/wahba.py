@@ -140,10 +140,9 @@ class WahbaLifter(Lifter):
     def get_Q(self, measurements: WahbaMeasurements) -> np.ndarray:
         """Q = sum_k B_k^T W_k B_k (appendix D), 13x13 dense, symmetric."""
         validate_measurements(measurements)
-        B = wahba_B(measurements.landmarks, measurements.points)
-        WB = np.asarray(measurements.weights, dtype=float) @ B  # (N,3,13); matmul, not einsum (30x faster at N=500)
-        Q = B.reshape(-1, N_VARS).T @ WB.reshape(-1, N_VARS)
-        return 0.5 * (Q + Q.T)
+        W = np.asarray(measurements.weights, dtype=float)
+        return wahba_cost_matrix(measurements.landmarks, measurements.points,
+                                 0.5 * (W + np.swapaxes(W, 1, 2)))
 
     def theta_from_x(self, x) -> Pose:
         """Pose from x: divide by h, project vec(C) onto SO(3)."""
@@ -154,6 +153,29 @@ class WahbaLifter(Lifter):
     def simulate(self, rng, noise: float = 1.0, **kw):
         """Stereo instance, see :func:`simulate_stereo` (noise = pixel-noise factor)."""
         return simulate_stereo(rng, noise=noise, **kw)
+
+
+def wahba_cost_matrix(landmarks, points, weights) -> np.ndarray:
+    """Q = sum_k B_k^T W_k B_k for *symmetric* W_k without forming B (no validation).
+
+    With a_k = [-m_k, 1] (e_k = sum_j a_kj X_j + m~_k h, X = [c1, c2, c3, t]) the blocks are
+    ``Q[(j,a),(l,b)] = sum_k a_kj a_kl W_k[a,b]``, ``Q[(j,a),h] = sum_k a_kj (W_k m~_k)_a`` and
+    ``Q[h,h] = sum_k m~_k^T W_k m~_k``: two (16|4 x N) @ (N x 9|3) products, O(N).
+    """
+    m = np.asarray(landmarks, dtype=float)
+    p = np.asarray(points, dtype=float)
+    W = np.asarray(weights, dtype=float)
+    n = len(m)
+    a = np.empty((n, 4))
+    a[:, :3] = -m
+    a[:, 3] = 1.0
+    aa = (a[:, :, None] * a[:, None, :]).reshape(n, 16)
+    Wp = np.matmul(W, p[:, :, None]).reshape(n, 3)
+    Q = np.empty((N_VARS, N_VARS))
+    Q[:12, :12] = (aa.T @ W.reshape(n, 9)).reshape(4, 4, 3, 3).transpose(0, 2, 1, 3).reshape(12, 12)
+    Q[:12, 12] = Q[12, :12] = (a.T @ Wp).reshape(12)
+    Q[12, 12] = float(np.einsum("ki,ki->", p, Wp))
+    return Q
 
 
 def wahba_B(landmarks, points) -> np.ndarray:

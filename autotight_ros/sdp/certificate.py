@@ -20,6 +20,7 @@ A local minimum has a gap of the order of its excess cost and is therefore never
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -27,13 +28,20 @@ from typing import Optional
 import clarabel
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
-from autotight_ros.sdp.multiplier_search import search_multipliers
-from autotight_ros.sdp.result import certified_lower_bound, rdg
+from autotight_ros import small_linalg
+from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch
+from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
 from autotight_ros.sdp.svec import svec
+
+
+#: the QR fast path of the min-norm multipliers needs its kept triangle this well conditioned
+#: (it solves the normal equations of that triangle); else the SVD path runs
+QR_MIN_RATIO = 1e-6
 
 
 @dataclass
@@ -50,17 +58,60 @@ class Certificate:
     cost: float = float("nan")  # q_hat = x_hat^T Q x_hat
     reason: str = ""
     solve_ms: float = float("nan")
+    second_eig: float = float("nan")  # second-smallest eigenvalue of H (conditioned problem)
+
+
+@dataclass
+class _Trial:
+    """One multiplier vector and what it proves (conditioned units, internal)."""
+
+    certified: bool
+    eps: float
+    min_eig: float
+    second_eig: float
+    y: np.ndarray
+    Hn: np.ndarray
+    lower_n: float
+    rdg: float
+    method: str
+
+
+class _LazyBound:
+    """``B >= |x*|^2`` given as a number, None, or a zero-argument callable evaluated at most once
+    and only when a certificate matrix has a negative eigenvalue (the only case that needs it)."""
+
+    __slots__ = ("_src", "_value", "_done")
+
+    def __init__(self, src):
+        self._src, self._value, self._done = src, None, not callable(src)
+        if self._done:
+            self._value = src
+
+    def __call__(self):
+        if not self._done:
+            self._value, self._done = float(self._src()), True
+        return self._value
 
 
 class Certifier:
-    """Certifies candidates for one constraint set (conditioning precomputed once)."""
+    """Certifies candidates for one constraint set (conditioning precomputed once).
+
+    Pose-independent data is stacked once: the unit-norm matrices as a dense (m, n, n) array
+    (``mats``), as (m*n, n) rows (so that ``[M_k x]`` is one matrix-vector product) and as
+    (m, n*n) (so that ``H = Qn + sum_k y_k M_k`` is one vector-matrix product).
+    """
 
     def __init__(self, A0, As, thresholds: TightnessThresholds | None = None,
                  settings: SdpSettings | None = None):
         self.thresholds = thresholds or TightnessThresholds()
         self.settings = settings or SdpSettings()
         self.constraints = ConstraintSet.build(A0, As)
-        self._mats_flat = self.constraints.mats.reshape(len(self.constraints.mats), -1)
+        mats = self.constraints.mats
+        m, n = len(mats), self.constraints.n
+        self._mats_flat = np.ascontiguousarray(mats.reshape(m, n * n))
+        self._mats_rows = np.ascontiguousarray(mats.reshape(m * n, n))
+        self._h_target = 1.0 / self.constraints.norms[0]  # <A0/|A0|, x x^T> of a feasible x
+        self._lstsq_rcond = np.finfo(float).eps * max(m, n)  # numpy lstsq's default cut-off
         self._svec_mats = None
 
     @property
@@ -68,54 +119,124 @@ class Certifier:
         """More multipliers than equations in H x = 0: the multipliers are not unique."""
         return len(self.constraints.mats) > self.constraints.n
 
-    def certify(self, Q, x_hat, x_norm_sq_bound: Optional[float] = None,
-                use_sdp: bool = True, multipliers: Optional[tuple] = None) -> Certificate:
-        """Certificate of x_hat. ``multipliers=(rho, lam)`` (e.g. from an SDP solve with the same
-        constraint set) are first corrected by the smallest change that makes H x_hat = 0 hold in
-        the least-squares sense (``projected`` method); then the min-norm solution is tried."""
+    def certify(self, Q, x_hat, x_norm_sq_bound=None, use_sdp: bool = True,
+                multipliers: Optional[tuple] = None) -> Certificate:
+        """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
+        returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
+        solve with the same constraint set) are first corrected by the smallest change that makes
+        H x_hat = 0 hold in the least-squares sense (``projected`` method); then the min-norm
+        solution is tried, then (with redundant constraints) the barrier-Newton family search."""
         t0 = time.perf_counter()
         cons, thr = self.constraints, self.thresholds
         Q = as_dense(Q)
         x = np.asarray(x_hat, dtype=float).reshape(-1)
-        if Q.shape != (cons.n, cons.n) or len(x) != cons.n:
-            raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {cons.n}")
+        n, m = cons.n, len(cons.mats)
+        if Q.shape != (n, n) or len(x) != n:
+            raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
         q_scale = q_scale_of(Q)
         Qn = Q / q_scale
-        cost_n = float(x @ Qn @ x)
-        MX = np.einsum("kij,j->ki", cons.mats, x)          # (m, n): row k = M_k x
+        Qnx = Qn @ x
+        cost_n = float(x @ Qnx)
+        MX = (self._mats_rows @ x).reshape(m, n)          # row k = M_k x
         viol = MX @ x
-        viol[0] -= 1.0 / cons.norms[0]
-        if not np.all(np.isfinite(x)) or np.max(np.abs(viol)) > thr.feasibility_tol:
+        viol[0] -= self._h_target
+        max_viol = float(np.max(np.abs(viol)))
+        if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
                                float("nan"), float("inf"), "none", cost_n * q_scale,
-                               reason=f"candidate infeasible (max |x^T A x - b| = "
-                                      f"{np.max(np.abs(viol)):.2e})",
+                               reason=f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})",
                                solve_ms=(time.perf_counter() - t0) * 1e3)
-        cert = None
+        bound = _LazyBound(x_norm_sq_bound)
+        best = None
         if multipliers is not None:
             y0 = self._conditioned_multipliers(multipliers, q_scale)
-            dy = np.linalg.lstsq(MX.T, -(Qn @ x) - MX.T @ y0, rcond=None)[0]
-            cert = self._evaluate(Qn, q_scale, x, cost_n, y0 + dy, x_norm_sq_bound, "projected")
-        if cert is None or not cert.certified:
-            y = np.linalg.lstsq(MX.T, -(Qn @ x), rcond=None)[0]
-            cert_ls = self._evaluate(Qn, q_scale, x, cost_n, y, x_norm_sq_bound, "least_squares")
-            if cert is None or cert_ls.certified or cert_ls.rdg < cert.rdg:
-                cert = cert_ls
-            if not cert.certified and self.has_redundancy:
-                y_fam = search_multipliers(Qn, x, MX, cons.mats, y)
-                if y_fam is not None:
-                    cert_fam = self._evaluate(Qn, q_scale, x, cost_n, y_fam, x_norm_sq_bound,
-                                              "family_newton")
-                    if cert_fam.certified or cert_fam.rdg < cert.rdg:
-                        cert = cert_fam
-        if not cert.certified and use_sdp and self.has_redundancy:
+            dy = np.linalg.lstsq(MX.T, -Qnx - MX.T @ y0, rcond=None)[0]
+            best = self._evaluate(Qn, x, cost_n, y0 + dy, bound, "projected")
+        if best is None or not best.certified:
+            cand = self._least_squares_and_family(Qn, x, cost_n, MX, Qnx, bound)
+            if best is None or cand.certified or cand.rdg < best.rdg:
+                best = cand
+        if not best.certified and use_sdp and self.has_redundancy:
             y_sdp = self._eps_sdp(Qn, x, MX)
             if y_sdp is not None:
-                cert_sdp = self._evaluate(Qn, q_scale, x, cost_n, y_sdp, x_norm_sq_bound, "eps_sdp")
-                if cert_sdp.certified or cert_sdp.rdg < cert.rdg:
-                    cert = cert_sdp
+                cand = self._evaluate(Qn, x, cost_n, y_sdp, bound, "eps_sdp")
+                if cand.certified or cand.rdg < best.rdg:
+                    best = cand
+        cert = self._certificate(best, q_scale, cost_n)
         cert.solve_ms = (time.perf_counter() - t0) * 1e3
         return cert
+
+    def _least_squares_and_family(self, Qn, x, cost_n, MX, Qnx, bound) -> "_Trial":
+        """Min-norm multipliers, then (with redundant constraints) the barrier-Newton family
+        search (multiplier_search.py); returns the first certified trial or the best one."""
+        cons, thr = self.constraints, self.thresholds
+        y, null = self._min_norm_multipliers(MX, -Qnx)
+        if not self.has_redundancy or null.shape[1] == 0:
+            return self._evaluate(Qn, x, cost_n, y, bound, "least_squares")
+        H0 = self._certificate_matrix(Qn, y)
+        search = FamilySearch(H0, x, null, self._mats_flat)
+        ls = None
+        lam_s = float(search.compressed_eigh[0][0])  # >= lambda_min(H0) (interlacing)
+        rho = float(y[0] / cons.norms[0])
+        B = bound() if lam_s < 0 else None
+        if not (lam_s < 0 and B is not None and math.isfinite(B)
+                and rdg(cost_n, -rho + lam_s * B, floor=thr.rdg_floor_rel) > thr.rdg_max):
+            ls = self._evaluate(Qn, x, cost_n, y, bound, "least_squares", H0)
+            if ls.certified:
+                return ls
+        # else: even the upper estimate of its lower bound fails, so the min-norm multipliers
+        # cannot certify; skip their eigen-decomposition and go on with the family
+        best = ls
+        for dz in search.candidates():
+            fam = self._evaluate(Qn, x, cost_n, y + dz, bound, "family_newton")
+            if fam.certified:
+                return fam
+            if best is None or fam.rdg < best.rdg:
+                best = fam
+        if ls is None:
+            ls = self._evaluate(Qn, x, cost_n, y, bound, "least_squares", H0)
+            if ls.certified or best is None or ls.rdg <= best.rdg:
+                best = ls
+        return best
+
+    def _min_norm_multipliers(self, MX, b):
+        """(y, N): the min-norm least-squares solution of ``[M_k x]^T y = b`` (numpy lstsq's
+        cut-off eps * max(m, n)) and an orthonormal basis N of the null space of ``[M_k x]^T``
+        (cut-off NULL_RTOL), which parametrises the family ``y + N z`` of equally good solutions.
+
+        Fast path: pivoted QR ``MX P = Q R`` (rank-revealing; the range of MX is spanned by the
+        first r columns of Q, its orthogonal complement is N) when both cut-offs give the same
+        rank and the kept block is well conditioned; otherwise one SVD (exactly numpy's lstsq).
+        """
+        m = MX.shape[0]
+        qr, jpvt, tau, _, info = lapack.dgeqp3(MX)
+        if info == 0:
+            d = np.abs(qr.diagonal())
+            d0 = float(d[0]) if len(d) else 0.0
+            r = int(np.count_nonzero(d > self._lstsq_rcond * d0)) if d0 > 0 else 0
+            r_null = int(np.count_nonzero(d > NULL_RTOL * d0)) if d0 > 0 else 0
+            if r == r_null and r > 0 and float(d[r - 1]) > QR_MIN_RATIO * d0:
+                kk = min(m, qr.shape[1])                # Householder reflectors
+                full = np.zeros((m, m))
+                full[:, :kk] = qr[:, :kk]
+                tau_full = np.zeros(m)
+                tau_full[:kk] = tau[:kk]
+                Qf, _, info = lapack.dorgqr(full, tau_full)
+                R_r = np.triu(qr[:r])                   # [R11 R12] (r x n), columns permuted
+                Pb = b[jpvt - 1]                        # P^T b
+                w, ok = small_linalg.spd_solve(R_r @ R_r.T, R_r @ Pb)
+                if info == 0 and ok:
+                    return Qf[:, :r] @ w, Qf[:, r:]
+        U, sv, Vt = small_linalg.svd(MX.T)
+        s0 = float(sv[0])
+        r = int(np.count_nonzero(sv > self._lstsq_rcond * s0)) if s0 > 0 else 0
+        r_null = int(np.count_nonzero(sv > NULL_RTOL * s0)) if s0 > 0 else 0
+        return Vt[:r].T @ ((U[:, :r].T @ b) / sv[:r]), Vt[r_null:].T
+
+    def _certificate_matrix(self, Qn, y) -> np.ndarray:
+        n = self.constraints.n
+        H = Qn + (y @ self._mats_flat).reshape(n, n)
+        return 0.5 * (H + H.T)
 
     def _conditioned_multipliers(self, multipliers, q_scale) -> np.ndarray:
         rho, lam = multipliers
@@ -126,19 +247,33 @@ class Certifier:
         y = np.concatenate([[float(rho)], lam[cons.kept]])
         return y * cons.norms / q_scale
 
-    def _evaluate(self, Qn, q_scale, x, cost_n, y, bound, method) -> Certificate:
+    def _evaluate(self, Qn, x, cost_n, y, bound: _LazyBound, method, Hn=None) -> "_Trial":
+        """Sound lower bound and residual of one multiplier vector (conditioned units)."""
         cons, thr = self.constraints, self.thresholds
-        Hn = Qn + (y @ self._mats_flat).reshape(cons.n, cons.n)
+        if Hn is None:
+            Hn = self._certificate_matrix(Qn, y)
         eps = float(np.max(np.abs(Hn @ x)))
-        lower_n, min_eig = certified_lower_bound(Hn, y[0] / cons.norms[0], bound)
+        ev = small_linalg.eigvalsh(Hn)
+        min_eig = float(ev[0])
+        rho = float(y[0] / cons.norms[0])
+        if min_eig >= 0.0:
+            lower_n = -rho
+        else:
+            lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
         gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
         certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max)
-        rho, lam = cons.multipliers(y, q_scale)
-        reason = "" if certified else (
-            f"not certified: rdg {gap_rdg:.2e} (max {thr.rdg_max:g}), eps {eps:.2e}, "
-            f"lambda_min(H) {min_eig:.2e}")
-        return Certificate(certified, eps, min_eig, rho, lam, Hn * q_scale, lower_n * q_scale,
-                           gap_rdg, method, cost_n * q_scale, reason)
+        return _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
+                      y, Hn, lower_n, gap_rdg, method)
+
+    def _certificate(self, tr: "_Trial", q_scale: float, cost_n: float) -> Certificate:
+        thr = self.thresholds
+        rho, lam = self.constraints.multipliers(tr.y, q_scale)
+        reason = "" if tr.certified else (
+            f"not certified: rdg {tr.rdg:.2e} (max {thr.rdg_max:g}), eps {tr.eps:.2e}, "
+            f"lambda_min(H) {tr.min_eig:.2e}")
+        return Certificate(tr.certified, tr.eps, tr.min_eig, rho, lam, tr.Hn * q_scale,
+                           tr.lower_n * q_scale, tr.rdg, tr.method, cost_n * q_scale, reason,
+                           second_eig=tr.second_eig)
 
     def _eps_sdp(self, Qn, x, MX) -> Optional[np.ndarray]:
         """min eps s.t. -eps <= H x <= eps, H >= 0 over (rho, lam) (paper 000 VII-C)."""

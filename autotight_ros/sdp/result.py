@@ -78,12 +78,18 @@ def certified_lower_bound(H, rho: float, x_norm_sq_bound: Optional[float]) -> tu
     """
     H = np.asarray(H, dtype=float)
     min_eig = float(np.linalg.eigvalsh(0.5 * (H + H.T))[0])
-    negative = max(0.0, -min_eig)
+    return lower_bound_from_min_eig(min_eig, rho, x_norm_sq_bound, H), min_eig
+
+
+def lower_bound_from_min_eig(min_eig: float, rho: float, x_norm_sq_bound: Optional[float],
+                             H) -> float:
+    """:func:`certified_lower_bound` for a known lambda_min(H) (H only for the round-off scale)."""
+    negative = max(0.0, -float(min_eig))
     if negative == 0.0:
-        return -float(rho), min_eig
+        return -float(rho)
     if x_norm_sq_bound is None or not np.isfinite(x_norm_sq_bound):
         # round-off allowance only: relative to the scale of H
-        if negative <= 1e-12 * max(1.0, np.linalg.norm(H)):
-            return -float(rho), min_eig
-        return float("-inf"), min_eig
-    return -float(rho) - negative * float(x_norm_sq_bound), min_eig
+        if negative <= 1e-12 * max(1.0, float(np.linalg.norm(H))):
+            return -float(rho)
+        return float("-inf")
+    return -float(rho) - negative * float(x_norm_sq_bound)

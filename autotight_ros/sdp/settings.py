@@ -51,10 +51,13 @@ class TightnessThresholds:
     #                             noise-free problems (q_hat ~ 0) are judged on an absolute gap
     eps_max: float = 1e-3       # paper 000 VII-C: |H(rho, lam) x_hat|_inf <= eps (conditioned Q)
     feasibility_tol: float = 1e-6  # |x^T A_i x| of a candidate (it must be feasible to be certified)
+    unique_eig_min: float = 1e-6  # local_certify reports SVR = inf when a certified H (||Q||_F = 1)
+    #                               has its second-smallest eigenvalue above this: corank 1, so the
+    #                               SDP solution x_hat x_hat^T is unique (rank one); else SVR NaN
 
     def __post_init__(self) -> None:
         if not self.svr_min > 1:
             raise ValueError("TightnessThresholds.svr_min must be > 1")
-        for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol"):
+        for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol", "unique_eig_min"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TightnessThresholds.{name} must be > 0")
