@@ -13,7 +13,7 @@ range_localizer:
     constraints: templates       # templates | analytic | primary
     templates_path: ""
     svr_min: 1.0e+6
-    rdg_max: 1.0e-3
+    rdg_max: 1.0e-5
     eps_max: 1.0e-3
     min_measurements: 4
     max_solve_ms: 0.0

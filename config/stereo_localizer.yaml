@@ -21,7 +21,7 @@ stereo_localizer:
     constraints: templates       # templates | analytic | primary
     templates_path: ""           # empty: <share>/autotight_ros/config/templates
     svr_min: 1.0e+6              # paper 001: eigenvalue ratio >= 1e6
-    rdg_max: 1.0e-3              # paper 000: RDG < 0.1 %
+    rdg_max: 1.0e-5              # per-pose gap; paper 000 judges tightness at 0.1 %
     eps_max: 1.0e-3              # paper 000 VII-C certificate residual
     min_measurements: 3
     max_solve_ms: 0.0            # 0: no limit

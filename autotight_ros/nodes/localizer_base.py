@@ -43,8 +43,8 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
         Param("templates_path", "", "directory of learned templates; empty: installed share dir"),
         Param("svr_min", 1.0e6, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
               greater_than=1.0),
-        Param("rdg_max", 1.0e-3, "relative duality gap below which the relaxation is tight "
-              "(paper 000: 0.1 %)", greater_than=0.0),
+        Param("rdg_max", 1.0e-5, "relative duality gap below which a pose is certified (paper 000 "
+              "judges tightness at 0.1 %; per pose stricter, see sdp/settings.py)", greater_than=0.0),
         Param("eps_max", 1.0e-3, "certificate residual |H x|_inf bound (paper 000 VII-C)",
               greater_than=0.0),
         Param("min_measurements", min_measurements, "fewest valid measurements for an estimate",

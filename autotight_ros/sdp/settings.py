@@ -9,7 +9,7 @@ their cost is within 1e-7 (relative) of the Gauss-Newton optimum; at 1e-10..1e-1
 stops with ``AlmostSolved`` (reduced tolerances met) and gains little. Non-tight instances
 (primary constraints, aligned anisotropic noise) stay at SVR 1e1..1e3; range-only z is at ~1e9, the
 non-rank-tight y lifting at ~2.5. Hence: solver tolerances 1e-9, SVR >= 1e6 (paper 001's ER
-threshold; three orders of margin on both sides), RDG <= 1e-3 (paper 000). The RDG is computed
+threshold; three orders of margin on both sides), RDG <= 1e-5 per pose (paper 000: 1e-3 for tightness studies; see rdg_max). The RDG is computed
 against a *certified* lower bound (result.certified_lower_bound), not the raw dual cost, so solver
 inaccuracy can only make certification fail, never succeed wrongly. Details: docs/core-sdp.md.
 """
@@ -46,7 +46,11 @@ class TightnessThresholds:
     """When an SDP solution or a certificate counts as tight / certified."""
 
     svr_min: float = 1e6        # rank one: lambda_1 / lambda_2 of X (paper 001: ER >= 1e6)
-    rdg_max: float = 1e-3       # cost gap (q_hat - lower bound) / max(|q_hat|, floor) (paper 000)
+    rdg_max: float = 1e-5       # cost gap (q_hat - lower bound) / max(|q_hat|, floor). Paper 000
+    #                             judges cost-tightness at 0.1 %; a per-pose certificate must also
+    #                             separate distinct minima, and STAR-loc loop-3d_s1 (t = 45.01 s)
+    #                             has two 3.4 m apart whose costs differ by 3.2e-4 only. Certified
+    #                             global optima reach 1e-10 (local_certify) / <1e-5 (sdp + repair).
     rdg_floor_rel: float = 1e-4  # floor of the RDG denominator, relative to ||Q||_F, so that
     #                             noise-free problems (q_hat ~ 0) are judged on an absolute gap
     eps_max: float = 1e-3       # paper 000 VII-C: |H(rho, lam) x_hat|_inf <= eps (conditioned Q)
