@@ -26,4 +26,6 @@ stereo_localizer:
     min_measurements: 3
     max_solve_ms: 0.0            # 0: no limit
     qos_depth: 5
+    ransac: false                # RANSAC inlier selection before the certified solve
+    ransac_reprojection_px: 3.0  # px, left image
     process_period_s: 0.005

@@ -493,3 +493,17 @@ def test_fuzzed_ranges_never_raise(range_rig, frame, value, stamp):
     estimate = range_rig.h.node.flush()
     if estimate is not None:
         assert not estimate.certified  # one range cannot fix a position
+
+
+@pytest.mark.parametrize("stereo_rig", [{"ransac": True}], indirect=True, ids=["ransac"])
+def test_stereo_ransac_front_end_rejects_wrong_matches(stereo_rig):
+    """Two keypoints carry another landmark's id (wrong matches, paper 001 VII-A): with the
+    RANSAC front end they are dropped and the certified pose is the true one."""
+    scene = stereo_rig.scene
+    ids = scene.ids.copy()
+    ids[[0, 1, 2, 3]] = ids[[2, 3, 0, 1]]
+    msg = cloud_from_keypoints(ids, scene.pixels, stamp=sec_to_stamp(7.5), frame_id="camera_left")
+    cert, pose = stereo_rig.send(msg)
+    values = _values(cert)
+    assert values["n_rejected"] >= 4, values
+    _assert_certified_pose(cert, pose, scene, msg.header.stamp)

@@ -38,7 +38,9 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
         return EstimatorConfig(strategy=params["strategy"], thresholds=thresholds,
                                constraints=params["constraints"], templates_dir=templates,
                                max_solve_ms=params["max_solve_ms"] or None,
-                               min_measurements=params["min_measurements"])
+                               min_measurements=params["min_measurements"],
+                               ransac=bool(params.get("ransac", False)),
+                               ransac_reprojection_px=float(params.get("ransac_reprojection_px", 3.0)))
     except ValueError as err:
         raise EstimatorSetupError(f"estimator parameters: {err}") from err
 

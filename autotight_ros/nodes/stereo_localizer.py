@@ -45,6 +45,9 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("camera_info_right_topic", "", "right CameraInfo topic (baseline = -P[3]/P[0])"),
     Param("camera_info_latched", False, "subscribe CameraInfo transient-local (latched) instead "
           "of sensor-data QoS"),
+    Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
+          "inliers before the certified solve; off for data with known association"),
+    positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
     positive("process_period_s", 0.005, "period of the timer that solves the newest keypoints "
              "parked during a solve (idle arrivals are solved at once)"),
 ]
