@@ -23,7 +23,8 @@ from autotight_ros.sdp import FastSdpSolver, SdpSettings, TightnessThresholds, r
 
 
 #: Thresholds of the learning stage: sdp defaults, RDG relative to q_hat (paper 000 IV-C).
-LEARNING_THRESHOLDS = TightnessThresholds(rdg_floor_rel=1e-12)
+# cost-tight at RDG < 0.1 % as in paper 000 VI-A (per-pose certificates use a stricter rdg_max)
+LEARNING_THRESHOLDS = TightnessThresholds(rdg_max=1e-3, rdg_floor_rel=1e-12)
 #: Clarabel tolerances of the learning stage. The example problems have q_hat / |Q|_F down to
 #: ~1e-8 (point-line, noise 1e-3), so the estimators' 1e-9 leaves the dual cost 10 % off q_hat
 #: (measured RDG -0.11); at 1e-11 it is within 6e-4 (paper 000 VI-A uses 1e-10 with MOSEK).

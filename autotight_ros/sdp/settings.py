@@ -51,8 +51,10 @@ class TightnessThresholds:
     #                             separate distinct minima, and STAR-loc loop-3d_s1 (t = 45.01 s)
     #                             has two 3.4 m apart whose costs differ by 3.2e-4 only. Certified
     #                             global optima reach 1e-10 (local_certify) / <1e-5 (sdp + repair).
-    rdg_floor_rel: float = 1e-4  # floor of the RDG denominator, relative to ||Q||_F, so that
-    #                             noise-free problems (q_hat ~ 0) are judged on an absolute gap
+    rdg_floor_rel: float = 1e-2  # floor of the RDG denominator, relative to ||Q||_F, so that
+    #                             noise-free / low-cost problems (q_hat ~ 0) are judged on an
+    #                             absolute gap of rdg_max * rdg_floor_rel = 1e-7 ||Q||_F: the
+    #                             certificate's own round-off (|H x| ~ 1e-9) must fit under it
     eps_max: float = 1e-3       # paper 000 VII-C: |H(rho, lam) x_hat|_inf <= eps (conditioned Q)
     feasibility_tol: float = 1e-6  # |x^T A_i x| of a candidate (it must be feasible to be certified)
     unique_eig_min: float = 1e-6  # local_certify reports SVR = inf when a certified H (||Q||_F = 1)
