@@ -7,6 +7,12 @@ A candidate is globally optimal if multipliers (rho, lam) give ``H(rho, lam) x_h
    ``H(rho, lam) x_hat = 0``, i.e. ``[A0 x_hat, A_1 x_hat, ...] y = -Q x_hat``.
 2. ``family_newton`` (no SDP, only with redundant constraints): a few barrier-Newton steps over the
    affine family of multipliers solving (1), see ``multiplier_search.py``.
+
+For rotation-equivariant constraint sets (Wahba, detected once per set: ``RotationFrame``) both
+candidates are first computed in a canonical frame whose pseudo-inverse, null space and family
+directions are precomputed (no per-pose QR/SVD, a 9x9 instead of a 12x12 eigen-decomposition);
+they are mapped back and evaluated exactly like the others, and the general path runs whenever
+none of them certifies.
 3. ``eps_sdp`` (optional): the epsilon-relaxed feasibility SDP of paper 000 VII-C,
    ``min eps s.t. |H x_hat| <= eps 1, H >= 0``, searched over the whole affine family of
    multipliers (only useful when they are not unique, i.e. with redundant constraints).
@@ -33,7 +39,7 @@ from scipy.linalg import lapack
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
 from autotight_ros import small_linalg
-from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch
+from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch, RotationFrame
 from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
 from autotight_ros.sdp.svec import svec
@@ -42,6 +48,8 @@ from autotight_ros.sdp.svec import svec
 #: the QR fast path of the min-norm multipliers needs its kept triangle this well conditioned
 #: (it solves the normal equations of that triangle); else the SVD path runs
 QR_MIN_RATIO = 1e-6
+#: barrier-Newton candidates tried in the rotation frame before the general path runs
+FRAME_NEWTON_STEPS = 3
 
 
 @dataclass
@@ -113,6 +121,10 @@ class Certifier:
         self._h_target = 1.0 / self.constraints.norms[0]  # <A0/|A0|, x x^T> of a feasible x
         self._lstsq_rcond = np.finfo(float).eps * max(m, n)  # numpy lstsq's default cut-off
         self._svec_mats = None
+        b = np.zeros(m)
+        b[0] = self._h_target
+        # Wahba-like sets: family data precomputed at a canonical x0 (multiplier_search.py)
+        self._frame = RotationFrame.detect(mats, b, self._lstsq_rcond)
 
     @property
     def has_redundancy(self) -> bool:
@@ -152,6 +164,10 @@ class Certifier:
             y0 = self._conditioned_multipliers(multipliers, q_scale)
             dy = np.linalg.lstsq(MX.T, -Qnx - MX.T @ y0, rcond=None)[0]
             best = self._evaluate(Qn, x, cost_n, y0 + dy, bound, "projected")
+        if (best is None or not best.certified) and self._frame is not None:
+            cand = self._frame_candidates(Qn, x, cost_n, bound)
+            if cand is not None and cand.certified:
+                best = cand
         if best is None or not best.certified:
             cand = self._least_squares_and_family(Qn, x, cost_n, MX, Qnx, bound)
             if best is None or cand.certified or cand.rdg < best.rdg:
@@ -198,6 +214,29 @@ class Certifier:
             if ls.certified or best is None or ls.rdg <= best.rdg:
                 best = ls
         return best
+
+    def _frame_candidates(self, Qn, x, cost_n, bound) -> Optional["_Trial"]:
+        """First certified trial among the rotation-frame candidates (multiplier_search.py
+        RotationFrame): the canonical min-norm multipliers when S(0) is already positive
+        definite, then up to FRAME_NEWTON_STEPS barrier-Newton steps; each is mapped back to x
+        and evaluated by :meth:`_evaluate` like any other. None (or the last trial) if none
+        certifies: the general path then runs as if this one did not exist."""
+        found = self._frame.search(Qn, x)
+        if found is None:
+            return None
+        search, y0c, R = found
+        trial = None
+        if search.compressed_eigh[0][0] > 0:
+            trial = self._evaluate(Qn, x, cost_n, self._frame.to_original(y0c, R), bound,
+                                   "least_squares")
+            if trial.certified:
+                return trial
+        for dz in search.candidates(FRAME_NEWTON_STEPS):
+            trial = self._evaluate(Qn, x, cost_n, self._frame.to_original(y0c + dz, R), bound,
+                                   "family_newton")
+            if trial.certified:
+                return trial
+        return trial
 
     def _min_norm_multipliers(self, MX, b):
         """(y, N): the min-norm least-squares solution of ``[M_k x]^T y = b`` (numpy lstsq's
