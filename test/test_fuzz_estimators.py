@@ -223,9 +223,12 @@ def test_range_facade_drops_bad_readings_and_certifies_only_an_optimum(ranger, d
         assert np.all(np.isfinite(est.position))
         kept = np.array([f in ("ok", "huge") for f in faults])
         anchors, _ = RSCENE.anchors.lookup(ids[kept])
+        # absolute slack: the lifted quartic cost (eq 26) is minimised through the conditioned
+        # Q in float64, which resolves ~1e-11 m^4 at this 5 m scale (range residuals ~1e-7 m);
+        # the certificate itself promises rdg_max * max(|q|, 1e-2 |Q|_F) (sdp/settings.py)
         with np.errstate(all="ignore"):
             assert range_cost_of(anchors, r[kept], est.position) <= \
-                range_cost_of(anchors, r[kept], RSCENE.position) * (1 + 1e-6) + 1e-12
+                range_cost_of(anchors, r[kept], RSCENE.position) * (1 + 1e-6) + 1e-9
         if n_good == len(faults):
             assert np.linalg.norm(est.position - RSCENE.position) < POSITION_TOL_M
     _assert_clean_range_still_certified(ranger)
