@@ -23,10 +23,32 @@ import numpy as np
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
 from autotight_ros.sdp.result import certified_lower_bound, rdg
+from autotight_ros.types import Estimate, InvalidMeasurement
 
 
 class BudgetExceeded(RuntimeError):
     """The optional max_solve_ms budget ran out."""
+
+
+def run_guarded(solve, config, n: int, stamp, t_start: float) -> "Estimate":
+    """Run ``solve() -> Estimate`` and never raise: bad data becomes ``invalid_input``, a numerical
+    failure or an exhausted ``max_solve_ms`` budget ``solver_error`` (reason given); then fill in
+    the measurement count, stamp and total time, and enforce the budget on the finished estimate."""
+    try:
+        est = solve()
+    except InvalidMeasurement as exc:
+        est = Estimate(status="invalid_input", reason=str(exc), method=config.strategy)
+    except BudgetExceeded as exc:
+        est = Estimate(status="solver_error", reason=str(exc), method=config.strategy)
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeError) as exc:
+        est = Estimate(status="solver_error", reason=f"{type(exc).__name__}: {exc}",
+                       method=config.strategy)
+    est.n_measurements, est.stamp = n, stamp
+    est.timings["total"] = (time.perf_counter() - t_start) * 1e3
+    if config.max_solve_ms is not None and est.ok and est.timings["total"] > config.max_solve_ms:
+        est.status, est.certified = "solver_error", False
+        est.reason = f"time budget of {config.max_solve_ms} ms exceeded"
+    return est
 
 
 class ProblemAdapter:

@@ -16,7 +16,7 @@ import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
-from autotight_ros.estimators.core import BudgetExceeded, SolverCore
+from autotight_ros.estimators.core import SolverCore, run_guarded
 from autotight_ros import small_linalg
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
@@ -118,27 +118,16 @@ class RangeOnlyEstimator:
     def estimate(self, meas: RangeMeasurements, init=None, stamp=None) -> Estimate:
         t_start = time.perf_counter()
         n = len(meas) if meas is not None else 0
-        try:
+
+        def solve() -> Estimate:
             if meas is None:
                 raise InvalidMeasurement("no measurements")
             validate_ranges(meas, 3)
             if n < self.min_measurements:
                 raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
-            est = self._estimate(meas, init, t_start)
-        except InvalidMeasurement as exc:
-            est = Estimate(status="invalid_input", reason=str(exc), method=self.config.strategy)
-        except BudgetExceeded as exc:
-            est = Estimate(status="solver_error", reason=str(exc), method=self.config.strategy)
-        except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeError) as exc:
-            est = Estimate(status="solver_error", reason=f"{type(exc).__name__}: {exc}",
-                           method=self.config.strategy)
-        est.n_measurements, est.stamp = n, stamp
-        est.timings["total"] = (time.perf_counter() - t_start) * 1e3
-        if (self.config.max_solve_ms is not None and est.ok
-                and est.timings["total"] > self.config.max_solve_ms):
-            est.status, est.certified = "solver_error", False
-            est.reason = f"time budget of {self.config.max_solve_ms} ms exceeded"
-        return est
+            return self._estimate(meas, init, t_start)
+
+        return run_guarded(solve, self.config, n, stamp, t_start)
 
     def _estimate(self, meas, init, t_start) -> Estimate:
         t0 = time.perf_counter()

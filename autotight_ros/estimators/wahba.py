@@ -27,7 +27,7 @@ import numpy as np
 from autotight_ros import small_linalg
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
-from autotight_ros.estimators.core import BudgetExceeded, CoreResult, SolverCore
+from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
 from autotight_ros.geometry.so3 import hat
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
@@ -289,24 +289,10 @@ class WahbaEstimator:
         except InvalidMeasurement as exc:
             return Estimate(status="invalid_input", reason=str(exc), n_measurements=n, stamp=stamp,
                             method=self.config.strategy)
-        note = checked.note
-        try:
-            est = self._estimate(meas, checked, init, t_start)
-        except BudgetExceeded as exc:
-            est = Estimate(status="solver_error", reason=str(exc), method=self.config.strategy)
-        except InvalidMeasurement as exc:
-            est = Estimate(status="invalid_input", reason=str(exc), method=self.config.strategy)
-        except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeError) as exc:
-            est = Estimate(status="solver_error", reason=f"{type(exc).__name__}: {exc}",
-                           method=self.config.strategy)
-        est.n_measurements, est.stamp = n, stamp
-        if note:
-            est.reason = f"{note}; {est.reason}" if est.reason else note
-        est.timings["total"] = (time.perf_counter() - t_start) * 1e3
-        if (self.config.max_solve_ms is not None and est.ok
-                and est.timings["total"] > self.config.max_solve_ms):
-            est.status, est.certified = "solver_error", False
-            est.reason = f"time budget of {self.config.max_solve_ms} ms exceeded"
+        est = run_guarded(lambda: self._estimate(meas, checked, init, t_start), self.config, n,
+                          stamp, t_start)
+        if checked.note:
+            est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
         return est
 
     @staticmethod
