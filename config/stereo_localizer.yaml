@@ -28,4 +28,4 @@ stereo_localizer:
     qos_depth: 5
     ransac: false                # RANSAC inlier selection before the certified solve
     ransac_reprojection_px: 3.0  # px, left image
-    process_period_s: 0.005
+    process_period_s: 0.001      # s, solve delay of keypoints parked during a solve

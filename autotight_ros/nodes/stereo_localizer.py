@@ -5,7 +5,7 @@ or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes 
 (PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
 Schedule: a message that arrives while the node is idle is solved at once in the keypoint
 callback. Overload (newest input wins): a message that arrived during a solve is only parked, and a
-timer (``process_period_s``) solves the newest parked one; a parked message replaced before it was
+timer (``process_period_s``, armed only while a message is parked) solves the newest parked one; a parked message replaced before it was
 solved is dropped and counted (``dropped_overload``); messages lost in the DDS queue are counted
 from publication sequence gaps (``dropped_queue``, one publisher assumed).
 """
@@ -48,8 +48,9 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
           "inliers before the certified solve; off for data with known association"),
     positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
-    positive("process_period_s", 0.005, "period of the timer that solves the newest keypoints "
-             "parked during a solve (idle arrivals are solved at once)"),
+    positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
+             "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
+             "message is parked)"),
 ]
 
 
@@ -92,8 +93,9 @@ class StereoLocalizerNode(LocalizerNode):
         self.create_subscription(PointCloud2, "keypoints",
                                  self.guarded_with_info("keypoints", self._on_keypoints),
                                  sensor_input_qos(p["qos_depth"]))
-        self.create_timer(p["process_period_s"],
-                          self.guarded_timer("keypoint processing", self._process_pending))
+        self._process_timer = self.create_timer(
+            p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending))
+        self._process_timer.cancel()  # armed only while a message is parked (no idle wake-ups)
         source = f"CameraInfo on {left}/{right}" if left else "parameters"
         self.get_logger().info(f"ready: strategy {p['strategy']}, intrinsics from {source}")
 
@@ -152,9 +154,12 @@ class StereoLocalizerNode(LocalizerNode):
             self._solve_now(msg)
             return
         self._pending = msg
+        if self._process_timer.is_canceled():
+            self._process_timer.reset()
 
     def _process_pending(self) -> None:
         msg, self._pending = self._pending, None
+        self._process_timer.cancel()
         if msg is not None:
             self._solve_now(msg)
 
