@@ -81,11 +81,6 @@ class StarryNight:
         return np.flatnonzero(self.visible.sum(axis=1) >= n_min)
 
 
-def ground_truth_camera_pose(data: StarryNight, k: int) -> Pose:
-    """Module-level alias of :meth:`StarryNight.camera_pose`."""
-    return data.camera_pose(k)
-
-
 def _scalar(d, key) -> float:
     return float(np.asarray(d[key], dtype=float).reshape(-1)[0])
 

@@ -249,17 +249,6 @@ class _WahbaAdapter:
         return 4.0 + t_max**2
 
 
-def landmark_rank(landmarks) -> int:
-    """Rank of the centred landmark matrix (3: general, 2: coplanar, 1: collinear)."""
-    m = np.asarray(landmarks, dtype=float)
-    if len(m) < 2:
-        return 0
-    sv = np.linalg.svd(m - m.mean(axis=0), compute_uv=False)
-    if sv[0] <= 0:
-        return 0
-    return int(np.sum(sv > RANK_TOL * sv[0]))
-
-
 class WahbaEstimator:
     """``estimate(WahbaMeasurements, init=None) -> Estimate``; never raises on bad data."""
 
