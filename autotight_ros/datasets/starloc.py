@@ -169,14 +169,19 @@ def _require(table: dict, columns, path: Path) -> None:
         raise StarlocError(f"{path} lacks column(s) {missing} (has {sorted(table)})")
 
 
+def _read_json(path: Path):
+    """Parsed JSON of a dataset file; invalid JSON is a StarlocError naming the file."""
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise StarlocError(f"{path}: invalid JSON ({err})") from None
+
+
 def read_params(root: Path) -> list[dict]:
     path = Path(root) / PARAMS_FILE
     if not path.is_file():
         raise StarlocError(f"{root} is not a STAR-loc directory: missing {PARAMS_FILE}")
-    try:
-        params = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise StarlocError(f"{path}: invalid JSON ({err})") from None
+    params = _read_json(path)
     if not isinstance(params, list) or not all(isinstance(p, dict) and "name" in p for p in params):
         raise StarlocError(f"{path}: expected a list of objects with a 'name'")
     return params
@@ -207,10 +212,7 @@ def available_runs(root: Path) -> dict[str, list[str]]:
 def read_calib(path: Path) -> dict:
     if not path.is_file():
         raise StarlocError(f"missing file {path}")
-    try:
-        calib = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise StarlocError(f"{path}: invalid JSON ({err})") from None
+    calib = _read_json(path)
     missing = [k for k in CALIB_KEYS if k not in calib]
     if missing:
         raise StarlocError(f"{path} lacks key(s) {missing}")
