@@ -9,7 +9,8 @@ WAHBA_LANDMARKS = 20                      # issue 6, case 1 (paper 001 fig. 5 us
 SCALING_LANDMARKS = (5, 10, 20, 50, 100, 200, 500)  # paper 001 VII-A averaged 542 inliers
 RANGE_ANCHORS = (4, 8, 16)
 RANGE_HEADLINE_ANCHORS = 8                # anchor count whose p50/p95 are the ro_latency_ms keys
-SCALING_SOLVERS = ("ours_local_certify", "ours_sdp", "gtsam_lm", "svd_closed_form", "opencv_sqpnp")
+SCALING_SOLVERS = ("ours_local_certify", "ours_sdp", "gtsam_lm", "gtsam_stereo_lm", "svd_closed_form",
+                   "opencv_sqpnp")
 
 
 @dataclass(frozen=True)

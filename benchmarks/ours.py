@@ -11,18 +11,14 @@ from typing import Callable
 from autotight_ros.types import Estimate
 
 from .instances import RangeInstance, StereoInstance
-from .peers_wahba import Unavailable
 
 STRATEGIES = {"ours_local_certify": "local_certify", "ours_sdp": "sdp"}
 
 
 def _import(module: str, name: str):
-    """``autotight_ros.estimators.<module>.<name>``, or Unavailable with the import error."""
-    try:
-        mod = importlib.import_module(f"autotight_ros.estimators.{module}")
-        return getattr(mod, name)
-    except (ImportError, AttributeError) as exc:
-        raise Unavailable(f"autotight_ros.estimators.{module}.{name} not available yet: {exc}")
+    """``autotight_ros.estimators.<module>.<name>``. Our own estimator is never "missing": an
+    ImportError or a missing name propagates, so the suite reports itself broken."""
+    return getattr(importlib.import_module(f"autotight_ros.estimators.{module}"), name)
 
 
 def _checked(est: Estimate) -> Estimate:

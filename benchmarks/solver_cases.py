@@ -9,7 +9,7 @@ from .config import (RANGE_ANCHORS, RANGE_HEADLINE_ANCHORS, SCALING_SOLVERS, WAH
                      SuiteConfig)
 from .instances import range_instances, stereo_instances
 from .peers_range import RANGE_PEERS
-from .peers_wahba import PEERS
+from .peers_wahba import FASTEST_OF, PEERS
 
 Log = Callable[[str], None]
 
@@ -18,11 +18,26 @@ def wahba_factories() -> dict:
     return {**ours.wahba_solvers(), **PEERS}
 
 
+def with_fastest_forms(entries: dict) -> dict:
+    """Add each fair peer of ``FASTEST_OF`` as a copy of the faster (p50) of its measured forms,
+    with ``form`` naming it; missing when neither form was measured."""
+    out = dict(entries)
+    for peer, forms in FASTEST_OF.items():
+        measured = [f for f in forms if f in entries and not is_missing(entries[f])]
+        if measured:
+            best = min(measured, key=lambda f: entries[f]["p50"])
+            out[peer] = {**entries[best], "form": best}
+        else:
+            out[peer] = missing("; ".join(f"{f}: {entries.get(f, {}).get('missing', 'not run')}"
+                                          for f in forms))
+    return out
+
+
 def wahba_latency(cfg: SuiteConfig, log: Log = print) -> dict:
     """``wahba_latency_ms``: every solver on the same 20-landmark stereo instances."""
     log(f"wahba per pose, {WAHBA_LANDMARKS} landmarks, {cfg.wahba_instances} instances")
     insts = stereo_instances(cfg.seed, cfg.wahba_instances, WAHBA_LANDMARKS)
-    return measure_all(wahba_factories(), insts, cfg.wahba_plan, pose_error, log)
+    return with_fastest_forms(measure_all(wahba_factories(), insts, cfg.wahba_plan, pose_error, log))
 
 
 def wahba_scaling(cfg: SuiteConfig, log: Log = print) -> dict:

@@ -14,7 +14,9 @@ from benchmarks.cases import measure_solver, pose_error
 from benchmarks.config import RANGE_ANCHORS, SuiteConfig
 from benchmarks.instances import StereoInstance, range_instances, stereo_instances
 from benchmarks.peers_range import RANGE_PEERS
-from benchmarks.peers_wahba import PEERS, Unavailable
+from benchmarks import ours
+from benchmarks.cases import measure_all
+from benchmarks.peers_wahba import FASTEST_OF, PEERS, Unavailable
 from benchmarks.run import RESULT_KEYS, broken_entries, run_suite
 from benchmarks.timing import TimingPlan, time_solver
 
@@ -55,8 +57,13 @@ def test_every_reported_number_is_finite(tiny_run):
             assert math.isfinite(e[key]), e
         assert 0 < e["p50"] <= e["p95"]
     # the installed peers (cvxpy, gtsam, opencv) must really run, not be reported missing
-    for name in ("cvxpy_rebuild", "cvxpy_param", "gtsam_lm", "opencv_sqpnp"):
+    for name in ("cvxpy_rebuild", "cvxpy_param", "gtsam_lm", "gtsam_stereo_lm", "opencv_sqpnp"):
         assert "missing" not in results["wahba_latency_ms"][name], results["wahba_latency_ms"][name]
+    # each fair CVXPY peer is the faster of its two measured forms
+    wl = results["wahba_latency_ms"]
+    for peer, forms in FASTEST_OF.items():
+        assert wl[peer]["form"] in forms
+        assert wl[peer]["p50"] == min(wl[f]["p50"] for f in forms)
     for e in _entries(results["ro_latency_ms"]):
         assert set(e[1]["by_anchors"]) == {str(n) for n in RANGE_ANCHORS}
     node = results["node_throughput_hz"]
@@ -105,3 +112,14 @@ def test_failing_and_unavailable_solvers_are_recorded_not_raised():
     assert broken_entries({"wahba_latency_ms": {"x": entry}})  # counts as a broken suite
     assert measure_solver(unavailable, insts, plan, pose_error) == {"missing": "library not installed"}
     assert broken_entries({"wahba_latency_ms": {"y": {"missing": "library not installed"}}}) == []
+
+
+def test_an_import_error_of_our_estimator_is_a_failure_not_missing(monkeypatch):
+    def broken_import(name):
+        raise ImportError(f"cannot import {name}")
+
+    monkeypatch.setattr(ours.importlib, "import_module", broken_import)
+    insts = stereo_instances(seed=0, n_instances=1, n_landmarks=5)
+    with pytest.raises(ImportError):
+        measure_all(ours.wahba_solvers(), insts, TimingPlan(warmup=0, repeats=1, min_repeats=1),
+                    pose_error, log=lambda _msg: None)
