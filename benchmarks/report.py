@@ -1,12 +1,11 @@
-"""Markdown summary of ``latest.json`` (tables per case and the issue-6 goals)."""
+"""Markdown summary of ``latest.json`` (tables per case and the goals of issues 6 and 13)."""
 from __future__ import annotations
 
 from .cases import is_missing
 from .config import RANGE_HEADLINE_ANCHORS, WAHBA_LANDMARKS
 
 CERTIFIED = ("ours_local_certify", "ours_sdp")
-NODE_GOAL_HZ = 200.0
-SPEEDUP_VS_REBUILD = 50.0
+NODE_GOAL_HZ = 1000.0          # issue 13 (issue 6: 200)
 SCALING_MAX_RATIO = 2.0
 
 
@@ -18,8 +17,13 @@ def _fmt(x, digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
+def _ratio(a, b):
+    return a / b if a and b else None
+
+
 def evaluate_goals(results: dict) -> list[dict]:
-    """One row per issue-6 goal and certified strategy: measured ratio, threshold, met."""
+    """One row per goal of issue 13 (and the scaling goal of issue 6): measured ratio,
+    threshold, met. ``cvxpy_rebuild`` is the faster of its two measured forms."""
     rows = []
     wl = results.get("wahba_latency_ms", {})
     scaling = results.get("wahba_scaling_ms", {})
@@ -33,22 +37,30 @@ def evaluate_goals(results: dict) -> list[dict]:
             met = ratio <= threshold if met_if_le else ratio >= threshold
             rows.append({"goal": goal, "ratio": ratio, "threshold": threshold, "met": met, "note": note})
 
+    local, sdp = _p50(wl.get("ours_local_certify")), _p50(wl.get("ours_sdp"))
+    gtsam, rebuild = _p50(wl.get("gtsam_lm")), _p50(wl.get("cvxpy_rebuild"))
+    row(f"ours_local_certify p50 <= 0.5 x gtsam_lm p50, {WAHBA_LANDMARKS} landmarks "
+        "(ratio ours/gtsam)", _ratio(local, gtsam), 0.5, True)
+    per_n = {n: _ratio(_p50(e.get("ours_local_certify")), _p50(e.get("gtsam_lm")))
+             for n, e in scaling.items() if isinstance(e, dict) and not is_missing(e)}
+    per_n = {n: r for n, r in per_n.items() if r is not None}
+    worst = max(per_n, key=per_n.get) if per_n else None
+    row("ours_local_certify p50 <= gtsam_lm p50 at every N of the scaling table (worst ratio)",
+        per_n.get(worst), 1.0, True, f"worst at N={worst}" if worst else "")
+    form = wl.get("cvxpy_rebuild", {}).get("form", "")
+    row(f"ours_local_certify >= 50x faster than cvxpy_rebuild ({form}; ratio rebuild/ours)",
+        _ratio(rebuild, local), 50.0, False)
+    row(f"ours_sdp >= 20x faster than cvxpy_rebuild ({form}; ratio rebuild/ours)",
+        _ratio(rebuild, sdp), 20.0, False)
     for ours in CERTIFIED:
-        mine = _p50(wl.get(ours))
-        gtsam = _p50(wl.get("gtsam_lm"))
-        rebuild = _p50(wl.get("cvxpy_rebuild"))
-        row(f"{ours} p50 <= gtsam_lm p50 (ratio ours/gtsam)",
-            mine / gtsam if mine and gtsam else None, 1.0, True)
-        row(f"{ours} >= 50x faster than cvxpy_rebuild (ratio rebuild/ours)",
-            rebuild / mine if mine and rebuild else None, SPEEDUP_VS_REBUILD, False)
         big, small = scaling.get("500", {}).get(ours), scaling.get("10", {}).get(ours)
         row(f"{ours} p50(500 landmarks) <= 2x p50(10) (ratio)",
-            _p50(big) / _p50(small) if _p50(big) and _p50(small) else None, SCALING_MAX_RATIO, True)
-        mine_ro, ls = _p50(ro.get(ours)), _p50(ro.get("least_squares"))
-        row(f"{ours} range-only p50 <= least_squares p50 ({RANGE_HEADLINE_ANCHORS} anchors, ratio)",
-            mine_ro / ls if mine_ro and ls else None, 1.0, True)
+            _ratio(_p50(big), _p50(small)), SCALING_MAX_RATIO, True)
+    row(f"ours_local_certify range-only p50 <= 0.5 x least_squares p50 ({RANGE_HEADLINE_ANCHORS} "
+        "anchors, ratio)", _ratio(_p50(ro.get("ours_local_certify")), _p50(ro.get("least_squares"))),
+        0.5, True)
     hz = results.get("node_throughput_hz")
-    row("node throughput >= 200 certified poses/s (measured Hz / 200)",
+    row(f"node throughput >= {NODE_GOAL_HZ:g} certified poses/s (measured Hz / {NODE_GOAL_HZ:g})",
         hz / NODE_GOAL_HZ if isinstance(hz, (int, float)) else None, 1.0, False)
     return rows
 
@@ -111,7 +123,18 @@ def markdown(results: dict) -> str:
     out.append("missing: " + hz["missing"] if is_missing(hz) else f"Sustained throughput: {hz:.1f} poses/s.")
     if not is_missing(lat):
         out.append(f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms.")
-    out += ["", "## Goals of issue 6", "", "| goal | measured | threshold | met |", "|---|---|---|---|"]
+    cold = results.get("cold_start", {})
+    if cold and not is_missing(cold):
+        out += ["", "## Cold start (first certified pose of a new process, 20 landmarks)", "",
+                "| scenario | backend | import [s] | first pose [ms] | second pose [ms] | "
+                "warm-up [s] | first pose after warm-up [ms] |", "|---|---|---|---|---|---|---|"]
+        out += [f"| {k} | {c['backend']} | {c['import_s']:.2f} | {c['first_pose_ms']:.1f} | "
+                f"{c['second_pose_ms']:.3f} | {c['warm_up_s']:.2f} | {c['after_warm_up_ms']:.3f} |"
+                for k, c in cold.items()]
+    elif is_missing(cold):
+        out += ["", f"Cold start: missing: {cold['missing']}"]
+    out += ["", "## Goals (issues 6 and 13)", "", "| goal | measured | threshold | met |",
+            "|---|---|---|---|"]
     for g in evaluate_goals(results):
         met = "—" if g["met"] is None else ("yes" if g["met"] else "**no**")
         out.append(f"| {g['goal']} | {_fmt(g['ratio'], 2)} | {g['threshold']:g} | {met}"

@@ -43,7 +43,10 @@ def test_tiny_run_writes_exactly_the_issue_keys(tiny_run):
     machine = data["machine"]
     assert machine["cores"] >= 1 and machine["cpu_model"] and "numpy" in machine["libraries"]
     md = (out / "latest.md").read_text()
-    assert "| solver | p50 [ms]" in md and "Goals of issue 6" in md
+    assert "| solver | p50 [ms]" in md and "Goals (issues 6 and 13)" in md
+    cold = data["cold_start"]
+    assert cold["cached"]["first_certified"] and cold["numpy"]["backend"] == "numpy"
+    assert 0 < cold["cached"]["second_pose_ms"] < cold["cached"]["first_pose_ms"]
 
 
 def test_every_reported_number_is_finite(tiny_run):

@@ -29,10 +29,14 @@ from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
 from autotight_ros.geometry.so3 import hat
+from autotight_ros.kernels import COMPILED
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.types import Estimate, InvalidMeasurement, Pose, WahbaMeasurements
+
+if COMPILED:
+    from autotight_ros.kernels import wahba_terms as _kw
 
 DEFAULT_MIN_LANDMARKS = 4
 #: with fewer landmarks than this, Newton runs from both the Q-based and the closed-form start
@@ -79,14 +83,22 @@ class _Checked:
                 raise InvalidMeasurement("Wahba data contains non-finite values")
         if n < min_landmarks:
             raise InvalidMeasurement(f"{n} landmarks, need at least {min_landmarks}")
-        Ws = 0.5 * (W + np.swapaxes(W, 1, 2))
-        try:
-            np.linalg.cholesky(Ws)
-        except np.linalg.LinAlgError:
-            raise InvalidMeasurement("weights W_k must be positive definite") from None
-        mbar = m.sum(axis=0) * (1.0 / n)
-        mc = m - mbar
-        ev = small_linalg.eigvalsh(mc.T @ mc).tolist()  # squared singular values of mc
+        if COMPILED:
+            pd, Ws, mbar, mc, ev = _kw.checked_terms(m, p, W)
+        else:
+            Ws = 0.5 * (W + np.swapaxes(W, 1, 2))
+            try:
+                np.linalg.cholesky(Ws)
+                pd = True
+            except np.linalg.LinAlgError:
+                pd = False
+        if not pd:
+            raise InvalidMeasurement("weights W_k must be positive definite")
+        if not COMPILED:
+            mbar = m.sum(axis=0) * (1.0 / n)
+            mc = m - mbar
+            ev = small_linalg.eigvalsh(mc.T @ mc)
+        ev = ev.tolist()  # squared singular values of mc
         sv = [math.sqrt(max(v, 0.0)) for v in ev]
         self.rank = sum(v > RANK_TOL * sv[-1] for v in sv) if (sv[-1] > 0 and n >= 2) else 0
         if self.rank < 2:
@@ -115,7 +127,8 @@ class _Conditioned:
         s = self.scale = ck.scale
         self.mbar = ck.mbar
         self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
-        self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
+        cost_matrix = _kw.wahba_cost_matrix if COMPILED else wahba_cost_matrix
+        self.Q1 = cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
         closed = None
         if shift == "closed_form" or ck.rank < 3 or ck.n < BOTH_STARTS_BELOW:
             closed = weighted_closed_form(self._m_c, self._p_c, ck.W)
@@ -130,6 +143,10 @@ class _Conditioned:
 
     def shift_to(self, p_bar: np.ndarray) -> None:
         self.p_bar = np.asarray(p_bar, dtype=float)
+        self._meas = None
+        if COMPILED:
+            self.Q = _kw.shifted(self.Q1, self.p_bar)
+            return
         T = np.eye(13)
         T[9:12, 12] = -self.p_bar
         self.Q = T.T @ self.Q1 @ T
@@ -151,7 +168,11 @@ class _Conditioned:
     def _initial_guess(self, Q1, closed: Optional[Pose], ck):
         """argmin over unconstrained (C, t) of x^T Q x, C projected onto SO(3), t re-optimised
         (rank-3 landmarks); the scalar-weighted closed form otherwise or if that fails."""
-        if ck.rank == 3:
+        if ck.rank == 3 and COMPILED:
+            ok, C, t = _kw.q_initial_guess(Q1)
+            if ok:
+                return C, t
+        elif ck.rank == 3:
             y, ok = small_linalg.spd_solve(Q1[:12, :12], -Q1[:12, 12])
             if ok and math.isfinite(float(y.sum())):
                 C = small_linalg.nearest_rotation(y[:9].reshape(3, 3).T)
@@ -233,7 +254,12 @@ class _WahbaAdapter:
         t_C = M vec(C) - t_0 with |vec(C)| = sqrt(3), so |t_C| <= |M|_2 sqrt(3) + |t_0|.
         From Q: sum W = Q_tt, M = -Q_tt^-1 Q_tc, t_0 = Q_tt^-1 Q_th (O(1), once per shift)."""
         Q = self.cond.Q
-        if self._bound_Q is not Q:
+        if self._bound_Q is not Q and COMPILED:
+            ok, wsum_min, t_c = _kw.norm_bound_constants(Q)
+            if not ok:
+                raise np.linalg.LinAlgError("sum of the weights is not positive definite")
+            self._bound_consts, self._bound_Q = (float(wsum_min), float(t_c)), Q
+        elif self._bound_Q is not Q:
             Wsum = 0.5 * (Q[9:12, 9:12] + Q[9:12, 9:12].T)
             Mt, ok = small_linalg.spd_solve(Wsum, Q[9:12, :])    # [-M | I | t_0]
             if not ok:
@@ -289,20 +315,26 @@ class WahbaEstimator:
         """(covariance or None, why-not text, observable) from the Fisher information L^T H L
         (paper 001 Lemma 1). Observable: lambda_min / lambda_max >= OBSERVABILITY_RCOND of the
         information in conditioned units (positions scaled by 1/s)."""
-        L = cond.chart_jacobian(pose)
-        info = L.T @ H @ L
-        info = 0.5 * (info + info.T)
-        s = cond.scale
-        ev_c = small_linalg.eigvalsh(info * _position_scaling(s))  # conditioned length units
+        if COMPILED:
+            ev_c, w, cov = _kw.information(np.ascontiguousarray(H, dtype=float), pose.C,
+                                           pose.t, cond.mbar, cond.scale)
+        else:
+            L = cond.chart_jacobian(pose)
+            info = L.T @ H @ L
+            info = 0.5 * (info + info.T)
+            ev_c = small_linalg.eigvalsh(info * _position_scaling(cond.scale))  # conditioned units
+            # fim_covariance(H, L) = (L^T H L)^-1 with its positive-definiteness test, through
+            # one eigen-decomposition (the inverse of a symmetric matrix is V diag(1/w) V^T)
+            w, V = small_linalg.eigh(info)
+            cov = None
         observable = bool(ev_c[-1] > 0 and ev_c[0] >= OBSERVABILITY_RCOND * ev_c[-1])
-        # fim_covariance(H, L) = (L^T H L)^-1 with its positive-definiteness test, through one
-        # eigen-decomposition (the inverse of a symmetric matrix is V diag(1/w) V^T)
-        w, V = small_linalg.eigh(info)
         if not np.all(np.isfinite(w)) or w[0] <= FIM_RCOND * max(w[-1], 0.0) or w[-1] <= 0:
             return None, (f"no covariance: information matrix L^T H L is not positive definite "
                           f"(eigs {w[0]:.3g}..{w[-1]:.3g})"), observable
-        cov = (V / w) @ V.T
-        return 0.5 * (cov + cov.T), "", observable
+        if cov is None:
+            cov = (V / w) @ V.T
+            cov = 0.5 * (cov + cov.T)
+        return cov, "", observable
 
     def _estimate(self, meas: WahbaMeasurements, checked: _Checked, init: Optional[Pose],
                   t_start: float) -> Estimate:

@@ -26,6 +26,10 @@ import math
 import numpy as np
 
 from autotight_ros import small_linalg
+from autotight_ros.kernels import COMPILED
+
+if COMPILED:
+    from autotight_ros.kernels.wahba_newton import gauss_newton_wahba as _compiled_newton
 
 MAX_ITER = 50
 TOL = 1e-10          # stop when |step| or the relative cost decrease is below this
@@ -88,6 +92,21 @@ def _curvature(C: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 def gauss_newton_wahba_q(Q: np.ndarray, C: np.ndarray, t: np.ndarray,
                          max_iter: int = MAX_ITER, tol: float = TOL):
+    """:func:`gauss_newton_wahba_q_numpy` or, under the numba backend, its compiled twin
+    ``kernels.wahba_newton.gauss_newton_wahba`` (same iteration and rules; it hands a singular
+    GN matrix back, and the numpy version then runs from the start)."""
+    if COMPILED:
+        C, t, f, it, converged = _compiled_newton(
+            np.ascontiguousarray(Q, dtype=float), np.ascontiguousarray(C, dtype=float),
+            np.ascontiguousarray(t, dtype=float).reshape(3), max_iter, tol, NEWTON_STOP,
+            STEP_FLOOR, MAX_BACKTRACK)
+        if it >= 0:
+            return C, t, float(f), int(it), bool(converged)
+    return gauss_newton_wahba_q_numpy(Q, C, t, max_iter, tol)
+
+
+def gauss_newton_wahba_q_numpy(Q: np.ndarray, C: np.ndarray, t: np.ndarray,
+                               max_iter: int = MAX_ITER, tol: float = TOL):
     """Newton / Gauss-Newton for ``min x(C, t)^T Q x(C, t)`` on SE(3) (paper 001 Problem 18 in
     lifted form). Returns ``(C, t, cost, iterations, converged)``; the caller validates inputs.
 

@@ -17,6 +17,10 @@ from autotight_ros import small_linalg
 from autotight_ros.geometry.so3 import exp_so3, hat
 from autotight_ros.problems.wahba import validate_measurements
 from autotight_ros.types import InvalidMeasurement, Pose, WahbaMeasurements
+from autotight_ros.kernels import COMPILED
+
+if COMPILED:
+    from autotight_ros.kernels.wahba_terms import closed_form as _compiled_closed_form
 
 #: Defaults: stop when the step norm (rad / conditioned length) or the relative decrease is below.
 DEFAULT_MAX_ITER = 50
@@ -51,7 +55,17 @@ def scalar_weights(weights: np.ndarray) -> np.ndarray:
 
 
 def weighted_closed_form(landmarks, points, weights) -> Pose:
-    """:func:`svd_closed_form` on already validated arrays (no validation, no copies)."""
+    """:func:`svd_closed_form` on already validated arrays (no validation, no copies); under the
+    numba backend its compiled twin ``kernels.wahba_terms.closed_form``."""
+    if COMPILED:
+        status, C, t = _compiled_closed_form(np.asarray(landmarks, dtype=float),
+                                             np.asarray(points, dtype=float),
+                                             np.asarray(weights, dtype=float))
+        if status == 1:
+            raise InvalidMeasurement("weights must be positive definite")
+        if status == 2:
+            raise InvalidMeasurement("landmarks are collinear; rotation is not determined")
+        return Pose(C=C, t=t)
     w = scalar_weights(weights)
     if not np.all(np.isfinite(w)) or np.any(w <= 0):
         raise InvalidMeasurement("weights must be positive definite")

@@ -18,6 +18,8 @@ from typing import Any, Optional
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CameraInfo, PointCloud2
 
+from autotight_ros.kernels import BACKEND
+from autotight_ros.kernels.warmup import warm_up_wahba
 from autotight_ros.types import Estimate, InvalidMeasurement, StereoCamera
 from msg_adapters.camera_info import stereo_camera_from_camera_info
 from msg_adapters.errors import AdapterError
@@ -89,6 +91,7 @@ class StereoLocalizerNode(LocalizerNode):
         except EstimatorSetupError as err:
             raise ParameterError(str(err)) from err
         self._estimator = probe.estimator
+        warm_s = warm_up_wahba(self._estimator)  # compile / load the kernels before the first pose
         self._rebuild()
         self.create_subscription(PointCloud2, "keypoints",
                                  self.guarded_with_info("keypoints", self._on_keypoints),
@@ -97,7 +100,8 @@ class StereoLocalizerNode(LocalizerNode):
             p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending))
         self._process_timer.cancel()  # armed only while a message is parked (no idle wake-ups)
         source = f"CameraInfo on {left}/{right}" if left else "parameters"
-        self.get_logger().info(f"ready: strategy {p['strategy']}, intrinsics from {source}")
+        self.get_logger().info(f"ready: strategy {p['strategy']}, intrinsics from {source}, "
+                               f"kernels {BACKEND} (warm-up {warm_s:.2f} s)")
 
     def _camera_from_params(self) -> StereoCamera:
         p = self.params

@@ -39,10 +39,14 @@ from scipy.linalg import lapack
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
 from autotight_ros import small_linalg
-from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch, RotationFrame
+from autotight_ros.kernels import COMPILED
+from autotight_ros.sdp.multiplier_search import NULL_RTOL, Z_RADIUS, FamilySearch, RotationFrame
 from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
 from autotight_ros.sdp.svec import svec
+
+if COMPILED:
+    from autotight_ros.kernels import certificate as _kc
 
 
 #: the QR fast path of the min-norm multipliers needs its kept triangle this well conditioned
@@ -145,14 +149,22 @@ class Certifier:
         n, m = cons.n, len(cons.mats)
         if Q.shape != (n, n) or len(x) != n:
             raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
-        q_scale = q_scale_of(Q)
-        Qn = Q / q_scale
-        Qnx = Qn @ x
-        cost_n = float(x @ Qnx)
-        MX = (self._mats_rows @ x).reshape(m, n)          # row k = M_k x
-        viol = MX @ x
-        viol[0] -= self._h_target
-        max_viol = float(np.max(np.abs(viol)))
+        if COMPILED:
+            q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
+                np.ascontiguousarray(Q), np.ascontiguousarray(x), self._mats_rows,
+                self._h_target)
+            if not math.isfinite(q_scale):
+                raise ValueError("Q has non-finite entries")
+            q_scale, cost_n, max_viol = float(q_scale), float(cost_n), float(max_viol)
+        else:
+            q_scale = q_scale_of(Q)
+            Qn = Q / q_scale
+            Qnx = Qn @ x
+            cost_n = float(x @ Qnx)
+            MX = (self._mats_rows @ x).reshape(m, n)          # row k = M_k x
+            viol = MX @ x
+            viol[0] -= self._h_target
+            max_viol = float(np.max(np.abs(viol)))
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
                                float("nan"), float("inf"), "none", cost_n * q_scale,
@@ -221,6 +233,8 @@ class Certifier:
         definite, then up to FRAME_NEWTON_STEPS barrier-Newton steps; each is mapped back to x
         and evaluated by :meth:`_evaluate` like any other. None (or the last trial) if none
         certifies: the general path then runs as if this one did not exist."""
+        if COMPILED:
+            return self._frame_candidates_compiled(Qn, x, cost_n, bound)
         found = self._frame.search(Qn, x)
         if found is None:
             return None
@@ -234,6 +248,37 @@ class Certifier:
         for dz in search.candidates(FRAME_NEWTON_STEPS):
             trial = self._evaluate(Qn, x, cost_n, self._frame.to_original(y0c + dz, R), bound,
                                    "family_newton")
+            if trial.certified:
+                return trial
+        return trial
+
+    def _frame_candidates_compiled(self, Qn, x, cost_n, bound) -> Optional["_Trial"]:
+        """:meth:`_frame_candidates` with the arithmetic in ``kernels.certificate`` (the same
+        candidates in the same order, each judged by :meth:`_evaluate`)."""
+        fr = self._frame
+        if abs(float(x[-1]) - 1.0) > 1e-9:
+            return None
+        ok, S0, y0c, R, e, V, y, H, eps, ev = _kc.frame_first(
+            Qn, x, fr.Ur, fr.P0, fr._Mc, fr._mats_flat, fr._span_pinv, self._mats_flat)
+        if not ok:
+            return None
+        trial = None
+        if e[0] > 0:
+            trial = self._evaluate(Qn, x, cost_n, y, bound, "least_squares", H, (eps, ev))
+            if trial.certified:
+                return trial
+        k = fr.N0.shape[1]
+        if k == 0:
+            return trial
+        t, kappa, e = _kc.family_start(S0, e)
+        z = np.zeros(k)
+        for it in range(FRAME_NEWTON_STEPS):
+            go, z, t, kappa, y, H, eps, ev = _kc.frame_next(
+                S0, fr._Sk_rows, z, t, kappa, e, V, it, Z_RADIUS, fr.N0, y0c, R, Qn, x,
+                fr._mats_flat, fr._span_pinv, self._mats_flat)
+            if not go:
+                break
+            trial = self._evaluate(Qn, x, cost_n, y, bound, "family_newton", H, (eps, ev))
             if trial.certified:
                 return trial
         return trial
@@ -286,13 +331,24 @@ class Certifier:
         y = np.concatenate([[float(rho)], lam[cons.kept]])
         return y * cons.norms / q_scale
 
-    def _evaluate(self, Qn, x, cost_n, y, bound: _LazyBound, method, Hn=None) -> "_Trial":
-        """Sound lower bound and residual of one multiplier vector (conditioned units)."""
+    def _evaluate(self, Qn, x, cost_n, y, bound: _LazyBound, method, Hn=None,
+                  eps_ev=None) -> "_Trial":
+        """Sound lower bound and residual of one multiplier vector (conditioned units).
+        ``eps_ev``: (|Hn x|_inf, eigenvalues of Hn) when a kernel computed them with Hn."""
         cons, thr = self.constraints, self.thresholds
-        if Hn is None:
-            Hn = self._certificate_matrix(Qn, y)
-        eps = float(np.max(np.abs(Hn @ x)))
-        ev = small_linalg.eigvalsh(Hn)
+        if eps_ev is not None:
+            eps, ev = float(eps_ev[0]), eps_ev[1]
+        elif COMPILED:
+            if Hn is None:
+                Hn, eps, ev = _kc.evaluate(Qn, x, y, self._mats_flat)
+            else:
+                eps, ev = _kc.residual_and_eigenvalues(Hn, x)
+            eps = float(eps)
+        else:
+            if Hn is None:
+                Hn = self._certificate_matrix(Qn, y)
+            eps = float(np.max(np.abs(Hn @ x)))
+            ev = small_linalg.eigvalsh(Hn)
         min_eig = float(ev[0])
         rho = float(y[0] / cons.norms[0])
         if min_eig >= 0.0:

@@ -1,0 +1,184 @@
+"""Compiled numeric parts of the certificate (paper 000 eq 9) and of the rotation-frame family
+search (``sdp.multiplier_search``): arrays in, arrays out. Which candidate is tried, the lower
+bound and the certified/not decision stay in ``sdp.certificate`` (Python, shared by both
+backends).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.small import spd_solve
+
+
+@njit
+def certificate_matrix(Qn, y, mats_flat):
+    """H = sym(Qn + sum_k y_k M_k) (conditioned units)."""
+    n = Qn.shape[0]
+    H = Qn + (y @ mats_flat).reshape(n, n)
+    return 0.5 * (H + H.T)
+
+
+@njit
+def residual_and_eigenvalues(H, x):
+    """(|H x|_inf, eigenvalues of the symmetric H ascending)."""
+    return np.max(np.abs(H @ x)), np.linalg.eigvalsh(H)
+
+
+@njit
+def evaluate(Qn, x, y, mats_flat):
+    """(H, |H x|_inf, eigenvalues of H) of one multiplier vector y."""
+    H = certificate_matrix(Qn, y, mats_flat)
+    eps, ev = residual_and_eigenvalues(H, x)
+    return H, eps, ev
+
+
+@njit
+def frame_setup(Qn, x, Ur, P0, Mc):
+    """Rotation-frame data of candidate x (``RotationFrame.search``): the free block
+    u = x[9:n-1] eliminated by its Schur complement, R = blkdiag(C, C, C, I, 1), canonical
+    min-norm multipliers y0c and S0 = (R Ur)^T H_s(y0c) (R Ur) with its eigen-decomposition.
+    Returns (ok, S0, y0c, R, e, V); ok False when Q_uu is not positive definite."""
+    n = Qn.shape[0]
+    Qs = Qn.copy()
+    if n > 10:
+        nu = n - 10
+        Quu = Qn[9:n - 1, 9:n - 1].copy()
+        X = np.empty((nu, n))
+        for j in range(n):
+            col, ok = spd_solve(Quu, Qn[9:n - 1, j].copy())
+            if not ok:
+                return False, Qs, np.zeros(P0.shape[0]), Qs, np.zeros(9), np.zeros((9, 9))
+            X[:, j] = col
+        Qs = Qn - np.ascontiguousarray(Qn[:, 9:n - 1]) @ X
+    R = np.eye(n)
+    for b in range(3):
+        for a in range(3):
+            for j in range(3):
+                R[3 * b + a, 3 * b + j] = x[3 * j + a]
+    W = R @ Ur
+    y0 = P0 @ -(R.T @ (Qs @ x))
+    S0 = W.T @ Qs @ W + (y0 @ Mc).reshape(9, 9)
+    e, V = np.linalg.eigh(0.5 * (S0 + S0.T))
+    return True, S0, y0, R, e, V
+
+
+@njit
+def to_original(yc, R, mats_flat, span_pinv):
+    """Multipliers at x of canonical ones: sum y_k M_k = R (sum yc_k M_k) R^T."""
+    n = R.shape[0]
+    Ml = (yc @ mats_flat).reshape(n, n)
+    return span_pinv @ (R @ Ml @ R.T).reshape(n * n)
+
+
+@njit
+def family_start(S0, e):
+    """Strictly feasible start of the barrier search: (t, kappa, e - t)."""
+    t = e[0] - 1e-3 * max(1.0, np.max(np.abs(S0)))
+    return t, S0.shape[0] / max(1e-12, abs(t)), e - t
+
+
+@njit
+def family_step(S0, rows, z, t, kappa, e, V, it, z_radius):
+    """One damped Newton step of ``FamilySearch.candidates`` on compressed family directions
+    ``rows`` (k*p, p). For ``it > 0`` the eigen-decomposition of S(z) - tI is computed here
+    (``e``, ``V`` are ignored). Returns (go_on, z, t, kappa): go_on False where the numpy loop
+    returns (S(z) - tI not positive definite, singular Newton system)."""
+    k, p = z.shape[0], S0.shape[0]
+    if it > 0:
+        S = S0 + (z @ rows.reshape(k, p * p)).reshape(p, p)
+        for i in range(p):
+            S[i, i] -= t
+        e, V = np.linalg.eigh(0.5 * (S + S.T))
+    if e[0] <= 0:
+        return False, z, t, kappa
+    d2 = 1.0 / e
+    B = V * np.sqrt(d2)
+    G = np.zeros((k + 1, p * p))
+    # G_i = B^T S_i B for all i in two products: A = [S_i B] stacked, then (S_i B)^T B
+    A = np.ascontiguousarray(np.transpose((rows @ B).reshape(k, p, p), (0, 2, 1)))
+    G[:k] = (A.reshape(k * p, p) @ B).reshape(k, p * p)
+    for i in range(p):
+        G[k, i * (p + 1)] = -d2[i]
+    hess = G @ G.T
+    grad = np.zeros(k + 1)
+    for j in range(k + 1):
+        s = 0.0
+        for i in range(p):
+            s += G[j, i * (p + 1)]
+        grad[j] = -s
+    grad[k] -= kappa
+    if it == 0:
+        for i in range(k):
+            hess[i, i] += 2.0 / z_radius**2
+    else:
+        den = z_radius**2 - np.sum(z * z)
+        for i in range(k):
+            grad[i] += 2.0 * z[i] / den
+            for j in range(k):
+                hess[i, j] += 4.0 * z[i] * z[j] / den**2
+            hess[i, i] += 2.0 / den
+    try:
+        step = -np.linalg.solve(hess, grad)
+    except Exception:  # singular Newton system: the numpy loop stops there too
+        return False, z, t, kappa
+    dec = -np.sum(grad * step)
+    alpha = 1.0 if dec < 0.25 else 1.0 / (1.0 + math.sqrt(dec))
+    z = z + alpha * step[:k]
+    t = t + alpha * step[k]
+    if dec < 1e-2:
+        kappa *= 8.0
+    return True, z, t, kappa
+
+
+@njit
+def preamble(Q, x, mats_rows, h_target):
+    """Per-candidate data of ``Certifier.certify``: (q_scale, Qn, Qn x, x^T Qn x, MX, max
+    |x^T M_k x - b_k|) with Q symmetrised, q_scale = ||Q||_F (1 for Q = 0; NaN when not finite),
+    Qn = Q / q_scale and row k of MX = M_k x."""
+    Qs = 0.5 * (Q + Q.T)
+    q_scale = np.sqrt(np.sum(Qs * Qs))
+    if q_scale == 0.0:
+        q_scale = 1.0
+    Qn = Qs / q_scale
+    Qnx = Qn @ x
+    n = x.shape[0]
+    m = mats_rows.shape[0] // n
+    MX = (mats_rows @ x).reshape(m, n)
+    viol = MX @ x
+    viol[0] -= h_target
+    return q_scale, Qn, Qnx, np.sum(x * Qnx), MX, np.max(np.abs(viol))
+
+
+@njit
+def frame_first(Qn, x, Ur, P0, Mc, mats_flat, span_pinv, cert_mats_flat):
+    """:func:`frame_setup`, then the canonical min-norm candidate mapped back and evaluated
+    (H, |H x|_inf, eigenvalues; only meaningful when e[0] > 0, where the caller tries it)."""
+    ok, S0, y0c, R, e, V = frame_setup(Qn, x, Ur, P0, Mc)
+    n = Qn.shape[0]
+    y = np.zeros(cert_mats_flat.shape[0])
+    H = np.zeros((n, n))
+    eps = np.nan
+    ev = np.zeros(n)
+    if ok and e[0] > 0:
+        y = to_original(y0c, R, mats_flat, span_pinv)
+        H, eps, ev = evaluate(Qn, x, y, cert_mats_flat)
+    return ok, S0, y0c, R, e, V, y, H, eps, ev
+
+
+@njit
+def frame_next(S0, rows, z, t, kappa, e, V, it, z_radius, N0, y0c, R, Qn, x, mats_flat,
+               span_pinv, cert_mats_flat):
+    """:func:`family_step`, then its candidate mapped back and evaluated."""
+    go, z, t, kappa = family_step(S0, rows, z, t, kappa, e, V, it, z_radius)
+    n = Qn.shape[0]
+    y = np.zeros(cert_mats_flat.shape[0])
+    H = np.zeros((n, n))
+    eps = np.nan
+    ev = np.zeros(n)
+    if go:
+        y = to_original(y0c + N0 @ z, R, mats_flat, span_pinv)
+        H, eps, ev = evaluate(Qn, x, y, cert_mats_flat)
+    return go, z, t, kappa, y, H, eps, ev

@@ -1,0 +1,32 @@
+"""Warm-up of the compiled kernels before the first real pose (issue 13, cold start).
+
+Under the numba backend a kernel is compiled, or loaded from numba's on-disk cache, at its first
+call; that first call would otherwise land on the first real measurement (compile: ~20-40 s once
+per install; load from cache: ~0.3-1 s per process, docs/performance.md). :func:`warm_up_wahba`
+runs an estimator on two fixed synthetic stereo problems (one below and one above
+``BOTH_STARTS_BELOW`` landmarks, so both initial-guess paths run) and returns the seconds it took;
+the node calls it at start-up. Under the numpy backend it does nothing.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from autotight_ros.kernels.backend import COMPILED
+
+WARMUP_LANDMARKS = (8, 20)
+
+
+def warm_up_wahba(estimator) -> float:
+    """Run ``estimator.estimate`` once per size of ``WARMUP_LANDMARKS``; seconds spent (0 when
+    not compiled). The estimates are discarded; nothing is cached besides the kernels."""
+    if not COMPILED:
+        return 0.0
+    from autotight_ros.problems.wahba import simulate_stereo
+    started = time.perf_counter()
+    rng = np.random.default_rng(0)
+    for n in WARMUP_LANDMARKS:
+        _, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
+        estimator.estimate(meas)
+    return time.perf_counter() - started

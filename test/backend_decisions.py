@@ -1,0 +1,52 @@
+"""Decisions of the Wahba estimators on a fixed problem set, as JSON on stdout (run under each
+``AUTOTIGHT_BACKEND`` by test/test_kernels.py; shares no code with the kernels it compares)."""
+import json
+import sys
+
+import numpy as np
+
+from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
+from autotight_ros.geometry.so3 import exp_so3
+from autotight_ros.kernels import BACKEND
+from autotight_ros.problems.wahba import local_minimum_instance, simulate_stereo
+from autotight_ros.types import Pose, WahbaMeasurements
+
+
+def problems():
+    """(measurements, init) pairs: stereo at several sizes and noise levels, bad starts that end
+    in local minima, and invalid inputs."""
+    out = []
+    rng = np.random.default_rng(13)
+    for n in (4, 5, 8, 12, 20, 50, 200):
+        for noise in (0.1, 1.0, 5.0):
+            gt, meas = simulate_stereo(rng, noise=noise, n_landmarks=n)
+            out.append((meas, None))
+            out.append((meas, Pose(C=exp_so3(np.pi * np.eye(3)[n % 3]) @ gt.C, t=gt.t)))
+    for seed in range(4):
+        meas, init = local_minimum_instance(seed)
+        out.append((meas, init))
+    meas = out[0][0]
+    W = meas.weights.copy()
+    W[0] = -np.eye(3)
+    out.append((WahbaMeasurements(meas.landmarks, meas.points, W), None))
+    flat = meas.landmarks.copy()
+    flat[:, 2] = 0.0
+    out.append((WahbaMeasurements(flat, meas.points, meas.weights), None))
+    return out
+
+
+def main() -> None:
+    rows = []
+    for strategy, fallback in (("local_certify", False), ("local_certify", True), ("sdp", True)):
+        est = WahbaEstimator(EstimatorConfig(strategy=strategy, sdp_fallback=fallback))
+        for meas, init in problems():
+            e = est.estimate(meas, init=init)
+            rows.append({"strategy": strategy, "fallback": fallback, "status": e.status,
+                         "certified": bool(e.certified), "method": e.method,
+                         "t": None if e.pose is None else e.pose.t.tolist(),
+                         "cost": None if not np.isfinite(e.cost) else float(e.cost)})
+    json.dump({"backend": BACKEND, "rows": rows}, sys.stdout)
+
+
+if __name__ == "__main__":
+    main()
