@@ -1,13 +1,14 @@
-"""Decisions of the Wahba estimators on a fixed problem set, as JSON on stdout (run under each
+"""Decisions of the Wahba and range-only estimators on a fixed problem set, as JSON on stdout (run under each
 ``AUTOTIGHT_BACKEND`` by test/test_kernels.py; shares no code with the kernels it compares)."""
 import json
 import sys
 
 import numpy as np
 
-from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
+from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
 from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.kernels import BACKEND
+from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import local_minimum_instance, simulate_stereo
 from autotight_ros.types import Pose, WahbaMeasurements
 
@@ -45,6 +46,20 @@ def main() -> None:
                          "certified": bool(e.certified), "method": e.method,
                          "t": None if e.pose is None else e.pose.t.tolist(),
                          "cost": None if not np.isfinite(e.cost) else float(e.cost)})
+    lifter = RangeOnlyLifter(n_positions=1, lifting="z", d=3)
+    rng = np.random.default_rng(17)
+    ranges = [lifter.simulate(rng, noise=noise, n_anchors=n)[1][0]
+              for n in (4, 6, 12) for noise in (0.01, 0.3, 2.0)]
+    for strategy in ("local_certify", "sdp"):
+        est = RangeOnlyEstimator(EstimatorConfig(strategy=strategy, constraints="primary"))
+        for meas in ranges:
+            for init in (None, np.array([30.0, -20.0, 5.0])):
+                e = est.estimate(meas, init=init)
+                rows.append({"strategy": "range_" + strategy, "fallback": True,
+                             "status": e.status, "certified": bool(e.certified),
+                             "method": e.method,
+                             "t": None if e.position is None else np.ravel(e.position).tolist(),
+                             "cost": None if not np.isfinite(e.cost) else float(e.cost)})
     json.dump({"backend": BACKEND, "rows": rows}, sys.stdout)
 
 

@@ -128,3 +128,26 @@ def test_an_unknown_backend_is_an_error():
     res = subprocess.run([sys.executable, "-c", "import autotight_ros.kernels"], env=env,
                          capture_output=True, text=True, timeout=120)
     assert res.returncode != 0 and "AUTOTIGHT_BACKEND" in res.stderr
+
+
+def test_range_kernels_follow_the_numpy_solver_and_covariance():
+    from autotight_ros.estimators.range_only import RangeOnlyEstimator, _condition, _RangeAdapter
+    from autotight_ros.kernels.range_newton import information_z
+    from autotight_ros.problems.range_only import RangeOnlyLifter
+    est = RangeOnlyEstimator()
+    rng = np.random.default_rng(11)
+    lifter = RangeOnlyLifter(n_positions=1, lifting="z", d=3)
+    for n in (4, 8, 16):
+        for _ in range(5):
+            _, meas = lifter.simulate(rng, noise=0.05, n_anchors=n)
+            ad = _RangeAdapter(est.lifter, _condition(meas[0])[0])
+            for start in (ad._initial_position(), np.array([4.0, -3.0, 2.0])):
+                a = q_solvers.levenberg_marquardt_range_q_numpy(ad.Q, start)
+                b = q_solvers.levenberg_marquardt_range_q(ad.Q, start)
+                assert a[2:] == b[2:] and np.allclose(a[0], b[0], atol=1e-12)
+            th = a[0]
+            L = np.zeros((5, 3))
+            L[1:4] = np.eye(3)
+            L[4] = 2.0 * th
+            ev, cov = information_z(ad.Q, th)
+            assert np.allclose(cov, fim_covariance(ad.Q, L), rtol=1e-9)

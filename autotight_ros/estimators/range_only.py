@@ -23,6 +23,10 @@ from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateratio
 from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
 from autotight_ros.sdp.covariance import fim_covariance
 from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements
+from autotight_ros.kernels import COMPILED
+
+if COMPILED:
+    from autotight_ros.kernels.range_newton import information_z as _information_z
 
 DEFAULT_MIN_ANCHORS = 4
 #: the Q-based linear trilateration is used when the anchor scatter (Q's theta block, 4 sum a a^T)
@@ -155,6 +159,12 @@ class RangeOnlyEstimator:
         """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1), scaled by sigma^2 = f/(N-3)
         because eq 26 is unweighted, and mapped back through theta = s theta' + a_bar."""
         th = np.asarray(res.theta, dtype=float).reshape(-1)
+        if COMPILED and self.lifter.lifting == "z":
+            ev, cov_c = _information_z(np.ascontiguousarray(res.H, dtype=float), th)
+            # the test of fim_covariance (rcond 1e-12), on the same eigenvalues
+            if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
+                return None
+            return self._scaled_covariance(cov_c, res, cond, n)
         L = np.zeros((self.lifter.dim, 3))
         sl = self.lifter.var_slices()
         L[sl["x_0"], :] = np.eye(3)
@@ -171,5 +181,10 @@ class RangeOnlyEstimator:
             cov_c = fim_covariance(res.H, L)
         except ValueError:
             return None
+        return self._scaled_covariance(cov_c, res, cond, n)
+
+    @staticmethod
+    def _scaled_covariance(cov_c, res, cond, n) -> np.ndarray:
+        """Conditioned covariance times sigma^2 = f / (N - 3), in original units (s^2)."""
         sigma2 = res.cost / max(n - 3, 1)
         return cov_c * sigma2 * cond.scale**2 if sigma2 > 0 else cov_c * cond.scale**2

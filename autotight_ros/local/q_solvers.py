@@ -29,6 +29,7 @@ from autotight_ros import small_linalg
 from autotight_ros.kernels import COMPILED
 
 if COMPILED:
+    from autotight_ros.kernels.range_newton import levenberg_marquardt_range as _compiled_lm
     from autotight_ros.kernels.wahba_newton import gauss_newton_wahba as _compiled_newton
 
 MAX_ITER = 50
@@ -198,6 +199,18 @@ _DIAG3 = np.arange(3)
 
 
 def levenberg_marquardt_range_q(Q: np.ndarray, theta, max_iter: int = 100, tol: float = 1e-12):
+    """:func:`levenberg_marquardt_range_q_numpy` or, under the numba backend, its compiled twin
+    ``kernels.range_newton.levenberg_marquardt_range`` (same iteration and rules)."""
+    if COMPILED:
+        theta, f, it, converged = _compiled_lm(
+            np.ascontiguousarray(Q, dtype=float), np.array(theta, dtype=float).reshape(3),
+            max_iter, tol, LM_INITIAL_DAMPING, NEWTON_STOP, STEP_FLOOR, MAX_BACKTRACK)
+        return theta, float(f), int(it), bool(converged)
+    return levenberg_marquardt_range_q_numpy(Q, theta, max_iter, tol)
+
+
+def levenberg_marquardt_range_q_numpy(Q: np.ndarray, theta, max_iter: int = 100,
+                                      tol: float = 1e-12):
     """Newton / Levenberg-Marquardt for ``min x(theta)^T Q x(theta)``, x = [1, theta, |theta|^2]
     (the z-lifted eq 26). Returns ``(theta, cost, iterations, converged)``.
 
