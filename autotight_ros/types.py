@@ -8,13 +8,61 @@ world is ``C.T``. Messages (REP-103) carry the world-frame position and ``C.T`` 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Optional
 
 import numpy as np
 
+from autotight_ros.errors import AutotightError
 
-class InvalidMeasurement(ValueError):
+
+class InvalidMeasurement(AutotightError, ValueError):
     """Raised by the math layers when the input cannot define a problem (reason in the message)."""
+
+
+class Strategy(StrEnum):
+    """How a pose is estimated (``EstimatorConfig.strategy``, node parameter ``strategy``)."""
+
+    LOCAL_CERTIFY = "local_certify"   # local solve + certificate, SDP fallback
+    SDP = "sdp"                       # solve the relaxation, extract, certify by SVR/RDG
+
+
+class Status(StrEnum):
+    """``Estimate.status`` (diagnostic key ``status``)."""
+
+    CERTIFIED = "certified"
+    NOT_CERTIFIED = "not_certified"
+    INVALID_INPUT = "invalid_input"
+    SOLVER_ERROR = "solver_error"
+
+
+class CertificateMethod(StrEnum):
+    """Where the certificate's multipliers came from (``sdp.certificate.Certificate.method``)."""
+
+    NONE = "none"                     # candidate infeasible, nothing tried
+    PROJECTED = "projected"           # given multipliers (e.g. the SDP's), projected
+    LEAST_SQUARES = "least_squares"   # min-norm solution of H x = 0
+    FAMILY_NEWTON = "family_newton"   # barrier-Newton search over the affine family
+    EPS_SDP = "eps_sdp"               # eps-relaxed feasibility SDP (paper 000 VII-C)
+
+
+class Method(StrEnum):
+    """``Estimate.method`` (diagnostic key ``method``, ``method`` column of poses.csv): the strategy,
+    and for ``local_certify`` what certified the pose."""
+
+    LOCAL_CERTIFY = "local_certify"                       # not certified, no SDP fallback run
+    LOCAL_PROJECTED = "local_certify/projected"
+    LOCAL_LEAST_SQUARES = "local_certify/least_squares"
+    LOCAL_FAMILY_NEWTON = "local_certify/family_newton"
+    LOCAL_EPS_SDP = "local_certify/eps_sdp"
+    LOCAL_NONE = "local_certify/none"
+    SDP_FALLBACK = "local_certify/sdp_fallback"
+    SDP = "sdp"
+
+    @classmethod
+    def local(cls, certificate_method: str) -> "Method":
+        """The ``local_certify`` method of a certificate method."""
+        return cls(f"{cls.LOCAL_CERTIFY}/{certificate_method}")
 
 
 @dataclass(frozen=True)
@@ -125,7 +173,7 @@ class RangeMeasurements:
 class Estimate:
     """One estimated pose (stereo) or position (range-only) with its certificate.
 
-    status: "certified" | "not_certified" | "invalid_input" | "solver_error".
+    status: a :class:`Status`; method: a :class:`Method` (both plain strings on the wire).
     covariance: stereo 6x6 over [position (world, m), rotation (world, rad)] in REP-103 order;
     range-only 3x3 over position. None when it could not be formed.
     timings: milliseconds per stage, e.g. {"local": .., "certify": .., "sdp": .., "total": ..}.
@@ -149,4 +197,4 @@ class Estimate:
 
     @property
     def ok(self) -> bool:
-        return self.status in ("certified", "not_certified")
+        return self.status in (Status.CERTIFIED, Status.NOT_CERTIFIED)

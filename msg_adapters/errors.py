@@ -1,7 +1,8 @@
 """Errors raised by the message adapters (all are ``ValueError`` so callers can catch one type)."""
+from autotight_ros.errors import AutotightError
 
 
-class AdapterError(ValueError):
+class AdapterError(AutotightError, ValueError):
     """A message or file cannot be converted; the message names the field and the problem."""
 
 

@@ -6,10 +6,10 @@ from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaE
 from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.local.range_gn import gauss_newton_range
 from autotight_ros.local.wahba_gn import gauss_newton_se3
-from autotight_ros.problems.range_only import (RangeOnlyLifter, condition_ranges,
-                                               local_minimum_instance)
+from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges
 from autotight_ros.problems.wahba import WahbaLifter, condition_wahba, simulate_stereo
 from autotight_ros.sdp import Certifier, certified_lower_bound, certify
+from autotight_ros.sim.local_minima import range_local_minimum_instance
 from autotight_ros.types import Pose
 
 LIFTER = WahbaLifter()
@@ -83,7 +83,7 @@ def test_infeasible_candidate_not_certified():
 
 
 def test_range_only_local_minimum_rejected():
-    meas, bad_init = local_minimum_instance(seed=0)
+    meas, bad_init = range_local_minimum_instance(seed=0)
     lifter = RangeOnlyLifter(lifting="z")
     cm, cond = condition_ranges(meas)
     bad = gauss_newton_range(cm, init=cond.to_conditioned(bad_init))

@@ -1,4 +1,4 @@
-"""Rotation-frame candidates of the certificate (sdp/multiplier_search.py RotationFrame).
+"""Rotation-frame candidates of the certificate (problems/wahba_frame.py RotationFrame).
 
 The frame only proposes multipliers; these tests check that it is detected exactly where its
 assumptions hold, that its multipliers solve the same linear system as the general path's, and
@@ -13,6 +13,7 @@ from autotight_ros.geometry.so3 import random_rotation
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import WahbaLifter, simulate_stereo
+from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import Certifier
 from autotight_ros.sdp.conditioning import as_dense, q_scale_of
 from autotight_ros.types import Pose
@@ -30,7 +31,8 @@ def _problem(seed, n=20, noise=1.0):
 
 
 def test_frame_detected_only_where_its_assumptions_hold():
-    assert Certifier(A0, AS)._frame is not None
+    assert Certifier(A0, AS, frame=RotationFrame.detect)._frame is not None
+    assert Certifier(A0, AS)._frame is None                  # no frame unless passed
     assert WahbaEstimator(EstimatorConfig())._core.certifier._frame is not None  # learned set
     rng = np.random.default_rng(0)
     sym = rng.normal(size=(13, 13))
@@ -40,10 +42,10 @@ def test_frame_detected_only_where_its_assumptions_hold():
     in_c = np.zeros((13, 13))
     in_c[:9, :9] = sym[:9, :9]                      # span no longer rotation invariant
     in_c[12, 12] = -float(np.eye(3).reshape(9) @ in_c[:9, :9] @ np.eye(3).reshape(9))  # x0 feasible
-    assert Certifier(A0, AS + [touches_t])._frame is None
-    assert Certifier(A0, AS + [in_c])._frame is None
+    assert Certifier(A0, AS + [touches_t], frame=RotationFrame.detect)._frame is None
+    assert Certifier(A0, AS + [in_c], frame=RotationFrame.detect)._frame is None
     ro = RangeOnlyLifter(n_positions=1, lifting="z", d=3)
-    assert Certifier(ro.get_A0(), ro.get_A_primary())._frame is None
+    assert Certifier(ro.get_A0(), ro.get_A_primary(), frame=RotationFrame.detect)._frame is None
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -55,7 +57,7 @@ def test_frame_multipliers_solve_the_same_system(seed):
     Qn = Q / q_scale_of(Q)
     m = len(cert.constraints.mats)
     MX = (cert._mats_rows @ x).reshape(m, len(x))
-    search, y0c, R = cert._frame.search(Qn, x)
+    _, y0c, R = cert._frame.search(Qn, x)
     y0 = cert._frame.to_original(y0c, R)
     y_ls = np.linalg.lstsq(MX.T, -(Qn @ x), rcond=None)[0]
     res_ls = np.abs(MX.T @ y_ls + Qn @ x).max()
@@ -75,9 +77,8 @@ def test_frame_certifies_nothing_the_general_path_rejects(seed, n):
     frame: a frame certificate implies a general one, and every bound is <= the best cost."""
     est, prob, _ = _problem(seed + 60, n=n, noise=1.0 if n > 6 else 0.5)
     cert = est._core.certifier
-    slow = Certifier(A0, AS)
-    slow._frame = None
-    fast = Certifier(A0, AS)
+    slow = Certifier(A0, AS)                 # general path only (no frame)
+    fast = Certifier(A0, AS, frame=RotationFrame.detect)
     rng = np.random.default_rng(seed)
     cands = []
     for k in range(12):

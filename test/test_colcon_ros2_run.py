@@ -80,7 +80,8 @@ def test_installed_scripts_use_this_python_and_setup_bash_sets_the_prefix(instal
         script = install / "lib" / "autotight_ros" / exe
         assert script.is_file() and os.access(script, os.X_OK), f"{script} missing"
         shebang = Path(script.read_text().splitlines()[0][2:].strip())
-        assert shebang.parent == VENV_BIN and shebang.name.startswith("python"), shebang
+        # the venv directory may be reached through a symlink (a worktree sharing one venv)
+        assert shebang.parent.resolve() == VENV_BIN.resolve() and shebang.name.startswith("python"), shebang
     assert str(install) in setup_env["AMENT_PREFIX_PATH"].split(os.pathsep)
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
         "site-packages"

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
-from autotight_ros.sdp.svec import svec
+from autotight_ros.linalg.svec import svec
 from test_fuzz_nodes import RSCENE, RangeUnderTest, StereoUnderTest, _values, assert_certified
 
 NON_OPTIMAL = ["MaxIterations", "MaxTime", "PrimalInfeasible", "DualInfeasible",

@@ -6,6 +6,7 @@ from scipy.spatial.transform import Rotation
 from autotight_ros.geometry import so3
 from autotight_ros.geometry.stereo import (
     intermediate_covariance, project, triangulate, triangulation_jacobian)
+from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.types import StereoCamera
 
 CAM = StereoCamera(fu=480.0, fv=470.0, cu=320.0, cv=240.0, baseline=0.12, sigma_u=0.8, sigma_v=1.1)
@@ -96,11 +97,7 @@ def test_covariance_matches_finite_difference_jacobian():
     np.testing.assert_allclose(Sy, M @ np.diag([CAM.sigma_u**2, CAM.sigma_v**2] * 2) @ M.T)
     for k in range(len(p)):
         y = np.array([px[k, 0], px[k, 1], px[k, 0] - px[k, 2]])
-        G_fd = np.zeros((3, 3))
-        for j in range(3):
-            dy = np.zeros(3)
-            dy[j] = 1e-5 * max(1.0, abs(y[j]))
-            G_fd[:, j] = (_g_inv(y + dy) - _g_inv(y - dy)) / (2 * dy[j])
+        G_fd = central_jacobian(_g_inv, y, 1e-5 * np.maximum(1.0, np.abs(y)))
         G = triangulation_jacobian(CAM, y[0], y[1], y[2])[0]
         np.testing.assert_allclose(G, G_fd, rtol=1e-6, atol=1e-10)
         np.testing.assert_allclose(sp.covariances[k], G_fd @ Sy @ G_fd.T, rtol=1e-5, atol=1e-12)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from autotight_ros.learning.cli import main
-from autotight_ros.learning.templates import load_templates
+from autotight_ros.constraints.templates import load_templates
 from autotight_ros.problems.wahba import WahbaLifter
 
 

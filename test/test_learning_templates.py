@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from autotight_ros.learning.poly_matrix import PolyMatrix, PolyMatrixError
-from autotight_ros.learning.provider import TemplateConstraints, default_template_path
-from autotight_ros.learning.templates import (FORMAT, VERSION, TemplateError, TemplateSet, load_templates,
+from autotight_ros.constraints.poly_matrix import PolyMatrix, PolyMatrixError
+from autotight_ros.constraints.template_provider import TemplateConstraints, default_template_path
+from autotight_ros.constraints.templates import (FORMAT, VERSION, TemplateError, TemplateSet, load_templates,
                                               save_templates)
-from autotight_ros.learning.template import Template
+from autotight_ros.constraints.template import Template
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import WahbaLifter
 
@@ -141,7 +141,7 @@ def test_shipped_templates_load_and_apply(problem, lifting, lifter, n_constraint
 def test_estimators_use_shipped_templates():
     """EstimatorConfig(constraints="templates") resolves to the shipped files once the learning
     provider is registered, and range-only y certifies a noisy position with them."""
-    import autotight_ros.learning.provider  # noqa: F401  (registers "templates")
+    import autotight_ros.constraints.template_provider  # noqa: F401  (registers "templates")
     from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, make_provider
 
     if not default_template_path("range-only", "y").exists():

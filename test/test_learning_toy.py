@@ -9,7 +9,7 @@ import numpy as np
 import scipy.optimize as so
 import scipy.sparse as sp
 
-from autotight_ros.linalg import sym_csr
+from autotight_ros.linalg.sym_sparse import sym_csr
 from autotight_ros.problems.base import Lifter
 
 
@@ -96,11 +96,11 @@ def span_rank(mats) -> int:
 # ----------------------------------------------------------------------------- tests
 import pytest  # noqa: E402
 
-from autotight_ros.learning.apply import apply_templates  # noqa: E402
+from autotight_ros.constraints.apply import apply_templates  # noqa: E402
 from autotight_ros.learning.autotemplate import VariableGroup, learn_templates  # noqa: E402
 from autotight_ros.learning.autotight import learn_constraints, left_nullspace, vech_outer  # noqa: E402
 from autotight_ros.learning.tightness import make_setup  # noqa: E402
-from autotight_ros.linalg import vech  # noqa: E402
+from autotight_ros.linalg.svec import vech  # noqa: E402
 
 
 def _violation(lifter, mats, rng, parameters=None, n=5):

@@ -4,25 +4,20 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from autotight_ros.geometry.se3 import left_perturb, pose_errors
-from autotight_ros.geometry.so3 import exp_so3, random_rotation
+from autotight_ros.geometry.so3 import random_rotation
+from autotight_ros.linalg.finite_diff import central_hessian, central_jacobian
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
 from autotight_ros.local.wahba_gn import (
     gauss_newton_se3, svd_closed_form, wahba_gradient_hessian)
-from autotight_ros.problems import range_only, wahba
 from autotight_ros.problems.range_only import RangeOnlyLifter, range_cost
 from autotight_ros.problems.wahba import WahbaLifter, cost, simulate_stereo
+from autotight_ros.sim.local_minima import range_local_minimum_instance, wahba_local_minimum_instance
 from autotight_ros.types import InvalidMeasurement, Pose, RangeMeasurements, WahbaMeasurements
 
 
 def _numeric_hessian(meas, pose, h=1e-5):
     """Finite differences of the analytic gradient: the *true* Hessian, not the GN one."""
-    H = np.zeros((6, 6))
-    for i in range(6):
-        d = np.zeros(6)
-        d[i] = h
-        gp, _ = wahba_gradient_hessian(meas, left_perturb(pose, d))
-        gm, _ = wahba_gradient_hessian(meas, left_perturb(pose, -d))
-        H[:, i] = (gp - gm) / (2 * h)
+    H = central_jacobian(lambda d: wahba_gradient_hessian(meas, left_perturb(pose, d))[0], np.zeros(6), h)
     return 0.5 * (H + H.T)
 
 
@@ -31,8 +26,7 @@ def test_gradient_matches_finite_differences():
     _, meas = simulate_stereo(rng, n_landmarks=7)
     pose = WahbaLifter().sample_theta(rng)
     g, _ = wahba_gradient_hessian(meas, pose)
-    fd = np.array([(cost(meas, left_perturb(pose, 1e-6 * e)) - cost(meas, left_perturb(pose, -1e-6 * e))) / 2e-6
-                   for e in np.eye(6)])
+    fd = central_jacobian(lambda d: cost(meas, left_perturb(pose, d)), np.zeros(6), 1e-6)
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * np.abs(g).max())
 
 
@@ -101,7 +95,7 @@ def test_gauss_newton_noise_free_recovers_pose():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_wahba_local_minimum_instance_is_genuine(seed):
-    meas, bad_init = wahba.local_minimum_instance(seed)
+    meas, bad_init = wahba_local_minimum_instance(seed)
     local = gauss_newton_se3(meas, init=bad_init, max_iter=200)
     best = gauss_newton_se3(meas)
     rng = np.random.default_rng(100 + seed)
@@ -160,7 +154,7 @@ def test_lm_noisy_and_weighted():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_range_local_minimum_instance_is_genuine(seed):
-    meas, bad_init = range_only.local_minimum_instance(seed)
+    meas, bad_init = range_local_minimum_instance(seed)
     local = gauss_newton_range(meas, init=bad_init)
     rng = np.random.default_rng(seed)
     starts = [linear_trilateration(meas)] + list(rng.uniform(-10, 10, size=(20, 3)) + [5, 5, 0])
@@ -168,10 +162,6 @@ def test_range_local_minimum_instance_is_genuine(seed):
     assert local.converged and local.cost > 1.5 * best.cost
     assert np.linalg.norm(local.position - best.position) > 1.0
     # second-order check at the local minimum: numeric Hessian of eq 26 positive definite
-    f = lambda p: range_cost(meas, p)
-    h = 1e-4
-    H = np.array([[(f(local.position + h * ei + h * ej) - f(local.position + h * ei - h * ej)
-                    - f(local.position - h * ei + h * ej) + f(local.position - h * ei - h * ej)) / (4 * h * h)
-                   for ej in np.eye(3)] for ei in np.eye(3)])
+    H = central_hessian(lambda p: range_cost(meas, p), local.position, 1e-4)
     assert np.all(np.linalg.eigvalsh(0.5 * (H + H.T)) > 0)
     assert local.gradient_norm < 1e-4

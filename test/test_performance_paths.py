@@ -11,10 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
+from autotight_ros.linalg.finite_diff import central_hessian
 from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
 from autotight_ros.estimators.wahba import _Checked, _Conditioned, _WahbaAdapter
-from autotight_ros.geometry.so3 import exp_so3, hat, random_rotation
+from autotight_ros.geometry.so3 import exp_so3, hat, project_so3, random_rotation
 from autotight_ros.local.q_solvers import (exp_so3_small, gauss_newton_wahba_q,
                                            levenberg_marquardt_range_q, wahba_chart_jacobian)
 from autotight_ros.local.range_gn import gauss_newton_range
@@ -98,12 +99,7 @@ def test_q_newton_hessian_matches_finite_differences():
         x = LIFTER.lift(Pose(C=exp_so3(xi[:3]) @ C, t=t + xi[3:]))
         return x @ Q @ x
 
-    h = 1e-4
-    H_fd = np.zeros((6, 6))
-    for i in range(6):
-        for j in range(6):
-            ei, ej = np.eye(6)[i] * h, np.eye(6)[j] * h
-            H_fd[i, j] = (f(ei + ej) - f(ei - ej) - f(ej - ei) + f(-ei - ej)) / (4 * h * h)
+    H_fd = central_hessian(f, np.zeros(6), 1e-4)
     x = LIFTER.lift(Pose(C=C, t=t))
     L = wahba_chart_jacobian(x)
     r = Q @ x
@@ -128,26 +124,26 @@ def test_range_q_solver_matches_residual_lm(seed):
     assert abs(cost - ref.cost) <= 1e-6 * max(ref.cost, 1e-12) + 1e-12
 
 
-def test_small_linalg_matches_numpy():
+def test_lapack_wrappers_match_numpy():
     rng = np.random.default_rng(6)
     A = rng.normal(size=(7, 7))
     S = A @ A.T + np.eye(7)
     b = rng.normal(size=7)
-    x, ok = small_linalg.spd_solve(S, b)
+    x, ok = lapack.spd_solve(S, b)
     assert ok and np.allclose(x, np.linalg.solve(S, b))
-    assert not small_linalg.spd_solve(-S, b)[1]
-    assert np.allclose(small_linalg.solve(A, b), np.linalg.solve(A, b))
-    assert np.allclose(small_linalg.eigvalsh(S), np.linalg.eigvalsh(S))
-    w, V = small_linalg.eigh(S)
+    assert not lapack.spd_solve(-S, b)[1]
+    assert np.allclose(lapack.solve(A, b), np.linalg.solve(A, b))
+    assert np.allclose(lapack.eigvalsh(S), np.linalg.eigvalsh(S))
+    w, V = lapack.eigh(S)
     assert np.allclose((V * w) @ V.T, S)
     M = rng.normal(size=(3, 3))
-    R = small_linalg.nearest_rotation(M)
+    R = project_so3(M)
     assert np.allclose(R.T @ R, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     U, _, Vt = np.linalg.svd(M)
     R_ref = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
     assert np.allclose(R, R_ref)
     with pytest.raises(np.linalg.LinAlgError):
-        small_linalg.solve(np.zeros((3, 3)), np.ones(3))
+        lapack.solve(np.zeros((3, 3)), np.ones(3))
 
 
 def _certificate_inputs(seed):

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from autotight_ros.linalg import linearly_independent_subset, vech, vech_inv
+from autotight_ros.linalg.prune import linearly_independent_subset
+from autotight_ros.linalg.svec import vech, vech_inv
 from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges, range_cost
 from autotight_ros.problems.wahba import (
     PAPER_TABLE_II_CAMERA, WahbaLifter, condition_wahba, cost, simulate_aligned)

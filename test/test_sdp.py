@@ -8,7 +8,7 @@ from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges
 from autotight_ros.problems.wahba import WahbaLifter, condition_wahba, simulate_stereo
 from autotight_ros.sdp import (FastSdpSolver, SdpSettings, extract_solution, fim_covariance, rdg,
                                solve_sdp_cvxpy, svr)
-from autotight_ros.sdp.svec import smat, svec
+from autotight_ros.linalg.svec import smat, svec
 
 LIFTER = WahbaLifter()
 A0 = LIFTER.get_A0()

@@ -1,33 +1,19 @@
 """Certificate soundness on a few hundred random problems (the 10,000-problem run is
-``tools/soundness_at_scale.py``): no certified Wahba or range-only estimate may cost more than the
+``tools/soundness_at_scale.py``, a CLI of
+``autotight_ros.validation.soundness``): no certified Wahba or range-only estimate may cost more than the
 best solution found by anything (SDP, fallback, Gauss-Newton from many starts) beyond the
 certificate's own tolerance, also when the local solver starts in a deliberately bad place."""
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-TOOL = Path(__file__).resolve().parent.parent / "tools" / "soundness_at_scale.py"
+from autotight_ros.sim.soundness_cases import make_case
+from autotight_ros.validation import soundness
+
 N_PROBLEMS = 240   # 120 Wahba + 120 range-only, every case kind several times
 
 
-def _load_tool():
-    spec = importlib.util.spec_from_file_location("soundness_at_scale", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module   # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def tool():
-    return _load_tool()
-
-
-@pytest.fixture(scope="module")
-def summary(tool):
-    summary, _ = tool.run(N_PROBLEMS, seed=2024, workers=1, checker=tool.Checker())
+def summary():
+    summary, _ = soundness.run(N_PROBLEMS, seed=2024, workers=1, checker=soundness.Checker())
     return summary
 
 
@@ -51,16 +37,16 @@ def test_the_run_exercises_both_outcomes(summary):
     assert summary["kinds"]["wahba/local_minimum"] > 0 and summary["kinds"]["range/local_minimum"] > 0
 
 
-def test_checker_detects_a_broken_certifier(tool, monkeypatch):
+def test_checker_detects_a_broken_certifier(monkeypatch):
     """Fault injection: a certifier that reports a zero duality gap certifies local minima; the
     checker must count those as false certificates (so a zero above is not vacuous)."""
     import autotight_ros.sdp.certificate as certificate
 
     monkeypatch.setattr(certificate, "rdg", lambda *args, **kwargs: 0.0)
-    checker = tool.Checker()
+    checker = soundness.Checker()
     false = 0
     for index in (0, 2, 12, 24, 1, 11, 21):   # Wahba and range local-minimum cases first
-        case, rng = tool.make_case(7, index)
+        case, rng = make_case(7, index)
         if case.kind != "local_minimum":
             continue
         result = checker.check(case, rng)

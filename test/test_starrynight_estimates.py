@@ -3,13 +3,9 @@
 Measured (docs/core-sdp.md): 988 steps, 100 % certified, camera-position RMSE 0.030 m. The
 frame conventions themselves are checked by reprojection in test_starrynight_conventions.py.
 """
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-from starrynight_core_eval import evaluate  # noqa: E402
+from autotight_ros.validation.starrynight import evaluate
 
 MIN_CERTIFIED = 0.95
 MAX_RMSE_M = 0.05

@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from autotight_ros.bags import cli as bag_cli
 from autotight_ros.bags import replay_cli
 from autotight_ros.bags.mcap_io import write_messages
-from autotight_ros.learning.templates import TemplateError, load_templates
+from autotight_ros.constraints.templates import TemplateError, load_templates
 from autotight_ros.nodes.entry import EXIT_BAD_CONFIGURATION
 from autotight_ros.nodes.params import ParameterError
 from autotight_ros.nodes.range_localizer import RangeLocalizerNode

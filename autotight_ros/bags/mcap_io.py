@@ -35,10 +35,12 @@ from msg_adapters.ranges import msg_from_range_reading, range_reading_from_msg
 from . import topics as T
 from .recording import NS_PER_S, RangeSample, Recording, StereoFrame
 
+from autotight_ros.errors import AutotightError
+
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-class BagError(ValueError):
+class BagError(AutotightError, ValueError):
     """A bag cannot be read or lacks what is needed (the message says which file and why)."""
 
 

@@ -34,6 +34,8 @@ import numpy as np
 
 from autotight_ros.types import PointMap
 
+from autotight_ros.errors import AutotightError
+
 from . import topics as T
 from .mcap_io import BagError, RawMessage, read_recording, stamp_from_ns, write_messages
 from .metrics import PoseRecord, pose_errors, range_max_residual, stereo_max_residual, summarize
@@ -46,7 +48,7 @@ REQUIRED_TOPICS = {
 }
 
 
-class ReplayError(RuntimeError):
+class ReplayError(AutotightError, RuntimeError):
     """The replay cannot run (bag lacks topics, node refused its parameters, an output timed out)."""
 
 

@@ -30,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.types import PointMap, Pose, StereoCamera
+from autotight_ros.errors import AutotightError
 
 STEREO_FILE = "apriltag_cal_individual.csv"
 UWB_FILE = "uwb.csv"
@@ -50,7 +51,7 @@ CALIB_KEYS = ("fu", "fv", "cu", "cv", "b")
 ANCHOR_MATCH_TOL_M = 1e-3
 
 
-class StarlocError(ValueError):
+class StarlocError(AutotightError, ValueError):
     """The STAR-loc directory, a run or a file is missing or malformed (message says which)."""
 
 

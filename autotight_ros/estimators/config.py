@@ -5,8 +5,9 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
+from autotight_ros.types import Strategy
 
-STRATEGIES = ("local_certify", "sdp")
+STRATEGIES = tuple(Strategy)
 CONSTRAINT_SETS = ("templates", "analytic", "primary")
 
 
@@ -17,13 +18,13 @@ class EstimatorConfig:
     strategy: ``local_certify`` (closed form -> Gauss-Newton -> certificate, SDP fallback) or
     ``sdp`` (solve the relaxation, extract the rank-one solution, certify by SVR and RDG).
     constraints: redundant set: ``templates`` (default: the learned templates shipped in
-    ``config/templates``, paper 000 V; registered by ``autotight_ros.learning.provider``),
+    ``config/templates``, paper 000 V; read by ``autotight_ros.constraints.template_provider``),
     ``analytic`` (paper 001 eq 25 for Wahba; kept as a test oracle) or ``primary`` (none).
     min_measurements: None means the estimator default (4 landmarks / 4 anchors).
     max_solve_ms: optional budget for one estimate; exceeding it gives status ``solver_error``.
     """
 
-    strategy: str = "local_certify"
+    strategy: Strategy = Strategy.LOCAL_CERTIFY
     thresholds: TightnessThresholds = field(default_factory=TightnessThresholds)
     sdp: SdpSettings = field(default_factory=SdpSettings)
     constraints: str = "templates"
@@ -41,7 +42,8 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
-            raise ValueError(f"strategy must be one of {STRATEGIES}, got {self.strategy!r}")
+            raise ValueError(f"strategy must be one of {tuple(map(str, STRATEGIES))}, got {self.strategy!r}")
+        object.__setattr__(self, "strategy", Strategy(self.strategy))
         if self.constraints not in CONSTRAINT_SETS:
             raise ValueError(f"constraints must be one of {CONSTRAINT_SETS}, got {self.constraints!r}")
         if self.max_solve_ms is not None and not self.max_solve_ms > 0:

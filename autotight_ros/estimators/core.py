@@ -16,17 +16,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any, Optional, Protocol, runtime_checkable
 
 import numpy as np
 
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
 from autotight_ros.sdp.result import certified_lower_bound, rdg
-from autotight_ros.types import Estimate, InvalidMeasurement
+from autotight_ros.types import Estimate, InvalidMeasurement, Method, Status, Strategy
+from autotight_ros.errors import AutotightError
 
 
-class BudgetExceeded(RuntimeError):
+class BudgetExceeded(AutotightError, RuntimeError):
     """The optional max_solve_ms budget ran out."""
 
 
@@ -37,44 +38,54 @@ def run_guarded(solve, config, n: int, stamp, t_start: float) -> "Estimate":
     try:
         est = solve()
     except InvalidMeasurement as exc:
-        est = Estimate(status="invalid_input", reason=str(exc), method=config.strategy)
+        est = Estimate(status=Status.INVALID_INPUT, reason=str(exc), method=Method(config.strategy))
     except BudgetExceeded as exc:
-        est = Estimate(status="solver_error", reason=str(exc), method=config.strategy)
+        est = Estimate(status=Status.SOLVER_ERROR, reason=str(exc), method=Method(config.strategy))
     except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeError) as exc:
-        est = Estimate(status="solver_error", reason=f"{type(exc).__name__}: {exc}",
-                       method=config.strategy)
+        est = Estimate(status=Status.SOLVER_ERROR, reason=f"{type(exc).__name__}: {exc}",
+                       method=Method(config.strategy))
     est.n_measurements, est.stamp = n, stamp
     est.timings["total"] = (time.perf_counter() - t_start) * 1e3
     if config.max_solve_ms is not None and est.ok and est.timings["total"] > config.max_solve_ms:
-        est.status, est.certified = "solver_error", False
+        est.status, est.certified = Status.SOLVER_ERROR, False
         est.reason = f"time budget of {config.max_solve_ms} ms exceeded"
     return est
 
 
-class ProblemAdapter:
-    """Problem-specific hooks (conditioned coordinates throughout)."""
+@runtime_checkable
+class ProblemAdapter(Protocol):
+    """Problem-specific hooks the strategies call (conditioned coordinates throughout)."""
 
     Q: np.ndarray
 
-    def local_solve(self, init) -> Any: ...
-    def refine(self, theta) -> Any: ...
-    def lift(self, theta) -> np.ndarray: ...
-    def theta_from_x(self, x) -> Any: ...
-    def x_norm_sq_bound(self, cost_upper: float) -> float: ...
+    def local_solve(self, init) -> Any:
+        """Local minimiser from ``init`` (None: the problem's default start)."""
+
+    def refine(self, theta) -> Any:
+        """Gauss-Newton polish of a feasible ``theta``."""
+
+    def lift(self, theta) -> np.ndarray:
+        """The lifted vector ``x(theta)``."""
+
+    def theta_from_x(self, x) -> Any:
+        """Feasible ``theta`` extracted (projected) from a lifted vector."""
+
+    def x_norm_sq_bound(self, cost_upper: float) -> float:
+        """``B >= |x*|^2`` of any global minimiser with cost at most ``cost_upper``."""
 
 
 @dataclass
 class CoreResult:
     theta: Any = None
     certified: bool = False
-    method: str = ""
+    method: str = ""                  # a Method once set
     svr: float = float("nan")
     rdg: float = float("nan")
     cost: float = float("nan")
     dual_cost: float = float("nan")
     H: Optional[np.ndarray] = None
     reason: str = ""
-    status: str = "not_certified"
+    status: Status = Status.NOT_CERTIFIED
     timings: dict = field(default_factory=dict)
     fast_certificate: bool = False
 
@@ -82,10 +93,11 @@ class CoreResult:
 class SolverCore:
     """SDP solver and certifier for one constraint set, reused across poses."""
 
-    def __init__(self, A0, As, config):
+    def __init__(self, A0, As, config, frame=None):
+        """``frame``: the problem's certificate-frame detector, handed to the Certifier."""
         self.config = config
         self.sdp = FastSdpSolver(A0, As, config.sdp)
-        self.certifier = Certifier(A0, As, config.thresholds, config.sdp)
+        self.certifier = Certifier(A0, As, config.thresholds, config.sdp, frame=frame)
 
     # ------------------------------------------------------------------ budget
     def _remaining_s(self, t_start: float) -> Optional[float]:
@@ -98,7 +110,7 @@ class SolverCore:
 
     # ------------------------------------------------------------------ strategies
     def run(self, prob: ProblemAdapter, init, t_start: float) -> CoreResult:
-        if self.config.strategy == "sdp":
+        if self.config.strategy == Strategy.SDP:
             return self.run_sdp(prob, t_start, CoreResult())
         return self.run_local_certify(prob, init, t_start)
 
@@ -109,7 +121,7 @@ class SolverCore:
                                       use_sdp=use_sdp)
 
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
-        out = CoreResult(method="local_certify")
+        out = CoreResult(method=Method.LOCAL_CERTIFY)
         t0 = time.perf_counter()
         theta = prob.local_solve(init)
         out.timings["local"] = (time.perf_counter() - t0) * 1e3
@@ -120,8 +132,8 @@ class SolverCore:
         out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
             theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
         if cert.certified:
-            out.certified, out.status, out.fast_certificate = True, "certified", True
-            out.method = f"local_certify/{cert.method}"
+            out.certified, out.status, out.fast_certificate = True, Status.CERTIFIED, True
+            out.method = Method.local(cert.method)
             if cert.second_eig > self.config.thresholds.unique_eig_min:
                 # H >= 0 (certified) with corank 1: X* = x_hat x_hat^T is the unique SDP
                 # solution, i.e. rank one (docs/core-sdp.md, "SVR of local_certify")
@@ -132,8 +144,8 @@ class SolverCore:
             return out
         self._remaining_s(t_start)
         sdp_out = self.run_sdp(prob, t_start, CoreResult(timings=dict(out.timings)))
-        sdp_out.method = "local_certify/sdp_fallback"
-        if not sdp_out.certified and sdp_out.status == "not_certified" and out.cost < sdp_out.cost:
+        sdp_out.method = Method.SDP_FALLBACK
+        if not sdp_out.certified and sdp_out.status == Status.NOT_CERTIFIED and out.cost < sdp_out.cost:
             # keep the better (uncertified) candidate
             sdp_out.theta, sdp_out.cost = out.theta, out.cost
         if not sdp_out.certified:
@@ -141,12 +153,12 @@ class SolverCore:
         return sdp_out
 
     def run_sdp(self, prob, t_start, out: CoreResult) -> CoreResult:
-        out.method = out.method or "sdp"
+        out.method = out.method or Method.SDP
         t0 = time.perf_counter()
         res = self.sdp.solve(prob.Q, time_limit_s=self._remaining_s(t_start))
         out.timings["sdp"] = (time.perf_counter() - t0) * 1e3
         if not res.ok or res.x is None:
-            out.status = "solver_error"
+            out.status = Status.SOLVER_ERROR
             out.reason = f"SDP solver status {res.status}"
             return out
         t0 = time.perf_counter()
@@ -171,7 +183,7 @@ class SolverCore:
                 gap = cert.rdg
         out.certified = bool(rank_one and gap <= thr.rdg_max)
         out.timings["extract"] = (time.perf_counter() - t0) * 1e3
-        out.status = "certified" if out.certified else "not_certified"
+        out.status = Status.CERTIFIED if out.certified else Status.NOT_CERTIFIED
         if not out.certified:
             out.reason = (f"SDP not tight: SVR {res.svr:.3g} (min {thr.svr_min:g}), "
                           f"RDG {gap:.3g} (max {thr.rdg_max:g})")

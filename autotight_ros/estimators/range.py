@@ -12,7 +12,7 @@ import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
-from autotight_ros.types import Estimate, PointMap, RangeMeasurements
+from autotight_ros.types import Estimate, PointMap, RangeMeasurements, Status
 
 
 class RangeLocalizer:
@@ -28,10 +28,10 @@ class RangeLocalizer:
             ids = np.asarray(anchor_ids).reshape(-1).astype(np.int64)
             r = np.asarray(ranges, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:
-            return Estimate(status="invalid_input", stamp=stamp,
+            return Estimate(status=Status.INVALID_INPUT, stamp=stamp,
                             reason=f"anchor ids must be integers and ranges numbers: {exc}")
         if len(ids) != len(r):
-            return Estimate(status="invalid_input", stamp=stamp,
+            return Estimate(status=Status.INVALID_INPUT, stamp=stamp,
                             reason=f"{len(ids)} anchor ids but {len(r)} ranges")
         drops: Counter = Counter()
         anchors, known = self.map.lookup(ids)
@@ -52,7 +52,7 @@ class RangeLocalizer:
         n_rej = int(sum(drops.values()))
         if keep.sum() < self.estimator.min_measurements:
             why = f"{int(keep.sum())} usable ranges, need at least {self.estimator.min_measurements}"
-            return Estimate(status="invalid_input", stamp=stamp, n_measurements=int(keep.sum()),
+            return Estimate(status=Status.INVALID_INPUT, stamp=stamp, n_measurements=int(keep.sum()),
                             n_rejected=n_rej, reason=why + (f" (dropped: {summary})" if drops else ""))
         sig = None if sigmas is None else np.asarray(sigmas, dtype=float).reshape(-1)[keep]
         meas = RangeMeasurements(anchors=anchors[keep], ranges=r[keep], sigmas=sig, ids=ids[keep])

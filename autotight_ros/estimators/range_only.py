@@ -15,14 +15,16 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
-from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
+from autotight_ros.constraints.factory import make_provider
+from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import SolverCore, run_guarded
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
+from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
 from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
 from autotight_ros.sdp.covariance import fim_covariance
-from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements
+from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements, Status
 
 DEFAULT_MIN_ANCHORS = 4
 #: the Q-based linear trilateration is used when the anchor scatter (Q's theta block, 4 sum a a^T)
@@ -52,9 +54,9 @@ class _RangeAdapter:
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
         centring of ``range_gn.linear_trilateration``); that function for coplanar anchors."""
         if self.lifter.lifting == "z":
-            sol, ok = small_linalg.spd_solve(self.Q[1:, 1:], -self.Q[1:, 0])
+            sol, ok = lapack.spd_solve(self.Q[1:, 1:], -self.Q[1:, 0])
             if ok and math.isfinite(float(sol.sum())):
-                d = small_linalg.eigvalsh(self.Q[1:4, 1:4])
+                d = lapack.eigvalsh(self.Q[1:4, 1:4])
                 if d[0] > LINEAR_INIT_RCOND * d[-1]:
                     return sol[:3]
         return linear_trilateration(self.meas)
@@ -139,8 +141,8 @@ class RangeOnlyEstimator:
         init_c = cond.to_conditioned(np.asarray(init, dtype=float)) if init is not None else None
         res = core.run(prob, init_c, t_start)
         timings.update(res.timings)
-        if res.status == "solver_error" or res.theta is None:
-            return Estimate(status="solver_error", reason=res.reason, method=res.method,
+        if res.status == Status.SOLVER_ERROR or res.theta is None:
+            return Estimate(status=Status.SOLVER_ERROR, reason=res.reason, method=res.method,
                             timings=timings)
         s4 = cond.scale**4  # original cost = s^4 x conditioned cost
         position = cond.to_original(res.theta)
@@ -162,11 +164,7 @@ class RangeOnlyEstimator:
         if self.lifter.lifting == "z":
             L[sub, :] = 2.0 * th
         else:
-            eps = 1e-7
-            for i in range(3):
-                d = np.zeros(3)
-                d[i] = eps
-                L[sub, i] = (self.lifter.substitution(th + d) - self.lifter.substitution(th - d)) / (2 * eps)
+            L[sub, :] = central_jacobian(self.lifter.substitution, th, 1e-7)
         try:
             cov_c = fim_covariance(res.H, L)
         except ValueError:

@@ -16,7 +16,7 @@ from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.wahba import WahbaEstimator
 from autotight_ros.geometry.stereo import triangulate
 from autotight_ros.types import (Estimate, InvalidMeasurement, PointMap, StereoCamera,
-                                 WahbaMeasurements)
+                                 Status, WahbaMeasurements)
 
 
 def _reason_summary(counter: Counter) -> str:
@@ -117,12 +117,12 @@ class StereoLocalizer:
             meas, drops, err = None, Counter(), str(exc)
         n_rej = sum(drops.values())
         if meas is None:
-            return Estimate(status="invalid_input", reason=err, stamp=stamp, n_rejected=n_rej)
+            return Estimate(status=Status.INVALID_INPUT, reason=err, stamp=stamp, n_rejected=n_rej)
         if len(meas) < self.estimator.min_measurements:
             why = f"{len(meas)} usable landmarks, need at least {self.estimator.min_measurements}"
             if drops:
                 why += f" (dropped: {_reason_summary(drops)})"
-            return Estimate(status="invalid_input", reason=why, stamp=stamp,
+            return Estimate(status=Status.INVALID_INPUT, reason=why, stamp=stamp,
                             n_measurements=len(meas), n_rejected=n_rej)
         est = self.estimator.estimate(meas, stamp=stamp)
         est.n_rejected = n_rej

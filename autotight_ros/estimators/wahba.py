@@ -24,15 +24,17 @@ from typing import Optional
 
 import numpy as np
 
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
 from autotight_ros.estimators.config import EstimatorConfig
-from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
+from autotight_ros.constraints.factory import make_provider
+from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
-from autotight_ros.geometry.so3 import hat
+from autotight_ros.geometry.so3 import hat, project_so3
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
-from autotight_ros.types import Estimate, InvalidMeasurement, Pose, WahbaMeasurements
+from autotight_ros.problems.wahba_frame import RotationFrame
+from autotight_ros.types import Estimate, InvalidMeasurement, Method, Pose, Status, WahbaMeasurements
 
 DEFAULT_MIN_LANDMARKS = 4
 #: with fewer landmarks than this, Newton runs from both the Q-based and the closed-form start
@@ -86,7 +88,7 @@ class _Checked:
             raise InvalidMeasurement("weights W_k must be positive definite") from None
         mbar = m.sum(axis=0) * (1.0 / n)
         mc = m - mbar
-        ev = small_linalg.eigvalsh(mc.T @ mc).tolist()  # squared singular values of mc
+        ev = lapack.eigvalsh(mc.T @ mc).tolist()  # squared singular values of mc
         sv = [math.sqrt(max(v, 0.0)) for v in ev]
         self.rank = sum(v > RANK_TOL * sv[-1] for v in sv) if (sv[-1] > 0 and n >= 2) else 0
         if self.rank < 2:
@@ -152,10 +154,10 @@ class _Conditioned:
         """argmin over unconstrained (C, t) of x^T Q x, C projected onto SO(3), t re-optimised
         (rank-3 landmarks); the scalar-weighted closed form otherwise or if that fails."""
         if ck.rank == 3:
-            y, ok = small_linalg.spd_solve(Q1[:12, :12], -Q1[:12, 12])
+            y, ok = lapack.spd_solve(Q1[:12, :12], -Q1[:12, 12])
             if ok and math.isfinite(float(y.sum())):
-                C = small_linalg.nearest_rotation(y[:9].reshape(3, 3).T)
-                t, ok = small_linalg.spd_solve(Q1[9:12, 9:12],
+                C = project_so3(y[:9].reshape(3, 3).T)
+                t, ok = lapack.spd_solve(Q1[9:12, 9:12],
                                                -(Q1[9:12, :9] @ C.T.reshape(9) + Q1[9:12, 12]))
                 if ok and math.isfinite(float(t.sum())):
                     return C, t
@@ -235,12 +237,12 @@ class _WahbaAdapter:
         Q = self.cond.Q
         if self._bound_Q is not Q:
             Wsum = 0.5 * (Q[9:12, 9:12] + Q[9:12, 9:12].T)
-            Mt, ok = small_linalg.spd_solve(Wsum, Q[9:12, :])    # [-M | I | t_0]
+            Mt, ok = lapack.spd_solve(Wsum, Q[9:12, :])    # [-M | I | t_0]
             if not ok:
                 raise np.linalg.LinAlgError("sum of the weights is not positive definite")
             M, t0 = -Mt[:, :9], Mt[:, 12]
-            m2 = float(small_linalg.eigvalsh(M @ M.T)[-1])       # |M|_2^2
-            self._bound_consts = (float(small_linalg.eigvalsh(Wsum)[0]),
+            m2 = float(lapack.eigvalsh(M @ M.T)[-1])       # |M|_2^2
+            self._bound_consts = (float(lapack.eigvalsh(Wsum)[0]),
                                   math.sqrt(max(m2, 0.0)) * math.sqrt(3.0)
                                   + math.sqrt(float(t0 @ t0)))
             self._bound_Q = Q
@@ -267,7 +269,7 @@ class WahbaEstimator:
 
     def _build_core(self, parameters) -> SolverCore:
         As = self.provider.constraints(self.lifter, parameters)
-        return SolverCore(self.lifter.get_A0(), As, self.config)
+        return SolverCore(self.lifter.get_A0(), As, self.config, frame=RotationFrame.detect)
 
     def estimate(self, meas: WahbaMeasurements, init: Optional[Pose] = None,
                  stamp: Optional[float] = None) -> Estimate:
@@ -276,8 +278,8 @@ class WahbaEstimator:
         try:
             checked = _Checked(meas, self.min_measurements)
         except InvalidMeasurement as exc:
-            return Estimate(status="invalid_input", reason=str(exc), n_measurements=n, stamp=stamp,
-                            method=self.config.strategy)
+            return Estimate(status=Status.INVALID_INPUT, reason=str(exc), n_measurements=n, stamp=stamp,
+                            method=Method(self.config.strategy))
         est = run_guarded(lambda: self._estimate(meas, checked, init, t_start), self.config, n,
                           stamp, t_start)
         if checked.note:
@@ -293,11 +295,11 @@ class WahbaEstimator:
         info = L.T @ H @ L
         info = 0.5 * (info + info.T)
         s = cond.scale
-        ev_c = small_linalg.eigvalsh(info * _position_scaling(s))  # conditioned length units
+        ev_c = lapack.eigvalsh(info * _position_scaling(s))  # conditioned length units
         observable = bool(ev_c[-1] > 0 and ev_c[0] >= OBSERVABILITY_RCOND * ev_c[-1])
         # fim_covariance(H, L) = (L^T H L)^-1 with its positive-definiteness test, through one
         # eigen-decomposition (the inverse of a symmetric matrix is V diag(1/w) V^T)
-        w, V = small_linalg.eigh(info)
+        w, V = lapack.eigh(info)
         if not np.all(np.isfinite(w)) or w[0] <= FIM_RCOND * max(w[-1], 0.0) or w[-1] <= 0:
             return None, (f"no covariance: information matrix L^T H L is not positive definite "
                           f"(eigs {w[0]:.3g}..{w[-1]:.3g})"), observable
@@ -315,8 +317,8 @@ class WahbaEstimator:
         init_c = cond.to_conditioned(init) if init is not None else None
         res: CoreResult = core.run(prob, init_c, t_start)
         timings.update(res.timings)
-        if res.status == "solver_error" or res.theta is None:
-            return Estimate(status="solver_error", reason=res.reason, method=res.method,
+        if res.status == Status.SOLVER_ERROR or res.theta is None:
+            return Estimate(status=Status.SOLVER_ERROR, reason=res.reason, method=res.method,
                             timings=timings)
         pose = cond.to_original(res.theta)
         est = Estimate(status=res.status, certified=res.certified, method=res.method, pose=pose,
@@ -329,7 +331,7 @@ class WahbaEstimator:
             if why:
                 est.reason = (est.reason + "; " if est.reason else "") + why
         if est.certified and not observable:
-            est.status, est.certified = "not_certified", False
+            est.status, est.certified = Status.NOT_CERTIFIED, False
             est.reason = (est.reason + "; " if est.reason else "") + (
                 "pose not observable: the information matrix L^T H L is (nearly) singular, "
                 "the globally optimal cost does not pin down the pose")

@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from autotight_ros.linalg import lapack
+
 
 def hat(v) -> np.ndarray:
     """Skew-symmetric matrix with ``hat(a) @ b == cross(a, b)``; works on (3,) or (N,3)."""
@@ -51,9 +53,13 @@ def project_so3(M) -> np.ndarray:
     M = np.asarray(M, dtype=float)
     if M.shape != (3, 3) or not np.all(np.isfinite(M)):
         raise ValueError("project_so3 needs a finite 3x3 matrix")
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    return U @ D @ Vt
+    U, _, Vt = lapack.svd(M)
+    R = U @ Vt
+    if lapack.det3(R) < 0:
+        U = U.copy()
+        U[:, 2] = -U[:, 2]
+        R = U @ Vt
+    return R
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:

@@ -1,8 +1,5 @@
-"""Learning of redundant constraints (paper 000 IV-V): AutoTight, AutoTemplate, template files.
-
-Run-time users need only :mod:`autotight_ros.learning.templates` (``load_templates``,
-``TemplateSet.apply``) and :mod:`autotight_ros.learning.provider` (``TemplateConstraints``, which
-registers the ``"templates"`` constraint set); they do not need CVXPY themselves. Learning:
-``autotight`` (nullspace), ``autotemplate`` (variable groups), ``reduce`` (eq 25), ``cli``
-(``autotight-learn``). See docs/learning.md.
+"""Offline learning of redundant constraints (paper 000 IV-V): AutoTight (``autotight``),
+AutoTemplate (``autotemplate``), eq-25 reduction (``reduce``), the ``autotight-learn`` CLI
+(``cli``). Writes template files in the format of :mod:`autotight_ros.constraints.templates`;
+nothing at run time imports this package. See docs/learning.md.
 """

@@ -19,14 +19,14 @@ from typing import Callable, Mapping, Optional, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.learning import parameters as par
-from autotight_ros.learning.apply import apply_templates, renamings
+from autotight_ros.constraints import parameters as par
+from autotight_ros.constraints.apply import apply_templates, renamings
 from autotight_ros.learning.autotight import (OVERSAMPLING, RANK_TOL, LearningError, Nullspace,
                                               left_nullspace, n_samples_for, sample_lifted, vech_outer)
-from autotight_ros.learning.poly_matrix import PolyMatrix
-from autotight_ros.learning.template import Template, split_index
+from autotight_ros.constraints.poly_matrix import PolyMatrix
+from autotight_ros.constraints.template import Template, split_index
 from autotight_ros.learning.tightness import TightnessResult, ToySetup, check_tightness
-from autotight_ros.linalg import vech, vech_inv, vech_size
+from autotight_ros.linalg.svec import vech, vech_inv, vech_size
 
 
 @dataclass(frozen=True)

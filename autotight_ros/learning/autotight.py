@@ -1,7 +1,7 @@
 """AutoTight (paper 000 IV): learn every constraint of a lifted QCQP from feasible samples.
 
 1. Sample feasible states, lift them and stack ``vech(x x^T)`` as the columns of the data matrix
-   ``Y`` (eq 12-13; sqrt(2) off-diagonal vech of :mod:`autotight_ros.linalg`), with 20 %
+   ``Y`` (eq 12-13; sqrt(2) off-diagonal vech of :mod:`autotight_ros.linalg.svec`), with 20 %
    oversampling (VI-A). Known constraints may be appended as extra columns (eq 14).
 2. The left nullspace of ``Y`` is every valid constraint. It is computed with a pivoted
    (rank-revealing) QR of ``Y^T`` (eqs 15-16), which gives sparse basis vectors.
@@ -26,7 +26,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from autotight_ros.linalg import vech, vech_indices, vech_inv
+from autotight_ros.linalg.svec import vech, vech_indices, vech_inv
+from autotight_ros.errors import AutotightError
 
 #: Oversampling factor of the data matrix (paper 000 VI-A: 20 %).
 OVERSAMPLING = 1.2
@@ -38,7 +39,7 @@ CLEAN_TOL = 1e-9
 VALID_TOL = 1e-7
 
 
-class LearningError(RuntimeError):
+class LearningError(AutotightError, RuntimeError):
     """The samples or known constraints are inconsistent (e.g. a 'known' constraint is violated)."""
 
 

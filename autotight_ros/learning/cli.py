@@ -5,7 +5,7 @@
 PROBLEM is ``wahba`` (point-point registration), ``point-line`` (weights I - v v^T),
 ``range-only`` (lifting z or y), or the AutoTight study ``stereo-2d`` (lifting u or ut; reported,
 no templates file). Writes ``DIR/<name>.json`` (templates, see
-:mod:`autotight_ros.learning.templates`), ``DIR/<name>.report.json`` (counts, tightness,
+:mod:`autotight_ros.constraints.templates`), ``DIR/<name>.report.json`` (counts, tightness,
 timings t_n/t_a/t_s/t_r as in table III) and ``DIR/<name>.tightness.png`` (fig. 6/14) and
 ``DIR/<name>.spectrum.png`` (fig. 3). Also runs as ``python -m autotight_ros.learning.cli``.
 """
@@ -57,7 +57,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     from autotight_ros.learning.pipeline import run_learning
     from autotight_ros.learning.specs import make_spec
-    from autotight_ros.learning.templates import save_templates
+    from autotight_ros.constraints.templates import save_templates
 
     try:
         spec = make_spec(args.problem, args.lifting, args.n_positions, args.n_landmarks, args.noise)

@@ -19,7 +19,7 @@ from autotight_ros.learning.autotemplate import GroupResult, TemplateLearning, g
 from autotight_ros.learning.autotight import learn_constraints
 from autotight_ros.learning.reduce import Reduction, reduce_constraints, tightness_study
 from autotight_ros.learning.specs import LearningSpec
-from autotight_ros.learning.templates import TemplateSet
+from autotight_ros.constraints.templates import TemplateSet
 from autotight_ros.learning.tightness import (LEARNING_SDP_SETTINGS, LEARNING_THRESHOLDS, ToySetup, check_tightness,
                                               make_setup)
 from autotight_ros.sdp import TightnessThresholds

@@ -62,9 +62,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
 
-    from autotight_ros.learning.provider import default_template_path
+    from autotight_ros.constraints.template_provider import default_template_path
     from autotight_ros.learning.specs import LEARNING_BOX
-    from autotight_ros.learning.templates import load_templates
+    from autotight_ros.constraints.templates import load_templates
 
     tset = load_templates(args.templates or default_template_path("range-only", args.lifting))
     rows = []

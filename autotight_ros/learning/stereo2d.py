@@ -1,5 +1,5 @@
 """2-D stereo localization with the reprojection error (paper 000 VI-C, d = 2), for the AutoTight
-feasibility study of table I (stretch goal of issue 3; a learning study, not used at run time).
+feasibility study of table I (a learning study, not used at run time).
 
 Pose ``T = (C, t)``, ``C in SO(2)``; a landmark ``m`` is seen at ``(x, y) = C m + t`` (paper 000
 convention ``T m``), depth ``y > 0``. Eq 32: ``v = (x/y, 1, 1/y)``, ``u = (x/y, 1/y)``. Normalised
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.optimize as so
 
-from autotight_ros.linalg import sym_csr
+from autotight_ros.linalg.sym_sparse import sym_csr
 from autotight_ros.problems.base import Lifter
 
 LIFTINGS = ("u", "ut")

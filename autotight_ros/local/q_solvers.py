@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
 
 MAX_ITER = 50
 TOL = 1e-10          # stop when |step| or the relative cost decrease is below this
@@ -111,9 +111,9 @@ def gauss_newton_wahba_q(Q: np.ndarray, C: np.ndarray, t: np.ndarray,
         minus_g = -F[:6, 6]
         Hn = H.copy()
         Hn[:3, :3] += _curvature(C, QLx[:, 6])
-        delta, newton = small_linalg.spd_solve(Hn, minus_g)
+        delta, newton = lapack.spd_solve(Hn, minus_g)
         if not newton:
-            delta, ok = small_linalg.spd_solve(H, minus_g)
+            delta, ok = lapack.spd_solve(H, minus_g)
             if not ok:
                 delta = np.linalg.lstsq(H, minus_g, rcond=None)[0]
         d = delta.tolist()
@@ -196,7 +196,7 @@ def levenberg_marquardt_range_q(Q: np.ndarray, theta, max_iter: int = 100, tol: 
         minus_g = -F[:3, 3]
         Hn = H.copy()
         Hn[_DIAG3, _DIAG3] += 2.0 * float(r[4])
-        delta, newton = small_linalg.spd_solve(Hn, minus_g)
+        delta, newton = lapack.spd_solve(Hn, minus_g)
         scale_th = 1.0 + math.sqrt(float(theta @ theta))
         improved = False
         if newton:
@@ -219,7 +219,7 @@ def levenberg_marquardt_range_q(Q: np.ndarray, theta, max_iter: int = 100, tol: 
             scale = np.maximum(H.diagonal(), 1e-12 * max(float(H.trace()), 1e-300))
             for _ in range(30):
                 try:
-                    st = small_linalg.solve(H + lam * np.diag(scale), minus_g)
+                    st = lapack.solve(H + lam * np.diag(scale), minus_g)
                 except np.linalg.LinAlgError:
                     lam *= 10.0
                     continue

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
 from autotight_ros.geometry.so3 import exp_so3, hat
 from autotight_ros.problems.wahba import validate_measurements
 from autotight_ros.types import InvalidMeasurement, Pose, WahbaMeasurements
@@ -62,11 +62,11 @@ def weighted_closed_form(landmarks, points, weights) -> Pose:
 def _procrustes(m: np.ndarray, p: np.ndarray, w: np.ndarray) -> Pose:
     mbar, pbar = w @ m, w @ p
     M = (p - pbar).T @ (w[:, None] * (m - mbar))  # sum w p m^T
-    U, S, Vt = small_linalg.svd(M)
+    U, S, Vt = lapack.svd(M)
     if S[1] <= 1e-12 * max(S[0], 1e-300):
         raise InvalidMeasurement("landmarks are collinear; rotation is not determined")
     C = U @ Vt
-    if small_linalg.det3(C) < 0:  # reflection: flip the last singular direction (det = +1)
+    if lapack.det3(C) < 0:  # reflection: flip the last singular direction (det = +1)
         U = U.copy()
         U[:, 2] = -U[:, 2]
         C = U @ Vt

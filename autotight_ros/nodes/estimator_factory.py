@@ -16,11 +16,12 @@ from autotight_ros.estimators.stereo import StereoLocalizer
 from autotight_ros.paths import templates_dir as installed_templates_dir
 from autotight_ros.sdp.settings import TightnessThresholds
 from autotight_ros.types import PointMap, StereoCamera
+from autotight_ros.errors import AutotightError
 
 EMPTY_MAP = PointMap(ids=np.zeros(0, dtype=np.int64), points=np.zeros((0, 3)))
 
 
-class EstimatorSetupError(ValueError):
+class EstimatorSetupError(AutotightError, ValueError):
     """The estimator cannot be built from the parameters (message names the parameter)."""
 
 
@@ -32,25 +33,16 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
     except ValueError as err:
         raise EstimatorSetupError(f"tightness parameters svr_min/rdg_max/eps_max: {err}") from err
     templates = params["templates_path"] or str(installed_templates_dir())
-    if params["constraints"] == "templates":
-        _register_template_provider()
     try:
         return EstimatorConfig(strategy=params["strategy"], thresholds=thresholds,
                                constraints=params["constraints"], templates_dir=templates,
                                max_solve_ms=params["max_solve_ms"] or None,
                                min_measurements=params["min_measurements"],
-                               ransac=bool(params.get("ransac", False)),
-                               ransac_reprojection_px=float(params.get("ransac_reprojection_px", 3.0)))
+                               ransac=bool(params.get("ransac", EstimatorConfig.ransac)),
+                               ransac_reprojection_px=float(params.get("ransac_reprojection_px",
+                                                                       EstimatorConfig.ransac_reprojection_px)))
     except ValueError as err:
         raise EstimatorSetupError(f"estimator parameters: {err}") from err
-
-
-def _register_template_provider() -> None:
-    try:
-        import autotight_ros.learning.provider  # noqa: F401  (registers "templates")
-    except ImportError as err:
-        raise EstimatorSetupError(
-            f"parameter 'constraints': learned templates are not available ({err})") from err
 
 
 def make_stereo_localizer(params: Mapping[str, Any], camera: StereoCamera,

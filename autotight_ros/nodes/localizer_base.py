@@ -17,8 +17,9 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
-from autotight_ros.estimators.config import CONSTRAINT_SETS, STRATEGIES
-from autotight_ros.types import Estimate, PointMap
+from autotight_ros.estimators.config import CONSTRAINT_SETS, STRATEGIES, EstimatorConfig
+from autotight_ros.sdp.settings import TightnessThresholds
+from autotight_ros.types import Estimate, PointMap, Status
 from msg_adapters.errors import AdapterError
 from msg_adapters.estimates import diagnostic_array_from_estimate, pose_msg_from_estimate
 from msg_adapters.maps import load_point_map_yaml, point_map_from_cloud
@@ -30,22 +31,24 @@ from .qos import latched_map_qos, output_qos
 
 
 def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list[Param]:
-    """Parameters of both nodes (defaults: sdp/settings.py, paper 000 VI-A and paper 001 VII-A)."""
+    """Parameters of both nodes; estimator defaults come from ``EstimatorConfig`` and
+    ``TightnessThresholds`` (sdp/settings.py), so they are defined once."""
+    est, thr = EstimatorConfig(), TightnessThresholds()
     return [
         Param("map_file", "", "YAML map file (landmarks/anchors: [{id, xyz}]); empty: use map_topic"),
         Param("map_topic", map_topic, "PointCloud2 map topic (fields id, x, y, z; transient local)"),
         Param("map_frame", "map", "frame of the map and of the published pose",
               check=lambda v: "must not be empty" if not v.strip() else None),
-        Param("strategy", "local_certify", "local solve + certificate, or the SDP relaxation",
-              choices=STRATEGIES),
-        Param("constraints", "templates", "redundant constraints of the SDP: learned templates, "
+        Param("strategy", str(est.strategy), "local solve + certificate, or the SDP relaxation",
+              choices=tuple(map(str, STRATEGIES))),
+        Param("constraints", est.constraints, "redundant constraints of the SDP: learned templates, "
               "analytic (paper 001 eq 25) or primary only", choices=CONSTRAINT_SETS),
         Param("templates_path", "", "directory of learned templates; empty: installed share dir"),
-        Param("svr_min", 1.0e6, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
+        Param("svr_min", thr.svr_min, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
               greater_than=1.0),
-        Param("rdg_max", 1.0e-5, "relative duality gap below which a pose is certified (paper 000 "
+        Param("rdg_max", thr.rdg_max, "relative duality gap below which a pose is certified (paper 000 "
               "judges tightness at 0.1 %; per pose stricter, see sdp/settings.py)", greater_than=0.0),
-        Param("eps_max", 1.0e-3, "certificate residual |H x|_inf bound (paper 000 VII-C)",
+        Param("eps_max", thr.eps_max, "certificate residual |H x|_inf bound (paper 000 VII-C)",
               greater_than=0.0),
         Param("min_measurements", min_measurements, "fewest valid measurements for an estimate",
               at_least=1),
@@ -147,17 +150,17 @@ class LocalizerNode(Node):
         return estimate
 
     def reject(self, reason: str, stamp: Time, n_measurements: int = 0,
-               status: str = "invalid_input") -> Estimate:
+               status: Status = Status.INVALID_INPUT) -> Estimate:
         """Publish a WARN (bad input) or ERROR (``status='solver_error'``) certificate, no pose."""
-        self.counters["rejected_inputs" if status == "invalid_input" else "errors"] += 1
+        self.counters["rejected_inputs" if status == Status.INVALID_INPUT else "errors"] += 1
         return self.publish_estimate(
             Estimate(status=status, reason=reason, n_measurements=n_measurements), stamp)
 
     def _log(self, estimate: Estimate) -> None:
         log = self.get_logger()
-        if estimate.status == "certified":
+        if estimate.status == Status.CERTIFIED:
             log.debug(f"certified ({estimate.method}, svr {estimate.svr:.3g})")
-        elif estimate.status == "solver_error":
+        elif estimate.status == Status.SOLVER_ERROR:
             log.error(f"no estimate: {estimate.reason}", throttle_duration_sec=1.0)
         else:
             log.warning(f"{estimate.status}: {estimate.reason}", throttle_duration_sec=1.0)
@@ -201,7 +204,7 @@ class LocalizerNode(Node):
         stamp = header.stamp if header is not None else self.get_clock().now().to_msg()
         try:
             return self.reject(f"internal error handling {what}: {type(err).__name__}: {err}",
-                               stamp, status="solver_error")
+                               stamp, status=Status.SOLVER_ERROR)
         except Exception as inner:  # noqa: BLE001
             self.get_logger().error(f"could not report the failure: {inner}")
             return None

@@ -15,8 +15,10 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
+from autotight_ros.errors import AutotightError
 
-class ParameterError(ValueError):
+
+class ParameterError(AutotightError, ValueError):
     """A node parameter has an invalid value; the message names the parameter."""
 
 

@@ -15,7 +15,7 @@ from typing import Any, Optional
 import numpy as np
 from sensor_msgs.msg import Range
 
-from autotight_ros.types import Estimate
+from autotight_ros.types import Estimate, Status
 from msg_adapters.errors import AdapterError
 from msg_adapters.ranges import range_reading_from_msg
 from msg_adapters.stamps import ns_to_stamp
@@ -104,7 +104,7 @@ class RangeLocalizerNode(LocalizerNode):
         stamp = ns_to_stamp(batch.stamp_ns)
         if self._setup_error:
             return self.reject(f"estimator not ready: {self._setup_error}", stamp, len(batch),
-                               status="solver_error")
+                               status=Status.SOLVER_ERROR)
         if self._localizer is None:
             return self.reject(f"no anchor map yet (waiting on '{self.params['map_topic']}')",
                                stamp, len(batch))

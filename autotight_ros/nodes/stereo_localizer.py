@@ -18,7 +18,8 @@ from typing import Any, Optional
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CameraInfo, PointCloud2
 
-from autotight_ros.types import Estimate, InvalidMeasurement, StereoCamera
+from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.types import Estimate, InvalidMeasurement, Status, StereoCamera
 from msg_adapters.camera_info import stereo_camera_from_camera_info
 from msg_adapters.errors import AdapterError
 from msg_adapters.keypoints import keypoints_from_cloud
@@ -47,7 +48,7 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
           "of sensor-data QoS"),
     Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
           "inliers before the certified solve; off for data with known association"),
-    positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
+    positive("ransac_reprojection_px", EstimatorConfig().ransac_reprojection_px, "RANSAC inlier threshold on the left image [px]"),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
              "message is parked)"),
@@ -189,7 +190,7 @@ class StereoLocalizerNode(LocalizerNode):
                                stamp, len(ids))
         if self._setup_error:
             return self.reject(f"estimator not ready: {self._setup_error}", stamp, len(ids),
-                               status="solver_error")
+                               status=Status.SOLVER_ERROR)
         if self._localizer is None:
             return self.reject(f"no landmark map yet (waiting on '{self.params['map_topic']}')",
                                stamp, len(ids))

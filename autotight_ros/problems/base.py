@@ -13,7 +13,8 @@ from abc import ABC, abstractmethod
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.linalg import sym_csr, vech, vech_inv  # noqa: F401  (re-exported helpers)
+from autotight_ros.linalg.svec import vech, vech_inv  # noqa: F401  (re-exported helpers)
+from autotight_ros.linalg.sym_sparse import sym_csr  # noqa: F401
 
 HOMOGENIZATION = "h"
 

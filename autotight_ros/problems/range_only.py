@@ -5,7 +5,7 @@ Cost (eq 26): ``sum_k (d_k^2 - |m_k - theta|^2)^2 = sum_k (d_k^2 - |m_k|^2 + 2 m
 
 - ``lifting="z"`` (eq 27): ``z_n = |theta_n|^2`` (size 1);
 - ``lifting="y"`` (eq 28): ``y_n = vech(theta_n theta_n^T)`` (size d(d+1)/2) with the sqrt(2)
-  off-diagonal convention of :mod:`autotight_ros.linalg` (paper 000 divides the diagonal by
+  off-diagonal convention of :mod:`autotight_ros.linalg.svec` (paper 000 divides the diagonal by
   sqrt(2) instead; the two differ by a constant factor, the constraint null spaces are equal).
   ``|theta|^2`` is then the sum of the diagonal entries of ``y``.
 
@@ -20,7 +20,8 @@ from typing import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.linalg import SQRT2, sym_csr, vech, vech_indices, vech_size
+from autotight_ros.linalg.svec import SQRT2, vech, vech_indices, vech_size
+from autotight_ros.linalg.sym_sparse import sym_csr
 from autotight_ros.problems.base import Lifter
 from autotight_ros.types import InvalidMeasurement, RangeMeasurements
 
@@ -182,37 +183,3 @@ def condition_ranges(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeC
     sig = None if meas.sigmas is None else np.asarray(meas.sigmas) / s
     out = RangeMeasurements(anchors=(meas.anchors - abar) / s, ranges=meas.ranges / s, sigmas=sig, ids=meas.ids)
     return out, RangeConditioning(abar=abar, scale=s)
-
-
-# ----------------------------------------------------------------------------- local minima
-#: Near-coplanar anchors (heights within +-``height_spread``/2 of a plane), position above it:
-#: the cost is almost mirror-symmetric about the anchor plane and a local solver started on the
-#: wrong side stops in a local minimum there (paper 000 section VIII, fig 20).
-LOCAL_MINIMUM_CONFIG = dict(n_anchors=6, box=10.0, height_spread=0.6, height=2.0, noise=0.05)
-
-
-def local_minimum_instance(seed: int = 0, max_tries: int = 50):
-    """(RangeMeasurements, bad_init): LM from ``bad_init`` (the true position mirrored through
-    the anchor plane) converges to a local minimum with a clearly higher cost than the global one.
-
-    Deterministic in ``seed`` (draws from ``default_rng([seed, k])``, k = 0, 1, ...).
-    """
-    from autotight_ros.local.range_gn import gauss_newton_range  # local solvers sit above problems
-
-    cfg = LOCAL_MINIMUM_CONFIG
-    for k in range(max_tries):
-        rng = np.random.default_rng([seed, k])
-        n = cfg["n_anchors"]
-        anchors = np.column_stack([rng.uniform(0, cfg["box"], size=(n, 2)),
-                                   rng.uniform(-cfg["height_spread"] / 2, cfg["height_spread"] / 2, size=n)])
-        theta = np.array([*rng.uniform(0.3 * cfg["box"], 0.7 * cfg["box"], size=2), cfg["height"]])
-        r = np.linalg.norm(anchors - theta, axis=1) + cfg["noise"] * rng.normal(size=n)
-        meas = RangeMeasurements(anchors=anchors, ranges=np.abs(r), sigmas=np.full(n, cfg["noise"]),
-                                 ids=np.arange(n))
-        bad_init = theta * np.array([1.0, 1.0, -1.0])
-        good = gauss_newton_range(meas, init=theta)
-        bad = gauss_newton_range(meas, init=bad_init)
-        if (bad.converged and bad.cost > 1.5 * good.cost + 1e-9
-                and np.linalg.norm(bad.position - good.position) > 1.0):
-            return meas, bad_init
-    raise RuntimeError(f"no local minimum found for seed {seed} in {max_tries} draws")

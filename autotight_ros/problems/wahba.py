@@ -14,7 +14,8 @@ import scipy.sparse as sp
 
 from autotight_ros.geometry.so3 import hat, project_so3, random_rotation
 from autotight_ros.geometry.stereo import project, triangulate
-from autotight_ros.linalg import linearly_independent_subset, sym_csr
+from autotight_ros.linalg.prune import linearly_independent_subset
+from autotight_ros.linalg.sym_sparse import sym_csr
 from autotight_ros.problems.base import Lifter
 from autotight_ros.types import InvalidMeasurement, Pose, StereoCamera, WahbaMeasurements
 
@@ -290,34 +291,3 @@ def condition_wahba(meas: WahbaMeasurements) -> tuple[WahbaMeasurements, WahbaCo
     out = WahbaMeasurements(landmarks=(meas.landmarks - mbar) / s, points=meas.points / s,
                             weights=meas.weights * s**2, ids=meas.ids)
     return out, WahbaConditioning(mbar=mbar, scale=s)
-
-
-# ----------------------------------------------------------------------------- local minima
-#: Configuration in which Gauss-Newton from a poor initial pose often stops in a genuine local
-#: minimum of the stereo Wahba cost: paper-II camera, 6 landmarks, 1 m cube 3 m away, half the
-#: table-II pixel noise. Poor initial poses: the true pose turned by pi about a camera axis.
-LOCAL_MINIMUM_CONFIG = dict(noise=0.5, n_landmarks=6, distance=3.0, cube_side=1.0)
-
-
-def local_minimum_instance(seed: int = 0, max_tries: int = 50):
-    """(measurements, bad_init): GN from ``bad_init`` converges to a local minimum whose cost is
-    at least 1.5x the global one (see ``docs/core-problems.md``; checked in the tests).
-
-    Deterministic in ``seed``: instances drawn from ``default_rng([seed, k])`` for k = 0, 1, ...
-    until one of the three pi-rotated initial poses ends in such a minimum.
-    """
-    from autotight_ros.geometry.so3 import exp_so3, rotation_angle_between
-    from autotight_ros.local.wahba_gn import gauss_newton_se3  # local solvers sit above problems
-
-    for k in range(max_tries):
-        rng = np.random.default_rng([seed, k])
-        gt, meas = simulate_stereo(rng, **LOCAL_MINIMUM_CONFIG)
-        good = gauss_newton_se3(meas, init=gt, max_iter=200)
-        for axis in np.eye(3):
-            R = exp_so3(np.pi * axis)
-            init = Pose(C=R @ gt.C, t=R @ gt.t)  # same camera position, turned around
-            res = gauss_newton_se3(meas, init=init, max_iter=200)
-            if (res.converged and res.cost > 1.5 * good.cost
-                    and rotation_angle_between(res.pose.C, good.pose.C) > 0.5):
-                return meas, init
-    raise RuntimeError(f"no local minimum found for seed {seed} in {max_tries} draws")

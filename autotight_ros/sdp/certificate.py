@@ -8,11 +8,12 @@ A candidate is globally optimal if multipliers (rho, lam) give ``H(rho, lam) x_h
 2. ``family_newton`` (no SDP, only with redundant constraints): a few barrier-Newton steps over the
    affine family of multipliers solving (1), see ``multiplier_search.py``.
 
-For rotation-equivariant constraint sets (Wahba, detected once per set: ``RotationFrame``) both
-candidates are first computed in a canonical frame whose pseudo-inverse, null space and family
-directions are precomputed (no per-pose QR/SVD, a 9x9 instead of a 12x12 eigen-decomposition);
-they are mapped back and evaluated exactly like the others, and the general path runs whenever
-none of them certifies.
+With a problem-specific certificate frame passed to the :class:`Certifier` (Wahba:
+``problems/wahba_frame.py`` ``RotationFrame``, detected once per constraint set) both candidates
+are first computed in a canonical frame whose pseudo-inverse, null space and family directions are
+precomputed (no per-pose QR/SVD, a 9x9 instead of a 12x12 eigen-decomposition); they are mapped
+back and evaluated exactly like the others, and the general path runs whenever none of them
+certifies.
 3. ``eps_sdp`` (optional): the epsilon-relaxed feasibility SDP of paper 000 VII-C,
    ``min eps s.t. |H x_hat| <= eps 1, H >= 0``, searched over the whole affine family of
    multipliers (only useful when they are not unique, i.e. with redundant constraints).
@@ -29,20 +30,21 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lapack
+from scipy.linalg import lapack as scipy_lapack
 
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
-from autotight_ros import small_linalg
-from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch, RotationFrame
+from autotight_ros.linalg import lapack
+from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch
 from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
-from autotight_ros.sdp.svec import svec
+from autotight_ros.types import CertificateMethod
+from autotight_ros.linalg.svec import svec
 
 
 #: the QR fast path of the min-norm multipliers needs its kept triangle this well conditioned
@@ -62,7 +64,7 @@ class Certificate:
     H: Optional[np.ndarray]  # certificate matrix in the caller's units
     dual_cost: float       # certified lower bound on the optimum (caller's units)
     rdg: float             # (q_hat - dual_cost) / max(|q_hat|, floor)
-    method: str            # "projected" | "least_squares" | "family_newton" | "eps_sdp" | "none"
+    method: CertificateMethod
     cost: float = float("nan")  # q_hat = x_hat^T Q x_hat
     reason: str = ""
     solve_ms: float = float("nan")
@@ -110,7 +112,10 @@ class Certifier:
     """
 
     def __init__(self, A0, As, thresholds: TightnessThresholds | None = None,
-                 settings: SdpSettings | None = None):
+                 settings: SdpSettings | None = None, frame: Optional[Callable] = None):
+        """``frame``: optional ``detect(mats, b, lstsq_rcond, null_rtol) -> frame | None`` of the
+        problem (e.g. ``problems.wahba_frame.RotationFrame.detect``); a frame supplies extra
+        candidate multipliers, each evaluated with the sound bound like all others."""
         self.thresholds = thresholds or TightnessThresholds()
         self.settings = settings or SdpSettings()
         self.constraints = ConstraintSet.build(A0, As)
@@ -123,8 +128,7 @@ class Certifier:
         self._svec_mats = None
         b = np.zeros(m)
         b[0] = self._h_target
-        # Wahba-like sets: family data precomputed at a canonical x0 (multiplier_search.py)
-        self._frame = RotationFrame.detect(mats, b, self._lstsq_rcond)
+        self._frame = frame(mats, b, self._lstsq_rcond, NULL_RTOL) if frame is not None else None
 
     @property
     def has_redundancy(self) -> bool:
@@ -155,7 +159,7 @@ class Certifier:
         max_viol = float(np.max(np.abs(viol)))
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
-                               float("nan"), float("inf"), "none", cost_n * q_scale,
+                               float("nan"), float("inf"), CertificateMethod.NONE, cost_n * q_scale,
                                reason=f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})",
                                solve_ms=(time.perf_counter() - t0) * 1e3)
         bound = _LazyBound(x_norm_sq_bound)
@@ -163,7 +167,7 @@ class Certifier:
         if multipliers is not None:
             y0 = self._conditioned_multipliers(multipliers, q_scale)
             dy = np.linalg.lstsq(MX.T, -Qnx - MX.T @ y0, rcond=None)[0]
-            best = self._evaluate(Qn, x, cost_n, y0 + dy, bound, "projected")
+            best = self._evaluate(Qn, x, cost_n, y0 + dy, bound, CertificateMethod.PROJECTED)
         if (best is None or not best.certified) and self._frame is not None:
             cand = self._frame_candidates(Qn, x, cost_n, bound)
             if cand is not None and cand.certified:
@@ -175,7 +179,7 @@ class Certifier:
         if not best.certified and use_sdp and self.has_redundancy:
             y_sdp = self._eps_sdp(Qn, x, MX)
             if y_sdp is not None:
-                cand = self._evaluate(Qn, x, cost_n, y_sdp, bound, "eps_sdp")
+                cand = self._evaluate(Qn, x, cost_n, y_sdp, bound, CertificateMethod.EPS_SDP)
                 if cand.certified or cand.rdg < best.rdg:
                     best = cand
         cert = self._certificate(best, q_scale, cost_n)
@@ -188,7 +192,7 @@ class Certifier:
         cons, thr = self.constraints, self.thresholds
         y, null = self._min_norm_multipliers(MX, -Qnx)
         if not self.has_redundancy or null.shape[1] == 0:
-            return self._evaluate(Qn, x, cost_n, y, bound, "least_squares")
+            return self._evaluate(Qn, x, cost_n, y, bound, CertificateMethod.LEAST_SQUARES)
         H0 = self._certificate_matrix(Qn, y)
         search = FamilySearch(H0, x, null, self._mats_flat)
         ls = None
@@ -197,43 +201,44 @@ class Certifier:
         B = bound() if lam_s < 0 else None
         if not (lam_s < 0 and B is not None and math.isfinite(B)
                 and rdg(cost_n, -rho + lam_s * B, floor=thr.rdg_floor_rel) > thr.rdg_max):
-            ls = self._evaluate(Qn, x, cost_n, y, bound, "least_squares", H0)
+            ls = self._evaluate(Qn, x, cost_n, y, bound, CertificateMethod.LEAST_SQUARES, H0)
             if ls.certified:
                 return ls
         # else: even the upper estimate of its lower bound fails, so the min-norm multipliers
         # cannot certify; skip their eigen-decomposition and go on with the family
         best = ls
         for dz in search.candidates():
-            fam = self._evaluate(Qn, x, cost_n, y + dz, bound, "family_newton")
+            fam = self._evaluate(Qn, x, cost_n, y + dz, bound, CertificateMethod.FAMILY_NEWTON)
             if fam.certified:
                 return fam
             if best is None or fam.rdg < best.rdg:
                 best = fam
         if ls is None:
-            ls = self._evaluate(Qn, x, cost_n, y, bound, "least_squares", H0)
+            ls = self._evaluate(Qn, x, cost_n, y, bound, CertificateMethod.LEAST_SQUARES, H0)
             if ls.certified or best is None or ls.rdg <= best.rdg:
                 best = ls
         return best
 
     def _frame_candidates(self, Qn, x, cost_n, bound) -> Optional["_Trial"]:
-        """First certified trial among the rotation-frame candidates (multiplier_search.py
-        RotationFrame): the canonical min-norm multipliers when S(0) is already positive
+        """First certified trial among the certificate-frame candidates (e.g.
+        problems/wahba_frame.py): the canonical min-norm multipliers when S(0) is already positive
         definite, then up to FRAME_NEWTON_STEPS barrier-Newton steps; each is mapped back to x
         and evaluated by :meth:`_evaluate` like any other. None (or the last trial) if none
         certifies: the general path then runs as if this one did not exist."""
         found = self._frame.search(Qn, x)
         if found is None:
             return None
-        search, y0c, R = found
+        S0, y0c, R = found
+        search = FamilySearch.from_compressed(S0, self._frame.N0, self._frame.Sk_rows)
         trial = None
         if search.compressed_eigh[0][0] > 0:
             trial = self._evaluate(Qn, x, cost_n, self._frame.to_original(y0c, R), bound,
-                                   "least_squares")
+                                   CertificateMethod.LEAST_SQUARES)
             if trial.certified:
                 return trial
         for dz in search.candidates(FRAME_NEWTON_STEPS):
             trial = self._evaluate(Qn, x, cost_n, self._frame.to_original(y0c + dz, R), bound,
-                                   "family_newton")
+                                   CertificateMethod.FAMILY_NEWTON)
             if trial.certified:
                 return trial
         return trial
@@ -248,7 +253,7 @@ class Certifier:
         rank and the kept block is well conditioned; otherwise one SVD (exactly numpy's lstsq).
         """
         m = MX.shape[0]
-        qr, jpvt, tau, _, info = lapack.dgeqp3(MX)
+        qr, jpvt, tau, _, info = scipy_lapack.dgeqp3(MX)
         if info == 0:
             d = np.abs(qr.diagonal())
             d0 = float(d[0]) if len(d) else 0.0
@@ -260,13 +265,13 @@ class Certifier:
                 full[:, :kk] = qr[:, :kk]
                 tau_full = np.zeros(m)
                 tau_full[:kk] = tau[:kk]
-                Qf, _, info = lapack.dorgqr(full, tau_full)
+                Qf, _, info = scipy_lapack.dorgqr(full, tau_full)
                 R_r = np.triu(qr[:r])                   # [R11 R12] (r x n), columns permuted
                 Pb = b[jpvt - 1]                        # P^T b
-                w, ok = small_linalg.spd_solve(R_r @ R_r.T, R_r @ Pb)
+                w, ok = lapack.spd_solve(R_r @ R_r.T, R_r @ Pb)
                 if info == 0 and ok:
                     return Qf[:, :r] @ w, Qf[:, r:]
-        U, sv, Vt = small_linalg.svd(MX.T)
+        U, sv, Vt = lapack.svd(MX.T)
         s0 = float(sv[0])
         r = int(np.count_nonzero(sv > self._lstsq_rcond * s0)) if s0 > 0 else 0
         r_null = int(np.count_nonzero(sv > NULL_RTOL * s0)) if s0 > 0 else 0
@@ -292,7 +297,7 @@ class Certifier:
         if Hn is None:
             Hn = self._certificate_matrix(Qn, y)
         eps = float(np.max(np.abs(Hn @ x)))
-        ev = small_linalg.eigvalsh(Hn)
+        ev = lapack.eigvalsh(Hn)
         min_eig = float(ev[0])
         rho = float(y[0] / cons.norms[0])
         if min_eig >= 0.0:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.linalg import linearly_independent_subset
+from autotight_ros.linalg.prune import linearly_independent_subset
 
 
 def as_dense(M) -> np.ndarray:

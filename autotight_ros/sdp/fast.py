@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.result import SdpResult, extract_solution, svr
 from autotight_ros.sdp.settings import SdpSettings
-from autotight_ros.sdp.svec import smat, svec, svec_layout
+from autotight_ros.linalg.svec import smat, svec, svec_layout
 
 _STATUS = {"Solved": "optimal", "AlmostSolved": "inaccurate"}
 

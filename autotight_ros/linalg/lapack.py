@@ -1,11 +1,9 @@
 """LAPACK calls for the tiny dense matrices of the per-pose hot path (3x3 .. 21x21).
 
-``numpy.linalg`` spends 3-8 us per call on tiny matrices in its Python wrapper (type promotion,
-error-state contexts), more than LAPACK needs for the factorisation itself; these wrappers call
-the same LAPACK routines (``?posv``, ``?syevd``, ``?gesdd``, ``?gesv``) through
-``scipy.linalg.lapack`` directly and turn a non-zero ``info`` into ``numpy.linalg.LinAlgError``.
-Measured on this machine: solve 6x6 4.2 -> 1.1 us, Cholesky test + solve 7.8 -> 1.1 us,
-eigenvalues 13x13 10.4 -> 7.6 us, SVD 3x3 8.8 -> 3.4 us (docs/performance.md).
+The wrappers call the LAPACK routines that ``numpy.linalg`` uses (``?posv``, ``?syevd``,
+``?gesdd``, ``?gesv``) through ``scipy.linalg.lapack`` directly, without numpy's per-call Python
+overhead, and turn a non-zero ``info`` into ``numpy.linalg.LinAlgError``. Timings:
+docs/performance.md.
 """
 from __future__ import annotations
 
@@ -54,17 +52,6 @@ def svd(A: np.ndarray, full_matrices: bool = True):
     if info != 0:
         raise LinAlgError(f"SVD did not converge (dgesdd info {info})")
     return u, s, vt
-
-
-def nearest_rotation(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation (Frobenius) to a finite 3x3 matrix, det +1 (as geometry.so3.project_so3)."""
-    U, _, Vt = svd(M)
-    R = U @ Vt
-    if det3(R) < 0:
-        U = U.copy()
-        U[:, 2] = -U[:, 2]
-        R = U @ Vt
-    return R
 
 
 def det3(A: np.ndarray) -> float:

@@ -18,7 +18,7 @@ a list of them, nothing is executed or unpickled)::
       "templates": [Template.to_json(), ...]
     }
 
-A template (see :mod:`autotight_ros.learning.template`) lists its variables with sizes and, per
+A template (see :mod:`autotight_ros.constraints.template`) lists its variables with sizes and, per
 parameter monomial (``[[name, component], ...]``, ``[]`` = 1), the non-zero blocks of its
 symmetric matrix as index/value lists. :func:`load_templates` validates all of it and raises
 :class:`TemplateError` with the file name and the reason for anything else.
@@ -34,9 +34,10 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.learning.apply import ApplicationError, apply_templates, independent_subset
-from autotight_ros.learning.parameters import PARAMETER_LIFTINGS
-from autotight_ros.learning.template import Template, split_index
+from autotight_ros.constraints.apply import ApplicationError, apply_templates, independent_subset
+from autotight_ros.constraints.parameters import PARAMETER_LIFTINGS
+from autotight_ros.constraints.template import Template, split_index
+from autotight_ros.errors import AutotightError
 
 FORMAT = "autotight-templates"
 VERSION = 1
@@ -46,7 +47,7 @@ _REQUIRED = ("format", "version", "name", "problem", "lifting", "variables", "pa
              "setup", "counts", "learning_seconds", "timings", "templates")
 
 
-class TemplateError(ValueError):
+class TemplateError(AutotightError, ValueError):
     """A templates file is missing, corrupt, of another version, or does not fit the problem."""
 
 

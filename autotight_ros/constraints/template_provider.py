@@ -1,10 +1,10 @@
-"""Learned templates as a constraint provider for the estimators (issue 3, paper 000 VII-A).
+"""Learned templates as a constraint provider for the estimators (paper 000 VII-A).
 
-:class:`TemplateConstraints` implements the ``ConstraintProvider`` protocol of
-:mod:`autotight_ros.estimators.constraints`: ``constraints(lifter, parameters)`` returns the
+:class:`TemplateConstraints` implements the ``ConstraintProvider`` interface of
+:mod:`autotight_ros.constraints.providers`: ``constraints(lifter, parameters)`` returns the
 lifter's primary constraints followed by the applied templates (eq 20 with that pose's
-parameters), linearly dependent ones removed, A0 excluded. Importing this module registers the
-factory under the name ``"templates"`` (``EstimatorConfig(constraints="templates")``).
+parameters), linearly dependent ones removed, A0 excluded. :func:`provider_from_config` builds it
+for ``EstimatorConfig(constraints="templates")``.
 """
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from typing import Optional
 
 import scipy.sparse as sp
 
-from autotight_ros.estimators.constraints import ConstraintProvider, register_provider
-from autotight_ros.learning.templates import TemplateError, TemplateSet, load_templates, prune
+from autotight_ros.constraints.providers import ConstraintProvider
+from autotight_ros.constraints.templates import TemplateError, TemplateSet, load_templates, prune
 from autotight_ros.paths import templates_dir
 
 #: lifter.name -> (problem, lifting) of the shipped template file
@@ -41,7 +41,7 @@ def template_path_for_lifter(lifter, directory=None) -> Path:
 
 
 class TemplateConstraints(ConstraintProvider):
-    """Primary constraints + learned templates applied to the lifter (issue 3)."""
+    """Primary constraints + learned templates applied to the lifter."""
 
     name = "templates"
 
@@ -72,10 +72,8 @@ class TemplateConstraints(ConstraintProvider):
 
 
 def provider_from_config(config, lifter) -> TemplateConstraints:
-    """Factory registered under "templates": the lifter's template file from
-    ``config.templates_dir`` (or the shipped ``config/templates``)."""
+    """The "templates" provider: the lifter's template file from ``config.templates_dir`` (or the
+    shipped ``config/templates``)."""
     path = template_path_for_lifter(lifter, getattr(config, "templates_dir", None))
     return TemplateConstraints.from_file(path, getattr(config, "template_subset", "all"))
 
-
-register_provider("templates", provider_from_config)

@@ -3,12 +3,13 @@
 ``ConstraintProvider.constraints(lifter, parameters)`` returns the full list (primary first) of
 ``<A_i, X> = 0`` matrices. Providers that do not depend on the parameters (landmarks) let the
 estimators build the SDP and the certificate once and reuse them for every pose.
-The learning layer registers its ``TemplateConstraints`` factory under ``"templates"`` with
-:func:`register_provider` (issue 3); until then that choice raises a clear error.
+The learned templates are :mod:`autotight_ros.constraints.template_provider`; the configured
+name (``primary``, ``analytic``, ``templates``) is mapped to a provider by
+:func:`autotight_ros.constraints.factory.make_provider`.
 """
 from __future__ import annotations
 
-from typing import Callable, Optional
+from typing import Optional
 
 import scipy.sparse as sp
 
@@ -42,31 +43,3 @@ class AnalyticWahbaConstraints(ConstraintProvider):
         if not hasattr(lifter, "analytic_redundant_constraints"):
             raise ValueError(f"lifter {lifter.name!r} has no analytic redundant constraints")
         return lifter.analytic_redundant_constraints(independent=True)
-
-
-_FACTORIES: dict[str, Callable] = {}
-
-
-def register_provider(name: str, factory: Callable) -> None:
-    """Register ``factory(config, lifter) -> ConstraintProvider`` under a config name."""
-    _FACTORIES[name] = factory
-
-
-def make_provider(config, lifter) -> ConstraintProvider:
-    """Provider for ``config.constraints`` ("primary", "analytic", or a registered name)."""
-    name = config.constraints
-    if name == "templates" and name not in _FACTORIES:
-        try:  # the learning layer registers itself on import (it sits below the estimators)
-            import autotight_ros.learning.provider  # noqa: F401
-        except ImportError:
-            pass
-    if name in _FACTORIES:
-        return _FACTORIES[name](config, lifter)
-    if name == "primary":
-        return PrimaryOnly()
-    if name == "analytic":
-        if hasattr(lifter, "analytic_redundant_constraints"):
-            return AnalyticWahbaConstraints()
-        return PrimaryOnly()  # range-only z: the substitution constraints are already tight
-    raise ValueError(f"constraint set {name!r} is not available (no provider registered; the "
-                     "learning layer registers 'templates')")

@@ -2,7 +2,7 @@
 parameter dependence is factored out, ``A(p) = sum_k kappa_k(p) A_k`` (eq 20).
 
 Variables and parameters carry an index suffix (``x_0``, ``z_0``, ``a_0``); applying the template
-to other variables means renaming the indices (:mod:`autotight_ros.learning.apply`).
+to other variables means renaming the indices (:mod:`autotight_ros.constraints.apply`).
 """
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from autotight_ros.learning import parameters as par
-from autotight_ros.learning.poly_matrix import PolyMatrix, PolyMatrixError
+from autotight_ros.constraints import parameters as par
+from autotight_ros.constraints.poly_matrix import PolyMatrix, PolyMatrixError
 
 _INDEXED = re.compile(r"^(.+)_(\d+)$")
 SOURCES = ("learned", "primary")
@@ -71,7 +71,7 @@ class Template:
     # ------------------------------------------------------------------ fast application
     def compiled(self):
         """Per term: (monomial, rows, cols, vals) of the full symmetric matrix in the template's
-        own layout; cached, used by :func:`autotight_ros.learning.apply.apply_templates`."""
+        own layout; cached, used by :func:`autotight_ros.constraints.apply.apply_templates`."""
         if self._compiled is None:
             out = []
             for mono, pm in self.terms:

@@ -16,11 +16,13 @@ from typing import Iterable, Mapping
 import numpy as np
 import scipy.sparse as sp
 
+from autotight_ros.errors import AutotightError
+
 #: Entries with absolute value below this are dropped when building from a dense/sparse matrix.
 ZERO_TOL = 1e-12
 
 
-class PolyMatrixError(ValueError):
+class PolyMatrixError(AutotightError, ValueError):
     """Raised for unknown variables, size mismatches or non-symmetric diagonal blocks."""
 
 

@@ -15,14 +15,16 @@ from typing import Mapping, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from autotight_ros.learning import parameters as par
-from autotight_ros.learning.template import Template, split_index, with_index
+from autotight_ros.constraints import parameters as par
+from autotight_ros.constraints.template import Template, split_index, with_index
+from autotight_ros.linalg.prune import linearly_independent_subset
+from autotight_ros.errors import AutotightError
 
 #: A constraint is dependent when the QR residual of its vech is below this fraction of its norm.
 PRUNE_TOL = 1e-6
 
 
-class ApplicationError(ValueError):
+class ApplicationError(AutotightError, ValueError):
     """A template cannot be applied (size mismatch, missing parameter)."""
 
 
@@ -107,42 +109,6 @@ def apply_templates(templates: Sequence[Template], var_dims: Mapping[str, int],
     return mats, sources
 
 
-def _vech_rows(A: sp.spmatrix, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(positions, values) of the non-zeros of vech(A) (row-wise upper triangle, sqrt(2) off-diag)."""
-    U = sp.triu(A, format="coo")
-    i, j, v = U.row.astype(np.int64), U.col.astype(np.int64), U.data
-    pos = i * n - i * (i - 1) // 2 + (j - i)
-    return pos, np.where(i == j, v, np.sqrt(2.0) * v)
-
-
 def independent_subset(mats: Sequence[sp.spmatrix], tol: float = PRUNE_TOL) -> list[int]:
-    """Indices of a maximal linearly independent subset, preferring earlier matrices.
-
-    QR by re-orthogonalised Gram-Schmidt of the stacked vech's, restricted to the rows any matrix
-    touches (so large sparse problems stay cheap): constraint j is kept when the part of it outside
-    the span of the kept constraints 0..j-1 (the R_jj of the QR) exceeds ``tol`` times its norm.
-    """
-    if not mats:
-        return []
-    n = mats[0].shape[0]
-    cols = [_vech_rows(A, n) for A in mats]
-    used = np.unique(np.concatenate([p for p, _ in cols]))
-    M = np.zeros((len(used), len(mats)))
-    for k, (p, v) in enumerate(cols):
-        np.add.at(M[:, k], np.searchsorted(used, p), v)
-    basis = np.zeros((len(used), min(len(used), len(mats))))
-    kept: list[int] = []
-    for k in range(len(mats)):
-        c = M[:, k]
-        norm = np.linalg.norm(c)
-        if norm == 0.0 or len(kept) == basis.shape[1]:
-            continue
-        c = c / norm
-        Qk = basis[:, :len(kept)]
-        c = c - Qk @ (Qk.T @ c)
-        c = c - Qk @ (Qk.T @ c)
-        r = np.linalg.norm(c)
-        if r > tol:
-            basis[:, len(kept)] = c / r
-            kept.append(k)
-    return kept
+    """Indices of a linearly independent subset at the template tolerance (linalg/prune.py)."""
+    return linearly_independent_subset(mats, tol)

@@ -1,0 +1,1 @@
+"""Instance generators: random problems and planted local minima (above problems and local)."""

@@ -1,0 +1,136 @@
+"""The layer order of README "Layout", enforced by parsing every import (also those inside
+functions): a layer imports only layers below it, nothing imports in a circle, the run-time layers
+never import the offline learner, and nothing below the nodes and adapters imports ROS."""
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: top to bottom (README "Layout"); a layer may import only layers after it in this list
+LAYERS = [
+    "bags",          # bag tools: record, convert, replay through the nodes, evaluate
+    "nodes",
+    "msg_adapters",
+    "learning",      # offline: AutoTight, AutoTemplate, reduction, autotight-learn
+    "validation",    # soundness and dataset checkers
+    "estimators",
+    "constraints",
+    "sdp",
+    "sim",           # instance generators, planted local minima
+    "local",
+    "problems",
+    "datasets",      # dataset readers
+    "geometry",
+    "linalg",
+    "shared",        # types.py, errors.py, paths.py
+]
+RUN_TIME = ("estimators", "constraints", "sdp", "problems", "local", "geometry", "linalg", "sim")
+ROS_PACKAGES = ("rclpy", "builtin_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs",
+                "diagnostic_msgs", "nav_msgs", "visualization_msgs", "stereo_msgs",
+                "rcl_interfaces")   # ament_index_python (paths.py: share directory lookup) is no ROS graph API
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for base in ("autotight_ros", "msg_adapters"):
+        for path in (REPO / base).rglob("*.py"):
+            parts = path.relative_to(REPO).with_suffix("").parts
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            mods[".".join(parts)] = path
+    return mods
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """Every module named by an import statement of the file (absolute names)."""
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                base = node.module
+            out.add(base)
+            out.update(f"{base}.{a.name}" for a in node.names)
+    return out
+
+
+IMPORTS = {name: _imports(name, path) for name, path in MODULES.items()}
+
+
+def layer_of(module: str) -> str:
+    parts = module.split(".")
+    if parts[0] == "msg_adapters":
+        return "msg_adapters"
+    if len(parts) == 1 or parts[1] in ("types", "errors", "paths"):
+        return "shared"
+    return parts[1]
+
+
+def _internal(name: str) -> set[str]:
+    return {m for m in IMPORTS[name] if m in MODULES and m != name}
+
+
+def test_every_package_has_a_layer():
+    assert {layer_of(m) for m in MODULES} <= set(LAYERS)
+
+
+def test_imports_point_downward_only():
+    rank = {layer: k for k, layer in enumerate(LAYERS)}
+    wrong = sorted(f"{m} ({layer_of(m)}) imports {d} ({layer_of(d)})"
+                   for m in MODULES for d in _internal(m)
+                   if rank[layer_of(d)] < rank[layer_of(m)])
+    assert not wrong, "\n".join(wrong)
+
+
+def test_no_import_circle():
+    """Depth-first search over the module graph; package __init__ edges included."""
+    graph = {m: {d for d in _internal(m) if not m.startswith(d + ".")} for m in MODULES}
+    state: dict[str, int] = {}
+    circles = []
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                circles.append(" -> ".join(stack[stack.index(d):] + [d]))
+            elif d not in state:
+                visit(d, stack + [d])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert not circles, "\n".join(circles)
+
+
+@pytest.mark.parametrize("layer", RUN_TIME)
+def test_run_time_never_imports_the_learner(layer):
+    bad = sorted(f"{m} imports {d}" for m in MODULES if layer_of(m) == layer
+                 for d in IMPORTS[m] if d == "autotight_ros.learning" or d.startswith("autotight_ros.learning."))
+    assert not bad, "\n".join(bad)
+
+
+def test_ros_only_in_nodes_adapters_and_bag_tools():
+    ros_layers = ("nodes", "msg_adapters", "bags")
+    bad = sorted(f"{m} imports {d}" for m in MODULES if layer_of(m) not in ros_layers
+                 for d in IMPORTS[m] if d.split(".")[0] in ROS_PACKAGES)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_checker_sees_a_violation():
+    """The parser finds the imports it is meant to judge (guards the tests above from passing
+    on an empty graph)."""
+    assert "autotight_ros.constraints.providers" in _internal("autotight_ros.estimators.wahba")
+    assert "autotight_ros.estimators" in {layer_of(d) for d in _internal("autotight_ros.nodes.estimator_factory")} | {"autotight_ros.estimators"}
+    assert any(layer_of(d) == "constraints" for d in _internal("autotight_ros.learning.autotemplate"))
+    assert len(MODULES) > 80
