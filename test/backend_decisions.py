@@ -9,7 +9,8 @@ from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaE
 from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.kernels import BACKEND
 from autotight_ros.problems.range_only import RangeOnlyLifter
-from autotight_ros.problems.wahba import local_minimum_instance, simulate_stereo
+from autotight_ros.problems.wahba import simulate_stereo
+from autotight_ros.sim.local_minima import wahba_local_minimum_instance
 from autotight_ros.types import Pose, WahbaMeasurements
 
 
@@ -24,7 +25,7 @@ def problems():
             out.append((meas, None))
             out.append((meas, Pose(C=exp_so3(np.pi * np.eye(3)[n % 3]) @ gt.C, t=gt.t)))
     for seed in range(4):
-        meas, init = local_minimum_instance(seed)
+        meas, init = wahba_local_minimum_instance(seed)
         out.append((meas, init))
     meas = out[0][0]
     W = meas.weights.copy()

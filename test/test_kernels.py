@@ -17,7 +17,7 @@ from autotight_ros.local.wahba_gn import _procrustes, scalar_weights
 from autotight_ros.problems.wahba import simulate_stereo, wahba_cost_matrix
 from autotight_ros.sdp.conditioning import q_scale_of
 from autotight_ros.sdp.covariance import fim_covariance
-from autotight_ros.sdp.multiplier_search import Z_RADIUS
+from autotight_ros.sdp.multiplier_search import Z_RADIUS, FamilySearch
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba backend not active")
 ROOT = Path(__file__).resolve().parent.parent
@@ -80,7 +80,8 @@ def test_frame_kernels_reproduce_the_rotation_frame_candidates():
         ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
         x = ad.lift(ad.local_solve(None))
         Qn = ad.Q / q_scale_of(ad.Q)
-        search, y0c, R = fr.search(Qn, x)
+        S0_ref, y0c, R = fr.search(Qn, x)
+        search = FamilySearch.from_compressed(S0_ref, fr.N0, fr.Sk_rows)
         expected = [fr.to_original(y0c + dz, R) for dz in search.candidates(3)]
         ok, S0, y0k, Rk, e, V = kc.frame_setup(Qn, x, fr.Ur, fr.P0, fr._Mc)
         assert ok and np.allclose(y0k, y0c, atol=1e-12) and np.allclose(Rk, R)
@@ -88,7 +89,7 @@ def test_frame_kernels_reproduce_the_rotation_frame_candidates():
         t, kappa, e = kc.family_start(S0, e)
         z, got = np.zeros(fr.N0.shape[1]), []
         for it in range(3):
-            go, z, t, kappa = kc.family_step(S0, fr._Sk_rows, z, t, kappa, e, V, it, Z_RADIUS)
+            go, z, t, kappa = kc.family_step(S0, fr.Sk_rows, z, t, kappa, e, V, it, Z_RADIUS)
             if not go:
                 break
             got.append(kc.to_original(y0k + fr.N0 @ z, Rk, fr._mats_flat, fr._span_pinv))

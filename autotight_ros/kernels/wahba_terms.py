@@ -116,7 +116,7 @@ def checked_terms(m, p, W):
 
 @njit
 def nearest_rotation(M):
-    """Nearest rotation (Frobenius) to a finite 3x3 matrix, det +1 (small_linalg.nearest_rotation)."""
+    """Nearest rotation (Frobenius) to a finite 3x3 matrix, det +1 (geometry.so3.project_so3)."""
     U, _, Vt = np.linalg.svd(M)
     R = U @ Vt
     if np.linalg.det(R) < 0:
