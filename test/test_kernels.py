@@ -152,3 +152,19 @@ def test_range_kernels_follow_the_numpy_solver_and_covariance():
             L[4] = 2.0 * th
             ev, cov = information_z(ad.Q, th)
             assert np.allclose(cov, fim_covariance(ad.Q, L), rtol=1e-9)
+
+
+def test_estimate_many_equals_one_estimate_per_pose():
+    from autotight_ros.types import WahbaMeasurements
+    est = WahbaEstimator(EstimatorConfig())
+    meas = _instances(2, sizes=(8, 20))
+    bad = WahbaMeasurements(meas[0].landmarks[:2], meas[0].points[:2], meas[0].weights[:2])
+    batch = est.estimate_many(meas + [bad], stamps=list(range(len(meas) + 1)))
+    for m, e, stamp in zip(meas + [bad], batch, range(len(meas) + 1)):
+        one = est.estimate(m, stamp=stamp)
+        assert (e.status, e.certified, e.stamp) == (one.status, one.certified, stamp)
+        if e.pose is not None:
+            assert np.allclose(e.pose.t, one.pose.t) and np.allclose(e.pose.C, one.pose.C)
+    assert batch[-1].status == "invalid_input"
+    with pytest.raises(ValueError):
+        est.estimate_many(meas, inits=[None])

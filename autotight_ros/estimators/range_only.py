@@ -14,6 +14,7 @@ from typing import Optional
 
 import numpy as np
 
+from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
@@ -120,6 +121,10 @@ class RangeOnlyEstimator:
     @property
     def min_measurements(self) -> int:
         return self.config.min_measurements or DEFAULT_MIN_ANCHORS
+
+    def estimate_many(self, measurements, inits=None, stamps=None) -> list[Estimate]:
+        """One :meth:`estimate` per RangeMeasurements (``estimators.batch.estimate_many``)."""
+        return estimate_many(self.estimate, measurements, inits, stamps)
 
     def estimate(self, meas: RangeMeasurements, init=None, stamp=None) -> Estimate:
         t_start = time.perf_counter()

@@ -25,6 +25,7 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.linalg import lapack
+from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
@@ -296,6 +297,10 @@ class WahbaEstimator:
     def _build_core(self, parameters) -> SolverCore:
         As = self.provider.constraints(self.lifter, parameters)
         return SolverCore(self.lifter.get_A0(), As, self.config, frame=RotationFrame.detect)
+
+    def estimate_many(self, measurements, inits=None, stamps=None) -> list[Estimate]:
+        """One :meth:`estimate` per WahbaMeasurements (``estimators.batch.estimate_many``)."""
+        return estimate_many(self.estimate, measurements, inits, stamps)
 
     def estimate(self, meas: WahbaMeasurements, init: Optional[Pose] = None,
                  stamp: Optional[float] = None) -> Estimate:
