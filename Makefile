@@ -13,15 +13,20 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval bench bench-quick templates soundness overload clean
+.PHONY: venv kernels test demo eval bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m autotight_ros.kernels.warmup
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# compile the numba kernels into the venv's cache (also done by the venv step above)
+kernels: $(STAMP)
+	$(PY) -m autotight_ros.kernels.warmup
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

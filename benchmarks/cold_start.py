@@ -6,7 +6,7 @@ compiling or loading the kernels; ``warm_up_s`` + ``after_warm_up_ms`` is the no
 ``kernels.warmup.warm_up_wahba`` at start, then the first real pose). Scenarios: ``cached``
 (numba's on-disk cache filled by an earlier process, the normal case after the first run),
 ``numpy`` (``AUTOTIGHT_BACKEND=numpy``) and, in the full run only, ``no_cache`` (an empty
-``NUMBA_CACHE_DIR``: everything compiles, the once-per-install cost).
+``AUTOTIGHT_KERNEL_CACHE``: everything compiles, the once-per-install cost).
 """
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ def cold_start(full: bool, log: Callable[[str], None] = print) -> dict:
     out["numpy"] = _probe({"AUTOTIGHT_BACKEND": "numpy"})
     if full:
         with tempfile.TemporaryDirectory() as tmp:
-            out["no_cache"] = _probe({"AUTOTIGHT_BACKEND": "numba", "NUMBA_CACHE_DIR": tmp})
+            out["no_cache"] = _probe({"AUTOTIGHT_BACKEND": "numba", "AUTOTIGHT_KERNEL_CACHE": tmp})
     for name, r in out.items():
         log(f"  cold start {name:9s} ({r['backend']}): import {r['import_s']:.2f} s, first pose "
             f"{r['first_pose_ms']:.1f} ms, second {r['second_pose_ms']:.3f} ms; warm-up "

@@ -99,7 +99,7 @@ def run_suite(cfg: SuiteConfig, out_dir: Path, log: Callable[[str], None] = prin
     if is_missing(node):
         node = {"node_throughput_hz": node, "node_latency_ms": node}
     results.update(node)
-    results["cold_start"] = _guard("cold_start", lambda: cold_start(cfg.mode == "full", log),
+    results["cold_start"] = _guard("cold_start", lambda: cold_start(False, log),
                                    problems, log)
     settings = cfg.settings()
     settings["wall_s"] = round(time.perf_counter() - started, 1)

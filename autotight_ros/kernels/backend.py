@@ -11,6 +11,7 @@ The variable is read once, at import. An unknown value is an error, not a silent
 from __future__ import annotations
 
 import os
+import sys
 
 CHOICES = ("numba", "numpy")
 
@@ -31,9 +32,49 @@ BACKEND, NOTE = _resolve()
 COMPILED = BACKEND == "numba"
 
 
+def kernel_cache_dir() -> str:
+    """Where the compiled kernels are kept: ``AUTOTIGHT_KERNEL_CACHE``, else
+    ``<sys.prefix>/var/cache/autotight_ros/numba-<version>`` (the venv: shared by the source tree
+    and a colcon install of the same sources, which then load instead of compiling again)."""
+    import numba
+    return os.environ.get("AUTOTIGHT_KERNEL_CACHE") or os.path.join(
+        sys.prefix, "var", "cache", "autotight_ros", f"numba-{numba.__version__}")
+
+
+def _install_cache_locator() -> None:
+    """Cache the kernels of this package by *content*, not by file location: numba's own
+    locators key the cache directory on the source path, so an installed copy (colcon) would
+    compile everything again (minutes on a loaded 2-core machine). numba already stamps a cache
+    entry with the SHA-256 of the source file; this locator only fixes the directory. Falls back to
+    numba's defaults when that directory is not writable."""
+    from numba.core import caching
+
+    here = os.path.dirname(os.path.abspath(__file__))
+
+    class _KernelCacheLocator(caching.InTreeCacheLocator):
+        def __init__(self, py_func, py_file):
+            super().__init__(py_func, py_file)
+            self._cache_path = kernel_cache_dir()
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            parts = os.path.normpath(os.path.abspath(py_file)).split(os.sep)
+            if parts[-3:-1] != ["autotight_ros", "kernels"] and os.path.dirname(py_file) != here:
+                return None
+            return super().from_function(py_func, py_file)
+
+    locators = caching.CacheImpl._locator_classes
+    if not any(getattr(c, "__name__", "") == "_KernelCacheLocator" for c in locators):
+        locators.insert(0, _KernelCacheLocator)
+
+
 def njit(fn):
     """``numba.njit(cache=True)`` of ``fn`` under the numba backend; ``fn`` itself otherwise."""
     if not COMPILED:
         return fn
     import numba
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+if COMPILED:
+    _install_cache_locator()

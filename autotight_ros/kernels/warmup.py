@@ -30,3 +30,26 @@ def warm_up_wahba(estimator) -> float:
         _, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
         estimator.estimate(meas)
     return time.perf_counter() - started
+
+
+def main() -> int:
+    """``python -m autotight_ros.kernels.warmup``: compile (or load) every kernel once, so that
+    later processes, including a colcon install of the same sources, only load them."""
+    if not COMPILED:
+        print("AUTOTIGHT_BACKEND=numpy: nothing to compile")
+        return 0
+    from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
+    from autotight_ros.kernels.backend import kernel_cache_dir
+    from autotight_ros.problems.range_only import RangeOnlyLifter
+    seconds = warm_up_wahba(WahbaEstimator(EstimatorConfig()))
+    started = time.perf_counter()
+    _, meas = RangeOnlyLifter(n_positions=1, lifting="z", d=3).simulate(
+        np.random.default_rng(0), noise=0.05, n_anchors=8)
+    RangeOnlyEstimator(EstimatorConfig(constraints="primary")).estimate(meas[0])
+    seconds += time.perf_counter() - started
+    print(f"kernels ready in {kernel_cache_dir()} ({seconds:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
