@@ -1,0 +1,144 @@
+"""``stereo_tag_detector``: rectified stereo images -> AprilTag keypoint cloud for ``stereo_localizer``.
+
+Subscribes ``left/image_rect`` and ``right/image_rect`` (``sensor_msgs/Image`` mono8 / bgr8 / rgb8,
+rectified) and, optionally, ``left/camera_info`` / ``right/camera_info`` (used to check the image
+size); pairs left and right by exact stamp (each side keeps at most ``pair_buffer`` unpaired
+images; older ones are dropped and counted); detects AprilTags with OpenCV's aruco module
+(``family``) and publishes ``keypoints`` (PointCloud2 ``id, u_l, v_l, u_r, v_r``, the layout of
+``msg_adapters.keypoints``) with the image stamp and the left image's frame id: one point per tag
+centre (id = tag id) or, with ``corners``, four per tag (id = 4 * tag + k, see
+``autotight_ros.vision.apriltags``). The landmark map of the localizer must use the same ids.
+No exception leaves a callback: a bad image is logged, counted and skipped.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter, OrderedDict
+from typing import Any, Optional
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+
+from autotight_ros.vision.apriltags import FAMILIES, detect_tags, make_detector, stereo_keypoints
+from msg_adapters.errors import AdapterError
+from msg_adapters.images import gray_from_image
+from msg_adapters.keypoints import cloud_from_keypoints
+from msg_adapters.stamps import stamp_to_ns
+
+from .entry import run_node
+from .params import Param, declare_params, positive
+from .qos import output_qos, sensor_input_qos
+
+NODE_NAME = "stereo_tag_detector"
+DETECTOR_PARAMS = [
+    Param("family", "36h11", "AprilTag family (OpenCV aruco dictionary)",
+          choices=tuple(sorted(FAMILIES))),
+    Param("corners", False, "publish the four tag corners (ids 4*tag+k) instead of the centre"),
+    positive("max_row_diff_px", 2.0, "largest left/right row difference of an associated tag "
+             "point in the rectified pair [px]"),
+    Param("pair_buffer", 5, "unpaired images kept per side while waiting for the other side",
+          at_least=1),
+    Param("qos_depth", 5, "depth of the image and keypoint queues (keep last)", at_least=1),
+]
+SIDES = ("left", "right")
+
+
+class StereoTagDetectorNode(Node):
+    """Stereo image pairs -> keypoint clouds (never raises from a callback)."""
+
+    def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.counters: Counter = Counter()
+        self.last_detection_ms: Optional[float] = None
+        self._images: dict[str, OrderedDict] = {side: OrderedDict() for side in SIDES}
+        self._sizes: dict[str, tuple[int, int]] = {}
+        try:
+            self.params = declare_params(self, DETECTOR_PARAMS)
+            self._detector = make_detector(self.params["family"])
+            depth = self.params["qos_depth"]
+            self.keypoints_pub = self.create_publisher(PointCloud2, "keypoints", output_qos(depth))
+            for side in SIDES:
+                self.create_subscription(
+                    Image, f"{side}/image_rect",
+                    self._guarded(f"{side} image", lambda m, s=side: self._on_image(s, m)),
+                    sensor_input_qos(depth))
+                self.create_subscription(
+                    CameraInfo, f"{side}/camera_info",
+                    self._guarded(f"{side} camera info", lambda m, s=side: self._on_info(s, m)),
+                    sensor_input_qos(depth))
+        except Exception:
+            self.destroy_node()
+            raise
+        self.get_logger().info(f"ready: AprilTag {self.params['family']}, "
+                               f"{'corners' if self.params['corners'] else 'centres'}")
+
+    def _guarded(self, what: str, callback):
+        def guarded_callback(msg: Any) -> None:
+            try:
+                callback(msg)
+            except Exception as err:  # noqa: BLE001 - a callback must never take the node down
+                self.counters["errors"] += 1
+                self.get_logger().error(f"{what} callback failed: {type(err).__name__}: {err}",
+                                        throttle_duration_sec=1.0)
+        return guarded_callback
+
+    def _on_info(self, side: str, msg: CameraInfo) -> None:
+        self._sizes[side] = (int(msg.width), int(msg.height))
+
+    def _on_image(self, side: str, msg: Image) -> None:
+        size = self._sizes.get(side)
+        if size is not None and size != (msg.width, msg.height):
+            self.counters["size_mismatch"] += 1
+            self.get_logger().warning(f"{side} image is {msg.width}x{msg.height} but its "
+                                      f"CameraInfo says {size[0]}x{size[1]}; skipped",
+                                      throttle_duration_sec=1.0)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        other = self._images["right" if side == "left" else "left"]
+        partner = other.pop(stamp, None)
+        if partner is None:
+            buffer = self._images[side]
+            buffer[stamp] = msg
+            while len(buffer) > self.params["pair_buffer"]:
+                buffer.popitem(last=False)
+                self.counters["unpaired_dropped"] += 1
+            return
+        left, right = (msg, partner) if side == "left" else (partner, msg)
+        for buffer in self._images.values():  # older unpaired images can no longer be paired
+            for old in [s for s in buffer if s < stamp]:
+                del buffer[old]
+                self.counters["unpaired_dropped"] += 1
+        self.process_pair(left, right)
+
+    def process_pair(self, left: Image, right: Image) -> Optional[PointCloud2]:
+        """Detect, associate and publish the keypoints of one stereo pair (None: bad image)."""
+        start = time.perf_counter()
+        try:
+            gray_l, gray_r = gray_from_image(left), gray_from_image(right)
+        except AdapterError as err:
+            self.counters["bad_images"] += 1
+            self.get_logger().warning(f"image pair skipped: {err}", throttle_duration_sec=1.0)
+            return None
+        tags = stereo_keypoints(detect_tags(self._detector, gray_l),
+                                detect_tags(self._detector, gray_r),
+                                corners=self.params["corners"],
+                                max_row_diff_px=self.params["max_row_diff_px"])
+        self.counters["pairs"] += 1
+        self.counters["tags_one_side_only"] += tags.left_only + tags.right_only
+        self.counters["tags_off_epipolar"] += tags.off_epipolar
+        cloud = cloud_from_keypoints(tags.ids, tags.pixels, stamp=left.header.stamp,
+                                     frame_id=left.header.frame_id)
+        self.keypoints_pub.publish(cloud)
+        self.last_detection_ms = (time.perf_counter() - start) * 1e3
+        self.get_logger().debug(f"{len(tags.ids)} keypoints in {self.last_detection_ms:.1f} ms")
+        return cloud
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Console entry point ``stereo_tag_detector`` (``ros2 run autotight_ros stereo_tag_detector``)."""
+    return run_node(StereoTagDetectorNode, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

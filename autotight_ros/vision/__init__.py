@@ -1,0 +1,1 @@
+"""Image front ends (no ROS): AprilTag detection on rectified stereo pairs, synthetic renders."""
