@@ -111,6 +111,15 @@ def markdown(results: dict) -> str:
     out.append("missing: " + hz["missing"] if is_missing(hz) else f"Sustained throughput: {hz:.1f} poses/s.")
     if not is_missing(lat):
         out.append(f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms.")
+    det = results.get("detector_latency_ms", {})
+    out += ["", f"## stereo_tag_detector per stereo pair ({det.get('resolution', '?')}, "
+            "12 AprilTags 36h11, corners)", ""]
+    if is_missing(det):
+        out.append("missing: " + det["missing"])
+    else:
+        out += ["| encoding | p50 [ms] | p95 [ms] | keypoints |", "|---|---|---|---|"]
+        out += [f"| {k} | {_fmt(det[k]['p50'])} | {_fmt(det[k]['p95'])} | {det[k]['keypoints']} |"
+                for k in ("mono8", "bgr8") if k in det]
     out += ["", "## Goals of issue 6", "", "| goal | measured | threshold | met |", "|---|---|---|---|"]
     for g in evaluate_goals(results):
         met = "—" if g["met"] is None else ("yes" if g["met"] else "**no**")

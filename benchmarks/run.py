@@ -1,7 +1,7 @@
 """Benchmark suite of issue 6: ``python -m benchmarks.run --out DIR [--quick]``.
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
-``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``machine``) and ``DIR/latest.md``.
+``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``detector_latency_ms``, ``machine``) and ``DIR/latest.md``.
 A component that does not exist yet is recorded as ``{"missing": reason}``. Exit status 1 when
 the suite itself broke (a case raised, or an available solver failed on every instance, or an
 error is not finite), else 0.
@@ -21,12 +21,13 @@ from typing import Callable
 from . import machine
 from .cases import is_missing, missing
 from .config import SuiteConfig
+from .detector_cases import detector_latency
 from .learning_cases import learning_seconds
 from .report import markdown
 from .solver_cases import range_latency, wahba_latency, wahba_scaling
 
 RESULT_KEYS = ("wahba_latency_ms", "wahba_scaling_ms", "ro_latency_ms", "learning_s",
-               "node_throughput_hz", "node_latency_ms", "machine")
+               "node_throughput_hz", "node_latency_ms", "detector_latency_ms", "machine")
 
 
 def _node_case(cfg: SuiteConfig, log) -> dict:
@@ -97,6 +98,8 @@ def run_suite(cfg: SuiteConfig, out_dir: Path, log: Callable[[str], None] = prin
     if is_missing(node):
         node = {"node_throughput_hz": node, "node_latency_ms": node}
     results.update(node)
+    results["detector_latency_ms"] = _guard("detector", lambda: detector_latency(cfg, log),
+                                            problems, log)
     settings = cfg.settings()
     settings["wall_s"] = round(time.perf_counter() - started, 1)
     results["machine"] = machine.describe(settings)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Optional
 
+import cv2
 import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Image
@@ -16,6 +17,9 @@ from std_msgs.msg import Header
 from .errors import AdapterError
 
 CHANNELS = {"mono8": 1, "8uc1": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4}
+
+_TO_GRAY = {"bgr8": cv2.COLOR_BGR2GRAY, "rgb8": cv2.COLOR_RGB2GRAY, "bgra8": cv2.COLOR_BGRA2GRAY,
+            "rgba8": cv2.COLOR_RGBA2GRAY}
 
 
 class ImageFormatError(AdapterError):
@@ -45,10 +49,7 @@ def gray_from_image(msg: Image) -> np.ndarray:
     array = array_from_image(msg)
     if array.ndim == 2:
         return array
-    encoding = msg.encoding.lower()
-    rgb = array[..., :3] if encoding.startswith("rgb") else array[..., 2::-1]
-    weights = np.array([0.299, 0.587, 0.114])
-    return np.clip(rgb @ weights + 0.5, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(array, _TO_GRAY[msg.encoding.lower()])
 
 
 def image_from_array(array: np.ndarray, stamp: Optional[Time] = None, frame_id: str = "",
