@@ -2,7 +2,7 @@
 
 YAML map format (read with ``yaml.safe_load`` only)::
 
-    frame_id: map            # optional, informative
+    frame_id: map            # optional; a node refuses a file whose frame is not its map_frame
     landmarks:               # or ``anchors:``; exactly one of the two keys
       - {id: 3, xyz: [1.0, 2.0, 0.5]}
       - {id: 7, xyz: [0.0, -1.5, 0.0]}
@@ -89,6 +89,19 @@ def load_point_map_yaml(path) -> PointMap:
     except yaml.YAMLError as err:
         raise MapFormatError(f"{path}: not valid YAML: {err}") from err
     return point_map_from_yaml_data(data, str(path))
+
+
+def map_file_frame_id(path) -> Optional[str]:
+    """The ``frame_id`` of a YAML map file (None when the file gives none)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as err:
+        raise MapFormatError(f"cannot read map file {path}: {err}") from err
+    frame = data.get("frame_id") if isinstance(data, dict) else None
+    if frame is not None and not isinstance(frame, str):
+        raise MapFormatError(f"{path}: frame_id must be a string, got {frame!r}")
+    return frame
 
 
 def point_map_to_yaml(point_map: PointMap, key: str = "landmarks",

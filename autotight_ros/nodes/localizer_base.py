@@ -21,10 +21,11 @@ from autotight_ros.estimators.config import CONSTRAINT_SETS, STRATEGIES
 from autotight_ros.types import Estimate, PointMap
 from msg_adapters.errors import AdapterError
 from msg_adapters.estimates import diagnostic_array_from_estimate, pose_msg_from_estimate
-from msg_adapters.maps import load_point_map_yaml, point_map_from_cloud
+from msg_adapters.maps import load_point_map_yaml, map_file_frame_id, point_map_from_cloud
 from msg_adapters.stamps import stamp_to_ns
 
-from .params import Param, ParameterError, declare_params
+from .frame_outputs import FrameOutputs
+from .params import Param, ParameterError, declare_params, validate_changes
 from .qos import latched_map_qos, output_qos
 
 
@@ -42,27 +43,34 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
               "analytic (paper 001 eq 25) or primary only", choices=CONSTRAINT_SETS),
         Param("templates_path", "", "directory of learned templates; empty: installed share dir"),
         Param("svr_min", 1.0e6, "SVR above which the SDP solution is rank one (paper 001: 1e6)",
-              greater_than=1.0),
+              greater_than=1.0, dynamic=True),
         Param("rdg_max", 1.0e-5, "relative duality gap below which a pose is certified (paper 000 "
-              "judges tightness at 0.1 %; per pose stricter, see sdp/settings.py)", greater_than=0.0),
+              "judges tightness at 0.1 %; per pose stricter, see sdp/settings.py)", greater_than=0.0,
+              at_most=1.0, dynamic=True),
         Param("eps_max", 1.0e-3, "certificate residual |H x|_inf bound (paper 000 VII-C)",
-              greater_than=0.0),
+              greater_than=0.0, dynamic=True),
         Param("min_measurements", min_measurements, "fewest valid measurements for an estimate",
-              at_least=1),
-        Param("max_solve_ms", 0.0, "time budget of one solve [ms]; 0: no limit", at_least=0.0),
-        Param("qos_depth", qos_depth, "depth of the input and output queues (keep last)", at_least=1),
+              at_least=1, at_most=100_000, dynamic=True),
+        Param("max_solve_ms", 0.0, "time budget of one solve [ms]; 0: no limit", at_least=0.0,
+              dynamic=True),
+        Param("qos_depth", qos_depth, "depth of the input and output queues (keep last)", at_least=1,
+              at_most=10_000),
     ]
 
 
 class LocalizerNode(Node):
     """Base of StereoLocalizerNode and RangeLocalizerNode (not a node of its own)."""
 
+    SENSOR_FRAME_PARAM = "camera_frame"  # subclass: the frame parameter of its sensor
+
     def __init__(self, node_name: str, params: Sequence[Param], **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self.counters: Counter = Counter()
         self.point_map: Optional[PointMap] = None
+        self.last_input_ids: Sequence[int] = ()  # map ids of the last input (map markers)
         self._last_stamp_ns: Optional[int] = None
         self._last_sequence: dict[str, int] = {}
+        self._param_list = list(params)
         try:
             self.params = declare_params(self, params)
             self._setup_common()
@@ -70,6 +78,36 @@ class LocalizerNode(Node):
         except Exception:
             self.destroy_node()
             raise
+        self.add_on_set_parameters_callback(self._validate_parameter_changes)
+        self.add_post_set_parameters_callback(self._apply_parameter_changes)
+
+    # -- run-time parameter changes ---------------------------------------------------------------
+    def _validate_parameter_changes(self, changes):
+        return validate_changes(self._param_list, self.params, changes, self.check_params)
+
+    def check_params(self, values: dict) -> Optional[str]:
+        """Subclass hook: reason text when the merged parameter ``values`` cannot be used."""
+        from .estimator_factory import EstimatorSetupError, estimator_config
+        try:
+            estimator_config(values)
+        except EstimatorSetupError as err:
+            return str(err)
+        return None
+
+    def _apply_parameter_changes(self, changes) -> None:
+        names = [c.name for c in changes if c.name in self.params]
+        if not names:
+            return
+        for c in changes:
+            if c.name in self.params:
+                self.params[c.name] = list(c.value) if isinstance(self.params[c.name], list) \
+                    else c.value
+        self.get_logger().info("parameters changed: " + ", ".join(
+            f"{n}={self.params[n]}" for n in names))
+        self.on_params_changed(names)
+
+    def on_params_changed(self, names: Sequence[str]) -> None:
+        """Subclass hook: dynamic parameters ``names`` changed (rebuild what uses them)."""
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -80,12 +118,18 @@ class LocalizerNode(Node):
         self.certificate_pub = self.create_publisher(DiagnosticArray, "certificate",
                                                      output_qos(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "pose", output_qos(depth))
+        self.frames = FrameOutputs(self, self.params, self.SENSOR_FRAME_PARAM, depth)
         map_file = self.params["map_file"]
         if map_file:
             try:
                 self.point_map = load_point_map_yaml(Path(map_file).expanduser())
+                file_frame = map_file_frame_id(Path(map_file).expanduser())
             except AdapterError as err:
                 raise ParameterError(f"parameter 'map_file': {err}") from err
+            if file_frame is not None and file_frame != self.params["map_frame"]:
+                raise ParameterError(
+                    f"parameter 'map_file': {map_file} is in frame '{file_frame}' but parameter "
+                    f"'map_frame' is '{self.params['map_frame']}' (set map_frame to match)")
             self.get_logger().info(f"map: {len(self.point_map)} points from {map_file}")
         else:
             self.create_subscription(PointCloud2, self.params["map_topic"],
@@ -98,6 +142,11 @@ class LocalizerNode(Node):
         except AdapterError as err:
             self.counters["rejected_maps"] += 1
             self.reject(f"map cloud rejected: {err}", msg.header.stamp)
+            return
+        if msg.header.frame_id and msg.header.frame_id != self.params["map_frame"]:
+            self.counters["rejected_maps"] += 1
+            self.reject(f"map cloud rejected: frame '{msg.header.frame_id}' is not map_frame "
+                        f"'{self.params['map_frame']}'", msg.header.stamp)
             return
         self.point_map = point_map
         self.get_logger().info(f"map: {len(point_map)} points from topic "
@@ -135,7 +184,9 @@ class LocalizerNode(Node):
 
     # -- outputs --------------------------------------------------------------------------------
     def publish_estimate(self, estimate: Estimate, stamp: Time) -> Estimate:
-        """Publish the certificate (always) and then the pose (only when the estimate has one)."""
+        """Publish the certificate (always), then the pose of the base (only when the estimate has
+        one), odometry, path, map markers and tf (frame_outputs.py)."""
+        estimate = self.frames.to_base(estimate)
         diagnostic = diagnostic_array_from_estimate(
             estimate, stamp, name=self.get_fully_qualified_name(),
             hardware_id=self.params["map_frame"], extra=dict(sorted(self.counters.items())))
@@ -143,6 +194,7 @@ class LocalizerNode(Node):
         pose = pose_msg_from_estimate(estimate, stamp, self.params["map_frame"])
         if pose is not None:
             self.pose_pub.publish(pose)
+        self.frames.publish(estimate, pose, stamp, self.point_map, self.last_input_ids)
         self._log(estimate)
         return estimate
 

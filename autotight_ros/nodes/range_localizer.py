@@ -22,6 +22,7 @@ from msg_adapters.stamps import ns_to_stamp
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_range_localizer
+from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params
 from .params import Param, ParameterError, positive
 from .qos import sensor_input_qos
@@ -29,14 +30,19 @@ from .range_window import RangeBatch, RangeWindow
 
 NODE_NAME = "range_localizer"
 RANGE_PARAMS = common_params(map_topic="anchors", min_measurements=4, qos_depth=50) + [
-    positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0"),
+    positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0",
+             dynamic=True),
     positive("window_s", 0.1, "longest stamp span of one window of ranges [s]"),
     Param("close_on_all_anchors", True, "close a window as soon as every map anchor reported"),
-]
+] + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 
 
 class RangeLocalizerNode(LocalizerNode):
-    """UWB ranges + anchor map -> certified position (never raises from a callback)."""
+    """UWB ranges + anchor map -> certified position (never raises from a callback).
+    The published position is that of ``tag_frame`` (and of ``base_frame``, which must then be
+    the frame of the tag antenna: range-only gives no orientation to carry a lever arm)."""
+
+    SENSOR_FRAME_PARAM = "tag_frame"
 
     def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
         self._localizer = None
@@ -59,6 +65,16 @@ class RangeLocalizerNode(LocalizerNode):
                                  sensor_input_qos(p["qos_depth"]))
         self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale))
         self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s")
+
+    def on_params_changed(self, names) -> None:
+        """New thresholds: rebuild the estimator (range_sigma is read per batch)."""
+        try:
+            self._estimator = make_range_localizer(self.params).estimator
+        except EstimatorSetupError as err:
+            self._setup_error = str(err)
+            return
+        if self.point_map is not None:
+            self.on_map_changed()
 
     def on_map_changed(self) -> None:
         self._localizer, self._setup_error = None, ""
@@ -110,6 +126,7 @@ class RangeLocalizerNode(LocalizerNode):
                                stamp, len(batch))
         sigma = self.params["range_sigma"]
         variances = np.where(batch.variances > 0, batch.variances, sigma ** 2)
+        self.last_input_ids = batch.anchor_ids
         estimate = self._localizer.localize(batch.anchor_ids, batch.ranges,
                                             stamp=batch.stamp_ns * 1e-9,
                                             sigmas=np.sqrt(variances))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from typing import Any, Optional
 
 from builtin_interfaces.msg import Time
@@ -26,6 +27,7 @@ from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_stereo_localizer
+from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params
 from .params import Param, ParameterError, positive
 from .qos import latched_map_qos, sensor_input_qos
@@ -38,8 +40,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("cu", 321.68, "principal point u [px]"),
     Param("cv", 247.48, "principal point v [px]"),
     positive("baseline", 0.24, "stereo baseline [m]"),
-    positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)"),
-    positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]"),
+    positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)", dynamic=True),
+    positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]", dynamic=True),
     Param("camera_info_left_topic", "", "left CameraInfo topic; set with the right one to read "
           "the intrinsics from CameraInfo instead of fu..baseline"),
     Param("camera_info_right_topic", "", "right CameraInfo topic (baseline = -P[3]/P[0])"),
@@ -47,15 +49,18 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
           "of sensor-data QoS"),
     Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
           "inliers before the certified solve; off for data with known association"),
-    positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
+    positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]",
+             dynamic=True),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
              "message is parked)"),
-]
+] + frame_params("camera_frame", "camera_left_optical", extrinsic=True)
 
 
 class StereoLocalizerNode(LocalizerNode):
     """Stereo keypoints + landmark map -> certified pose (never raises from a callback)."""
+
+    SENSOR_FRAME_PARAM = "camera_frame"
 
     def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
         self.camera: Optional[StereoCamera] = None
@@ -109,6 +114,21 @@ class StereoLocalizerNode(LocalizerNode):
             raise ParameterError(f"camera parameters fu..pixel_sigma_v: {err}") from err
 
     def on_map_changed(self) -> None:
+        self._rebuild()
+
+    def on_params_changed(self, names) -> None:
+        """New thresholds / noise: rebuild the estimator (validated before by check_params)."""
+        if self.camera is not None and not self.params["camera_info_left_topic"]:
+            self.camera = self._camera_from_params()
+        elif self.camera is not None and {"pixel_sigma_u", "pixel_sigma_v"} & set(names):
+            self.camera = replace(self.camera, sigma_u=self.params["pixel_sigma_u"],
+                                  sigma_v=self.params["pixel_sigma_v"])
+        try:
+            self._estimator = make_stereo_localizer(
+                self.params, self.camera or self._camera_from_params()).estimator
+        except EstimatorSetupError as err:
+            self._setup_error = str(err)
+            return
         self._rebuild()
 
     def _rebuild(self) -> None:
@@ -193,6 +213,7 @@ class StereoLocalizerNode(LocalizerNode):
         if self._localizer is None:
             return self.reject(f"no landmark map yet (waiting on '{self.params['map_topic']}')",
                                stamp, len(ids))
+        self.last_input_ids = ids
         estimate = self._localizer.localize(ids, pixels, stamp=stamp_to_sec(stamp))
         return self.publish_estimate(estimate, stamp)
 

@@ -1,0 +1,167 @@
+"""Frames and the frame outputs of a localizer (REP-103/105): the pose of ``base_frame`` (or of the
+sensor when no base is given) in ``map_frame``, ``odometry`` (nav_msgs/Odometry), ``path``
+(nav_msgs/Path of trusted = certified poses), ``map_markers`` (visualization_msgs/MarkerArray of
+the map coloured by use in the last input) and tf: ``map_frame -> base_frame``, or
+``map_frame -> odom_frame`` composed with the latest ``odom_frame -> base_frame`` when
+``odom_frame`` is set.
+
+tf is broadcast through ``tf2_ros`` where it is importable (a ROS install); the PyPI wheels have no
+tf2 (and no tf2_msgs), so there the node says so once at start and keeps serving the topics. Without
+tf2 the ``odom -> base`` transform is read from ``nav_msgs/Odometry`` on ``odom_topic``.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import replace
+from typing import Any, Iterable, Optional
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from autotight_ros.geometry.frames import Transform, base_in_map
+from autotight_ros.types import Estimate, PointMap
+from msg_adapters.frames import map_markers, odometry_msg, path_pose, transform_from_msg, transform_msg
+
+from .params import Param, ParameterError
+from .qos import latched_map_qos, output_qos, sensor_input_qos
+
+IDENTITY_XYZ_QUAT = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+
+try:  # a ROS install has tf2_ros; the PyPI wheels do not
+    from tf2_ros import Buffer, TransformBroadcaster, TransformListener
+    TF2_ERROR = ""
+except ImportError as _err:  # pragma: no cover - depends on the installation
+    Buffer = TransformBroadcaster = TransformListener = None
+    TF2_ERROR = str(_err)
+
+
+def _not_blank(value: str) -> Optional[str]:
+    return "must not be empty" if not value.strip() else None
+
+
+def _xyz_quat(value) -> Optional[str]:
+    try:
+        Transform.from_xyz_quat(value)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def frame_params(sensor_param: str, sensor_default: str, extrinsic: bool) -> list[Param]:
+    """Frame parameters; ``extrinsic`` adds ``base_T_<sensor>`` (stereo: base_T_camera)."""
+    params = [
+        Param(sensor_param, sensor_default, "frame of the sensor whose pose is estimated",
+              check=_not_blank),
+        Param("base_frame", "", "robot base frame to publish (REP-105); empty: publish the "
+              "sensor frame"),
+        Param("odom_frame", "", "odometry frame; set: broadcast map->odom composed with the "
+              "latest odom->base instead of map->base"),
+        Param("odom_topic", "odom", "nav_msgs/Odometry giving odom->base where tf2 is not "
+              "available"),
+        Param("publish_tf", True, "broadcast the transform (needs tf2_ros)"),
+        Param("path_length", 1000, "poses kept in the path output (0: no path)", at_least=0,
+              at_most=1_000_000),
+    ]
+    if extrinsic:
+        name = "base_T_" + sensor_param.removesuffix("_frame")
+        params.insert(2, Param(name, list(IDENTITY_XYZ_QUAT),
+                               f"pose of {sensor_param} in base_frame [x, y, z, qx, qy, qz, qw]",
+                               check=_xyz_quat))
+    return params
+
+
+class FrameOutputs:
+    """Publishers and tf of one localizer node; :meth:`publish` after every estimate."""
+
+    def __init__(self, node, params: dict[str, Any], sensor_param: str, depth: int) -> None:
+        self.node = node
+        self.map_frame = params["map_frame"]
+        self.sensor_frame = params[sensor_param]
+        self.base_frame = params["base_frame"] or self.sensor_frame
+        self.odom_frame = params["odom_frame"]
+        extrinsic = "base_T_" + sensor_param.removesuffix("_frame")
+        self.base_T_sensor = Transform.from_xyz_quat(params.get(extrinsic, IDENTITY_XYZ_QUAT))
+        if not params["base_frame"] and not self.base_T_sensor.is_identity:
+            raise ParameterError(f"parameter '{extrinsic}' is set but 'base_frame' is empty")
+        if self.odom_frame and self.odom_frame in (self.map_frame, self.base_frame):
+            raise ParameterError("parameter 'odom_frame' must differ from map_frame and base_frame")
+        self.odometry_pub = node.create_publisher(Odometry, "odometry", output_qos(depth))
+        self.path_pub = node.create_publisher(Path, "path", output_qos(depth))
+        self.markers_pub = node.create_publisher(MarkerArray, "map_markers", latched_map_qos())
+        self.path = Path(header=Header(frame_id=self.map_frame))
+        self._path_poses: deque = deque(maxlen=max(params["path_length"], 1))
+        self._path_enabled = params["path_length"] > 0
+        self.last_transforms: list = []  # what was (or, without tf2, would have been) broadcast
+        self._odom_T_base: Optional[Transform] = None
+        self._broadcaster = self._tf_buffer = None
+        if params["publish_tf"]:
+            if TransformBroadcaster is None:
+                node.get_logger().warning(
+                    f"tf2_ros is not importable ({TF2_ERROR}): no tf broadcast; pose, odometry "
+                    "and path are published as topics")
+            else:
+                self._broadcaster = TransformBroadcaster(node)
+        if self.odom_frame:
+            if Buffer is not None:
+                self._tf_buffer = Buffer()
+                self._tf_listener = TransformListener(self._tf_buffer, node)
+            else:
+                node.create_subscription(Odometry, params["odom_topic"], self._on_odometry,
+                                         sensor_input_qos(depth))
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self._odom_T_base = transform_from_msg(msg.pose.pose)
+
+    def _latest_odom_T_base(self) -> Optional[Transform]:
+        if self._tf_buffer is None:
+            return self._odom_T_base
+        from rclpy.time import Time as RclpyTime
+        try:
+            msg = self._tf_buffer.lookup_transform(self.odom_frame, self.base_frame, RclpyTime())
+        except Exception:  # noqa: BLE001 - tf2 lookup errors: no transform yet
+            return None
+        return transform_from_msg(msg)
+
+    # -- pose of the base -----------------------------------------------------------------------
+    def to_base(self, estimate: Estimate) -> Estimate:
+        """``estimate`` with the pose (and covariance) of base_frame instead of the sensor."""
+        if estimate.pose is None or self.base_T_sensor.is_identity:
+            return estimate
+        map_T_base, cov = base_in_map(Transform.from_pose(estimate.pose), self.base_T_sensor,
+                                      estimate.covariance)
+        return replace(estimate, pose=map_T_base.to_pose(), covariance=cov)
+
+    # -- outputs --------------------------------------------------------------------------------
+    def publish(self, estimate: Estimate, pose: Optional[PoseWithCovarianceStamped], stamp: Time,
+                point_map: Optional[PointMap], used_ids: Iterable[int]) -> None:
+        if point_map is not None:
+            self.markers_pub.publish(map_markers(point_map, self.map_frame, stamp, used_ids,
+                                                 estimate.certified))
+        if pose is None:
+            return
+        self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
+        if estimate.certified and self._path_enabled:
+            self._path_poses.append(path_pose(pose))
+            self.path.header.stamp = stamp
+            self.path.poses = list(self._path_poses)
+            self.path_pub.publish(self.path)
+        self._broadcast(transform_from_msg(pose.pose.pose), stamp)
+
+    def _broadcast(self, map_T_base: Transform, stamp: Time) -> None:
+        if self.odom_frame:
+            odom_T_base = self._latest_odom_T_base()
+            if odom_T_base is None:
+                self.node.get_logger().warning(
+                    f"no {self.odom_frame} -> {self.base_frame} transform yet: map -> odom not "
+                    "broadcast", throttle_duration_sec=5.0)
+                return
+            msg = transform_msg(map_T_base @ odom_T_base.inverse(), stamp, self.map_frame,
+                                self.odom_frame)
+        else:
+            msg = transform_msg(map_T_base, stamp, self.map_frame, self.base_frame)
+        self.last_transforms = [msg]
+        if self._broadcaster is not None:
+            self._broadcaster.sendTransform(msg)
