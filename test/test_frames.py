@@ -1,0 +1,187 @@
+"""Frames (REP-103/105): the published pose is base_frame's with base_T_camera applied; odometry,
+path, tf and map markers agree with it; map frame checked; parameters that behave (undeclared
+names, numeric ranges, run-time thresholds validated, the rest read-only)."""
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry, Path
+from rclpy.parameter import Parameter
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from autotight_ros.geometry.frames import Transform, base_in_map
+from autotight_ros.nodes.params import ParameterError
+from autotight_ros.nodes.range_localizer import RangeLocalizerNode
+from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
+from msg_adapters.estimates import diagnostic_values, pose_from_msg
+from msg_adapters.frames import USED_CERTIFIED, UNUSED
+from msg_adapters.keypoints import cloud_from_keypoints
+from msg_adapters.maps import cloud_from_point_map, save_point_map_yaml
+from msg_adapters.stamps import sec_to_stamp
+from node_harness import LATCHED, NodeHarness, stereo_scene
+
+# camera 0.3 m ahead, 0.1 m left, 0.5 m up on the base, optical axes (z forward = base x)
+BASE_T_CAMERA = [0.3, 0.1, 0.5, *Rotation.from_matrix(
+    np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])).as_quat()]
+
+
+def _homogeneous(R, t):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def test_base_in_map_matches_4x4_composition_and_moves_covariance_by_the_lever_arm():
+    rng = np.random.default_rng(3)
+    map_T_cam = Transform(Rotation.random(random_state=1).as_matrix(), rng.normal(size=3))
+    base_T_cam = Transform.from_xyz_quat(BASE_T_CAMERA)
+    cov = np.diag([1e-4, 2e-4, 3e-4, 1e-5, 2e-5, 3e-5])
+    map_T_base, cov_base = base_in_map(map_T_cam, base_T_cam, cov)
+    expected = _homogeneous(map_T_cam.R, map_T_cam.t) @ np.linalg.inv(
+        _homogeneous(base_T_cam.R, base_T_cam.t))
+    assert np.allclose(_homogeneous(map_T_base.R, map_T_base.t), expected)
+    # Monte Carlo of the same map: perturb the camera pose, look at the base pose
+    samples = rng.multivariate_normal(np.zeros(6), cov, size=20000)
+    bases = []
+    for s in samples:
+        R = Rotation.from_rotvec(s[3:]).as_matrix() @ map_T_cam.R
+        bases.append((Transform(R, map_T_cam.t + s[:3]) @ base_T_cam.inverse()).t)
+    assert np.allclose(np.cov(np.array(bases).T), cov_base[:3, :3], rtol=0.1, atol=2e-6)
+    assert np.allclose(cov_base[3:, 3:], cov[3:, 3:])
+
+
+def test_bad_extrinsic_is_refused():
+    with pytest.raises(ValueError, match="norm 1"):
+        Transform.from_xyz_quat([0, 0, 0, 0, 0, 0, 2.0])
+    with pytest.raises(ParameterError, match="base_T_camera"):
+        NodeHarness(StereoLocalizerNode, parameter_overrides=[
+            Parameter("base_frame", value="base_link"),
+            Parameter("base_T_camera", value=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0])])
+    with pytest.raises(ParameterError, match="base_frame"):
+        NodeHarness(StereoLocalizerNode, parameter_overrides=[
+            Parameter("base_T_camera", value=BASE_T_CAMERA)])
+
+
+def test_pose_odometry_path_tf_and_markers_of_the_base_frame():
+    scene = stereo_scene(seed=5, pixel_noise=0.05)
+    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
+        Parameter("base_frame", value="base_link"), Parameter("base_T_camera", value=BASE_T_CAMERA)])
+    try:
+        odometry, paths, markers = [], [], []
+        h.probe.create_subscription(Odometry, "odometry", odometry.append, 10)
+        h.probe.create_subscription(Path, "path", paths.append, 10)
+        h.probe.create_subscription(MarkerArray, "map_markers", markers.append, LATCHED)
+        h.publisher(PointCloud2, "landmarks", LATCHED).publish(cloud_from_point_map(scene.landmarks))
+        kp = h.publisher(PointCloud2, "keypoints")
+        h.wait_for_subscriber(kp)
+        used = scene.ids[:8]
+        stamp = sec_to_stamp(50.0)
+        for _ in range(40):
+            kp.publish(cloud_from_keypoints(used, scene.pixels[:8], stamp=stamp))
+            if h.spin_until(lambda: h.pose_for(stamp) is not None and odometry and paths and
+                            markers, timeout=0.5):
+                break
+        pose = h.pose_for(stamp)
+        assert pose is not None
+        assert diagnostic_values(h.certificate_for(stamp).status[0])["certified"] is True
+        # expected base pose from the true camera pose, composed independently with 4x4 matrices
+        truth = _homogeneous(scene.pose.R_world_cam, scene.pose.position) @ np.linalg.inv(
+            _homogeneous(Transform.from_xyz_quat(BASE_T_CAMERA).R, BASE_T_CAMERA[:3]))
+        position, R, cov = pose_from_msg(pose)
+        assert pose.header.frame_id == "map"
+        assert np.linalg.norm(position - truth[:3, 3]) < 0.05
+        assert np.allclose(R, truth[:3, :3], atol=0.02)
+        odo = odometry[-1]
+        assert (odo.header.frame_id, odo.child_frame_id) == ("map", "base_link")
+        assert odo.header.stamp == stamp and odo.pose == pose.pose
+        assert paths[-1].header.frame_id == "map" and paths[-1].poses[-1].pose == pose.pose.pose
+        tf, = h.node.frames.last_transforms
+        assert (tf.header.frame_id, tf.child_frame_id, tf.header.stamp) == ("map", "base_link", stamp)
+        tr = tf.transform
+        assert np.allclose([tr.translation.x, tr.translation.y, tr.translation.z], position)
+        assert np.allclose(Rotation.from_quat([tr.rotation.x, tr.rotation.y, tr.rotation.z,
+                                               tr.rotation.w]).as_matrix(), R)
+        colours = {m.id: (m.color.r, m.color.g, m.color.b, m.color.a) for m in markers[-1].markers}
+        assert set(colours) == set(int(i) for i in scene.ids)
+        assert all(np.allclose(colours[int(i)], USED_CERTIFIED) for i in used)
+        assert all(np.allclose(colours[int(i)], UNUSED) for i in scene.ids[8:])
+    finally:
+        h.close()
+
+
+def test_map_to_odom_composes_with_the_latest_odometry():
+    scene = stereo_scene(seed=6, pixel_noise=0.05)
+    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
+        Parameter("base_frame", value="base_link"), Parameter("odom_frame", value="odom")])
+    try:
+        odom_pub = h.publisher(Odometry, "odom")
+        odom = Odometry()
+        odom.header.frame_id, odom.child_frame_id = "odom", "base_link"
+        odom.pose.pose.position.x, odom.pose.pose.position.y = 1.0, -2.0
+        q = Rotation.from_euler("z", 30, degrees=True).as_quat()
+        o = odom.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        h.publisher(PointCloud2, "landmarks", LATCHED).publish(cloud_from_point_map(scene.landmarks))
+        kp = h.publisher(PointCloud2, "keypoints")
+        h.wait_for_subscriber(kp)
+        assert h.spin_until(lambda: odom_pub.get_subscription_count() > 0)
+        odom_pub.publish(odom)
+        stamp = sec_to_stamp(60.0)
+        for _ in range(40):
+            kp.publish(cloud_from_keypoints(scene.ids, scene.pixels, stamp=stamp))
+            if h.spin_until(lambda: h.pose_for(stamp) is not None and h.node.frames.last_transforms,
+                            timeout=0.5):
+                break
+        tf, = h.node.frames.last_transforms
+        assert (tf.header.frame_id, tf.child_frame_id) == ("map", "odom")
+        position, R, _ = pose_from_msg(h.pose_for(stamp))
+        tr = tf.transform
+        map_T_odom = _homogeneous(Rotation.from_quat([tr.rotation.x, tr.rotation.y, tr.rotation.z,
+                                                      tr.rotation.w]).as_matrix(),
+                                  [tr.translation.x, tr.translation.y, tr.translation.z])
+        odom_T_base = _homogeneous(Rotation.from_quat(q).as_matrix(), [1.0, -2.0, 0.0])
+        assert np.allclose(map_T_odom @ odom_T_base, _homogeneous(R, position))
+    finally:
+        h.close()
+
+
+def test_map_file_in_another_frame_is_refused(tmp_path):
+    scene = stereo_scene(seed=1)
+    path = tmp_path / "map.yaml"
+    save_point_map_yaml(scene.landmarks, path, frame_id="world")
+    with pytest.raises(ParameterError, match="'world'.*map_frame"):
+        NodeHarness(StereoLocalizerNode, parameter_overrides=[Parameter("map_file", value=str(path))])
+    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
+        Parameter("map_file", value=str(path)), Parameter("map_frame", value="world")])
+    h.close()
+
+
+# -- parameters that behave ---------------------------------------------------------------------
+@pytest.mark.parametrize("node_class, wrong, right", [
+    (StereoLocalizerNode, "svr_mn", "svr_min"), (RangeLocalizerNode, "window", "window_s"),
+    (StereoLocalizerNode, "camera_frme", "camera_frame")])
+def test_undeclared_parameter_names_the_closest_declared_one(node_class, wrong, right):
+    with pytest.raises(ParameterError, match=f"'{wrong}' is not a parameter.*'{right}'"):
+        NodeHarness(node_class, parameter_overrides=[Parameter(wrong, value=1.0)])
+
+
+def test_numeric_parameters_carry_ranges_and_thresholds_change_at_run_time():
+    h = NodeHarness(RangeLocalizerNode)
+    try:
+        node = h.node
+        svr, = node.describe_parameters(["svr_min"])
+        assert svr.floating_point_range[0].from_value == 1.0 and not svr.read_only
+        depth, = node.describe_parameters(["qos_depth"])
+        assert depth.integer_range[0].from_value == 1 and depth.read_only
+        bad = node.set_parameters([Parameter("rdg_max", value=-1.0)])[0]
+        assert not bad.successful and "rdg_max" in bad.reason
+        ro = node.set_parameters([Parameter("strategy", value="sdp")])[0]
+        assert not ro.successful and "read-only" in ro.reason
+        nope = node.set_parameters([Parameter("min_measurements", value=2.5)])[0]
+        assert not nope.successful
+        good = node.set_parameters([Parameter("svr_min", value=1.0e7)])[0]
+        assert good.successful, good.reason
+        assert node.params["svr_min"] == 1.0e7
+        assert node._estimator.config.thresholds.svr_min == 1.0e7
+    finally:
+        h.close()
