@@ -7,7 +7,9 @@ YAML map format (read with ``yaml.safe_load`` only)::
       - {id: 3, xyz: [1.0, 2.0, 0.5]}
       - {id: 7, xyz: [0.0, -1.5, 0.0]}
 
-Ids are integers (unique), coordinates metres in the map frame.
+Ids are integers (unique), coordinates metres in the map frame. An anchor entry may also name the
+frame its UWB driver writes into ``Range.header.frame_id``: ``{id: 3, xyz: [...], frame_id:
+"uwb/anchor_A3"}`` (see :func:`anchor_frames`).
 """
 from __future__ import annotations
 
@@ -62,9 +64,10 @@ def point_map_from_yaml_data(data: Any, source: str = "map") -> PointMap:
     ids, points = [], []
     for k, entry in enumerate(entries):
         where = f"{source}: {keys[0]}[{k}]"
-        if not isinstance(entry, dict) or set(entry) - {"id", "xyz"} or "id" not in entry \
-                or "xyz" not in entry:
-            raise MapFormatError(f"{where} must be a mapping with exactly 'id' and 'xyz'")
+        if not isinstance(entry, dict) or set(entry) - {"id", "xyz", "frame_id"} \
+                or "id" not in entry or "xyz" not in entry:
+            raise MapFormatError(f"{where} must be a mapping with 'id', 'xyz' (and optionally "
+                                 "'frame_id')")
         ident, xyz = entry["id"], entry["xyz"]
         if isinstance(ident, bool) or not isinstance(ident, int):
             raise MapFormatError(f"{where}: id must be an integer, got {ident!r}")
@@ -91,13 +94,34 @@ def load_point_map_yaml(path) -> PointMap:
     return point_map_from_yaml_data(data, str(path))
 
 
-def map_file_frame_id(path) -> Optional[str]:
-    """The ``frame_id`` of a YAML map file (None when the file gives none)."""
+def anchor_frames(data: Any, source: str = "map") -> dict[str, int]:
+    """``{Range frame_id: anchor id}`` of the entries of parsed map YAML that give a ``frame_id``."""
+    entries = next((data[k] for k in MAP_KEYS if isinstance(data, dict) and k in data), [])
+    frames: dict[str, int] = {}
+    for k, entry in enumerate(entries if isinstance(entries, list) else []):
+        frame = entry.get("frame_id") if isinstance(entry, dict) else None
+        if frame is None:
+            continue
+        if not isinstance(frame, str) or not frame.strip():
+            raise MapFormatError(f"{source}: entry {k}: frame_id must be a non-empty string")
+        if frame in frames:
+            raise MapFormatError(f"{source}: frame_id '{frame}' names two anchors")
+        frames[frame] = int(entry["id"])
+    return frames
+
+
+def load_yaml_file(path) -> Any:
+    """Parsed YAML of a map file (safe_load); MapFormatError when unreadable."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as err:
         raise MapFormatError(f"cannot read map file {path}: {err}") from err
+
+
+def map_file_frame_id(path) -> Optional[str]:
+    """The ``frame_id`` of a YAML map file (None when the file gives none)."""
+    data = load_yaml_file(path)
     frame = data.get("frame_id") if isinstance(data, dict) else None
     if frame is not None and not isinstance(frame, str):
         raise MapFormatError(f"{path}: frame_id must be a string, got {frame!r}")

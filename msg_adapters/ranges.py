@@ -1,13 +1,16 @@
 """``sensor_msgs/Range`` (one UWB range, anchor named by ``header.frame_id``) <-> RangeReading.
 
-The anchor id is the integer at the end of ``header.frame_id``: ``"3"``, ``"anchor_3"`` and
-``"uwb/anchor3"`` all name anchor 3 (the id of the map entry).
+By default the anchor id is the integer at the end of ``header.frame_id``: ``"3"``,
+``"anchor_3"`` and ``"uwb/anchor3"`` all name anchor 3 (the id of the map entry). An
+:class:`AnchorResolver` also takes the map's per-anchor ``frame_id`` names and/or a regular
+expression whose first group is the id (``anchor_id_pattern``, e.g. ``"dwm1001/tag_(\\d+)"``).
 """
 from __future__ import annotations
 
 import math
 import re
 from dataclasses import dataclass
+from typing import Optional
 
 from sensor_msgs.msg import Range
 from std_msgs.msg import Header
@@ -48,10 +51,36 @@ def anchor_id_from_frame(frame_id: str) -> int:
     return int(match.group(1))
 
 
-def range_reading_from_msg(msg: Range) -> RangeReading:
+class AnchorResolver:
+    """Anchor id of a Range frame id: the map's ``frame_id`` names first, then ``pattern``
+    (full match, first group = id), else the trailing integer rule."""
+
+    def __init__(self, frames: Optional[dict[str, int]] = None, pattern: str = "") -> None:
+        self.frames = dict(frames or {})
+        try:
+            self.pattern = re.compile(pattern) if pattern else None
+        except re.error as err:
+            raise RangeFormatError(f"anchor_id_pattern '{pattern}' is not a regex: {err}") from err
+        if self.pattern is not None and self.pattern.groups < 1:
+            raise RangeFormatError(f"anchor_id_pattern '{pattern}' needs a group for the id")
+
+    def __call__(self, frame_id: str) -> int:
+        if frame_id in self.frames:
+            return self.frames[frame_id]
+        if self.pattern is None:
+            return anchor_id_from_frame(frame_id)
+        match = self.pattern.fullmatch(frame_id.strip())
+        if match is None or not match.group(1) or not match.group(1).isdigit():
+            raise RangeFormatError(f"range header.frame_id '{frame_id}' names no anchor (no map "
+                                   f"frame_id and no match of anchor_id_pattern "
+                                   f"'{self.pattern.pattern}')")
+        return int(match.group(1))
+
+
+def range_reading_from_msg(msg: Range, resolver: Optional[AnchorResolver] = None) -> RangeReading:
     """RangeReading of ``msg``; values are copied as they are (validation is the estimator's)."""
     return RangeReading(
-        anchor_id=anchor_id_from_frame(msg.header.frame_id),
+        anchor_id=(resolver or anchor_id_from_frame)(msg.header.frame_id),
         range=float(msg.range),
         stamp_ns=stamp_to_ns(msg.header.stamp),
         variance=float(msg.variance),

@@ -1,6 +1,8 @@
 """``range_localizer``: certified UWB tag position per window of ranges (range-only, paper 000 eq 26).
 
-Subscribes ``ranges`` (``sensor_msgs/Range``, anchor id at the end of ``header.frame_id``) and the
+Subscribes ``ranges`` (``sensor_msgs/Range``; anchor named by ``header.frame_id``: the map entry's
+``frame_id``, ``anchor_id_pattern``, or the trailing integer; others are counted
+``unknown_anchor_frames`` and dropped with a WARN certificate) and the
 anchor map (``map_file`` or the ``map_topic`` cloud); groups ranges into windows (see
 ``range_window.py``: by ``window_s`` of stamp time, a repeated anchor, or once every anchor
 reported) and publishes one ``pose`` (position, identity orientation, unknown rotation variance) and
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
@@ -17,7 +20,8 @@ from sensor_msgs.msg import Range
 
 from autotight_ros.types import Estimate
 from msg_adapters.errors import AdapterError
-from msg_adapters.ranges import range_reading_from_msg
+from msg_adapters.maps import anchor_frames, load_yaml_file
+from msg_adapters.ranges import AnchorResolver, range_reading_from_msg
 from msg_adapters.stamps import ns_to_stamp
 
 from .entry import run_node
@@ -34,6 +38,8 @@ RANGE_PARAMS = common_params(map_topic="anchors", min_measurements=4, qos_depth=
              dynamic=True),
     positive("window_s", 0.1, "longest stamp span of one window of ranges [s]"),
     Param("close_on_all_anchors", True, "close a window as soon as every map anchor reported"),
+    Param("anchor_id_pattern", "", "regex on Range.header.frame_id whose first group is the "
+          "anchor id (after the map's per-anchor frame_id names); empty: trailing integer"),
 ] + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 
 
@@ -55,6 +61,17 @@ class RangeLocalizerNode(LocalizerNode):
     def setup(self) -> None:
         p = self.params
         self._window = RangeWindow(p["window_s"], close_on_all_anchors=p["close_on_all_anchors"])
+        frames = {}
+        if p["map_file"]:
+            try:
+                frames = anchor_frames(load_yaml_file(Path(p["map_file"]).expanduser()),
+                                       p["map_file"])
+            except AdapterError as err:
+                raise ParameterError(f"parameter 'map_file': {err}") from err
+        try:
+            self._resolver = AnchorResolver(frames, p["anchor_id_pattern"])
+        except AdapterError as err:
+            raise ParameterError(f"parameter 'anchor_id_pattern': {err}") from err
         try:  # builds the estimator now: a bad constraint set / templates file refuses the start
             self._estimator = make_range_localizer(self.params).estimator
         except EstimatorSetupError as err:
@@ -95,8 +112,9 @@ class RangeLocalizerNode(LocalizerNode):
             self.reject(backwards, stamp)
             return
         try:
-            reading = range_reading_from_msg(msg)
+            reading = range_reading_from_msg(msg, self._resolver)
         except AdapterError as err:
+            self.counters["unknown_anchor_frames"] += 1
             self.reject(f"range rejected: {err}", stamp)
             return
         self.accept_stamp(stamp)
