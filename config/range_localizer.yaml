@@ -1,7 +1,8 @@
 # Parameters of the range_localizer node (ros2 run autotight_ros range_localizer
 #   --ros-args --params-file <share>/autotight_ros/config/range_localizer.yaml).
-# Topics (remap with --ros-args -r): ranges (in), anchors (in, unless map_file), pose, certificate.
-range_localizer:
+# Topics (remap with --ros-args -r): ranges (in), anchors (in, unless map_file), pose, certificate,
+# odometry, path, map_markers (out). Thresholds marked dynamic in `--help` may be set at run time.
+/**:  # any node name and namespace (a launch file may rename or namespace the node)
   ros__parameters:
     map_file: ""                 # YAML map (anchors: [{id, xyz}]); empty: subscribe map_topic
     map_topic: anchors           # PointCloud2 id, x, y, z; transient local
@@ -18,3 +19,11 @@ range_localizer:
     min_measurements: 4
     max_solve_ms: 0.0
     qos_depth: 50
+    anchor_id_pattern: ""        # regex, group 1 = anchor id in Range.header.frame_id
+    # Frames (REP-103/105): the position published is tag_frame's (base_frame when set).
+    tag_frame: uwb_tag
+    base_frame: ""
+    odom_frame: ""
+    odom_topic: odom
+    publish_tf: true
+    path_length: 1000

@@ -1,7 +1,8 @@
 # Parameters of the stereo_localizer node (ros2 run autotight_ros stereo_localizer
 #   --ros-args --params-file <share>/autotight_ros/config/stereo_localizer.yaml).
-# Topics (remap with --ros-args -r): keypoints (in), landmarks (in, unless map_file), pose, certificate.
-stereo_localizer:
+# Topics (remap with --ros-args -r): keypoints (in), landmarks (in, unless map_file), pose, certificate,
+# odometry, path, map_markers (out). Thresholds marked dynamic in `--help` may be set at run time.
+/**:  # any node name and namespace (a launch file may rename or namespace the node)
   ros__parameters:
     map_file: ""                 # YAML map (landmarks: [{id, xyz}]); empty: subscribe map_topic
     map_topic: landmarks         # PointCloud2 id, x, y, z; transient local
@@ -29,3 +30,11 @@ stereo_localizer:
     ransac: false                # RANSAC inlier selection before the certified solve
     ransac_reprojection_px: 3.0  # px, left image
     process_period_s: 0.001      # s, solve delay of keypoints parked during a solve
+    # Frames (REP-103/105): the pose published is base_frame's (camera_frame's when empty).
+    camera_frame: camera_left_optical
+    base_frame: ""
+    base_T_camera: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]  # camera in base: x y z qx qy qz qw
+    odom_frame: ""               # set: tf map -> odom (composed with odom -> base) instead of map -> base
+    odom_topic: odom             # odom -> base from nav_msgs/Odometry where tf2 is unavailable
+    publish_tf: true
+    path_length: 1000            # certified poses kept in the path output

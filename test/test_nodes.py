@@ -365,12 +365,17 @@ def test_range_frame_without_anchor_id_is_rejected(range_rig):
 @pytest.mark.parametrize("node_class, path", [(StereoLocalizerNode, STEREO_YAML),
                                               (RangeLocalizerNode, RANGE_YAML)])
 def test_shipped_yaml_parameters_load(node_class, path):
+    """Keyed ``/**`` so they apply to any node name and namespace (the harness namespaces the
+    node); every declared parameter is in the file."""
     expected = yaml.safe_load(path.read_text())
     (name, body), = expected.items()
+    assert name == "/**"
     h = NodeHarness(node_class, cli_args=["--ros-args", "--params-file", str(path)])
     try:
-        assert h.node.get_name() == name
-        for key, value in body["ros__parameters"].items():
+        assert h.node.get_namespace() != "/"
+        values = body["ros__parameters"]
+        assert set(values) == set(h.node.params)
+        for key, value in values.items():
             assert h.node.get_parameter(key).value == pytest.approx(value), key
             assert h.node.params[key] == pytest.approx(value), key
         described = h.node.describe_parameters(["strategy"])[0]

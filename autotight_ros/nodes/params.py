@@ -171,3 +171,15 @@ def validate_changes(params: Sequence[Param], values: dict[str, Any], changes,
 
 def positive(name: str, default: float, description: str, **kwargs: Any) -> Param:
     return Param(name, float(default), description, greater_than=0.0, **kwargs)
+
+
+def parameter_table(params: Sequence[Param]) -> str:
+    """Plain-text table: name, type, default, constraints (and 'dynamic'), description."""
+    rows = [("name", "type", "default", "constraint", "description")]
+    for p in params:
+        default = "''" if p.default == "" else str(p.default).lower() if isinstance(
+            p.default, bool) else str(p.default)
+        rows.append((p.name, type(p.default).__name__, default, p.constraint_text(), p.description))
+    widths = [max(len(r[k]) for r in rows) for k in range(4)]
+    return "\n".join("  " + "  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4]
+                     for r in rows)

@@ -153,7 +153,8 @@ class RangeLocalizerNode(LocalizerNode):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``range_localizer`` (``ros2 run autotight_ros range_localizer``)."""
-    return run_node(RangeLocalizerNode, NODE_NAME, args)
+    return run_node(RangeLocalizerNode, NODE_NAME, args, RANGE_PARAMS,
+                    "Certified UWB tag position per window of ranges (range-only, paper 000).")
 
 
 if __name__ == "__main__":

@@ -220,7 +220,8 @@ class StereoLocalizerNode(LocalizerNode):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``stereo_localizer`` (``ros2 run autotight_ros stereo_localizer``)."""
-    return run_node(StereoLocalizerNode, NODE_NAME, args)
+    return run_node(StereoLocalizerNode, NODE_NAME, args, STEREO_PARAMS,
+                    "Certified stereo-keypoint pose per frame (matrix-weighted Wahba, paper 001).")
 
 
 if __name__ == "__main__":

@@ -137,7 +137,8 @@ class StereoTagDetectorNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``stereo_tag_detector`` (``ros2 run autotight_ros stereo_tag_detector``)."""
-    return run_node(StereoTagDetectorNode, NODE_NAME, args)
+    return run_node(StereoTagDetectorNode, NODE_NAME, args, DETECTOR_PARAMS,
+                    "Rectified stereo images -> AprilTag keypoint cloud for stereo_localizer.")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,10 @@
+# Parameters of the stereo_tag_detector node (ros2 run autotight_ros stereo_tag_detector
+#   --ros-args --params-file <share>/autotight_ros/config/stereo_tag_detector.yaml).
+# Topics: left/image_rect, right/image_rect, left/camera_info, right/camera_info (in), keypoints (out).
+/**:
+  ros__parameters:
+    family: 36h11                # AprilTag family: 16h5 | 25h9 | 36h10 | 36h11
+    corners: false               # true: 4 keypoints per tag, ids 4*tag+k (map must use the same ids)
+    max_row_diff_px: 2.0         # px, left/right row difference allowed in the rectified pair
+    pair_buffer: 5               # unpaired images kept per side
+    qos_depth: 5
