@@ -14,9 +14,10 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/templates", glob("config/templates/*")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
-    zip_safe=True,
+    zip_safe=False,  # the shipped files are read from the install prefix (autotight_ros/paths.py)
     maintainer="autotight_ros maintainers",
     maintainer_email="maintainers@autotight-ros.dev",
     description="Certified stereo and UWB localization with learned SDP constraints.",
@@ -26,6 +27,7 @@ setup(
         "console_scripts": [
             "stereo_localizer = autotight_ros.nodes.stereo_localizer:main",
             "range_localizer = autotight_ros.nodes.range_localizer:main",
+            "stereo_tag_detector = autotight_ros.nodes.stereo_tag_detector:main",
             "autotight-learn = autotight_ros.learning.cli:main",
             "autotight-bag = autotight_ros.bags.cli:main",
             "autotight-replay = autotight_ros.bags.replay_cli:main",

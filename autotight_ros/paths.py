@@ -1,10 +1,15 @@
-"""Where the package's shipped files live: the ament share directory, else the source tree."""
+"""Where the package's shipped files live: the ament share directory, else ``<prefix>/share`` of
+the install prefix this module was installed into (``pip install .`` puts setup.py's data_files
+there: ``<prefix>/lib/pythonX.Y/site-packages/autotight_ros/paths.py``), else the source tree."""
 from __future__ import annotations
 
 from pathlib import Path
 
 PACKAGE = "autotight_ros"
 _SOURCE_ROOT = Path(__file__).resolve().parent.parent
+_HERE = Path(__file__).resolve()
+# <prefix>/lib/pythonX.Y/site-packages/autotight_ros/paths.py -> <prefix>/share/autotight_ros
+_PREFIX_SHARE = _HERE.parents[4] / "share" / PACKAGE if len(_HERE.parents) > 4 else None
 
 
 def share_dir() -> Path:
@@ -18,6 +23,9 @@ def share_dir() -> Path:
             pass
     except ImportError:
         pass
+    if _HERE.parent.parent.name == "site-packages" and _PREFIX_SHARE is not None \
+            and (_PREFIX_SHARE / "config").is_dir():
+        return _PREFIX_SHARE
     return _SOURCE_ROOT
 
 
