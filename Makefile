@@ -19,6 +19,9 @@ $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
+	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
+	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
+	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -9,17 +9,34 @@
   <maintainer email="maintainers@autotight-ros.dev">autotight_ros maintainers</maintainer>
   <license>MIT</license>
 
+  <!-- ROS packages imported at run time (nodes, message adapters, launch files). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- tf broadcast when importable (the PyPI wheels have none; the nodes then say so and serve). -->
+  <exec_depend>tf2_ros_py</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- Python libraries with rosdep keys. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip-only (no rosdep key known to us; install with `pip install -r requirements.txt`):
+       cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay).
+       Benchmarks only: gtsam, pytest-benchmark. -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -154,7 +154,9 @@ class StereoLocalizerNode(LocalizerNode):
             return
         if camera != self.camera:
             self.camera = camera
-            self.get_logger().info(f"intrinsics from CameraInfo: {camera}")
+            self.get_logger().info(
+                f"intrinsics from CameraInfo: fu {camera.fu:.6g}, fv {camera.fv:.6g}, "
+                f"cu {camera.cu:.6g}, cv {camera.cv:.6g} px, baseline {camera.baseline:.6g} m")
             self._rebuild()
 
     # -- keypoints ------------------------------------------------------------------------------
