@@ -8,10 +8,24 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogLocator, NullFormatter  # noqa: E402
 
 from .metrics import CLASSES, PoseRecord  # noqa: E402
 
 CLASS_COLORS = {"tp": "tab:green", "tn": "tab:blue", "fn": "tab:orange", "fp": "tab:red"}
+# Legend text of the classes of metrics.py: certified or not vs the local solution is global.
+CLASS_LABELS = {"tp": "tp: certified, global optimum",
+                "tn": "tn: not certified, local minimum",
+                "fn": "fn: not certified, but global (missed)",
+                "fp": "fp: certified, but not global (false certificate)"}
+
+
+def _log_ticks(ax, which: str = "y") -> None:
+    """At most ~6 labelled decades on a log axis, unlabelled minor ticks (no overlapping labels)."""
+    axis = ax.yaxis if which == "y" else ax.xaxis
+    axis.set_major_locator(LogLocator(base=10.0, numticks=6))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(2, 10) * 0.1, numticks=12))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _save(fig, path: Path) -> Path:
@@ -48,9 +62,12 @@ def errors_over_time(records: list[PoseRecord], path: Path, stereo: bool) -> Pat
     fig, axes = plt.subplots(2 if stereo else 1, 1, figsize=(7, 4.5 if stereo else 3), squeeze=False)
     axes[0, 0].semilogy(t, np.maximum(_arr(recs, "position_error_m"), 1e-12), ".", ms=3)
     axes[0, 0].set_ylabel("position error [m]")
+    axes[0, 0].set_title("error to ground truth over time")
     if stereo:
         axes[1, 0].semilogy(t, np.maximum(_arr(recs, "rotation_error_deg"), 1e-12), ".", ms=3)
         axes[1, 0].set_ylabel("rotation error [deg]")
+    for ax in axes[:, 0]:
+        _log_ticks(ax, "y")
     axes[-1, 0].set_xlabel("time [s]")
     return _save(fig, path)
 
@@ -74,6 +91,10 @@ def tightness(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
         ax.set_ylabel(label + (" (SDP)" if use_sdp else " (node)"))
         if not np.any(ok):
             ax.text(0.5, 0.5, f"no {label} reported (local path)", transform=ax.transAxes, ha="center")
+        else:
+            _log_ticks(ax, "x")
+            _log_ticks(ax, "y")
+    axes[0].set_title("tightness vs measurement residual (paper 000 fig. 18)")
     axes[0].legend(fontsize=8)
     axes[1].set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
     return _save(fig, path)
@@ -82,7 +103,8 @@ def tightness(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
 def certification_classes(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
     """Fig. 19: counts of tp/tn/fn/fp of local starts binned by max residual."""
     recs = [r for r in records if r.local_classes and np.isfinite(r.max_residual)]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.set_title("certificates of local solutions (paper 000 fig. 19)")
     if not recs:
         ax.text(0.5, 0.5, "no local starts (run with --local-inits K)", ha="center", transform=ax.transAxes)
         return _save(fig, path)
@@ -91,18 +113,24 @@ def certification_classes(records: list[PoseRecord], path: Path, stereo: bool) -
     edges = np.geomspace(lo, hi, 9) if hi > lo * 1.01 else np.array([lo * 0.9, hi * 1.1])
     idx = np.clip(np.digitize(x, edges) - 1, 0, len(edges) - 2)
     bottom = np.zeros(len(edges) - 1)
-    centres = np.sqrt(edges[:-1] * edges[1:])
-    widths = np.diff(edges) * 0.8
+    ratio = edges[1:] / edges[:-1]
+    lefts = edges[:-1] * ratio ** 0.1       # bars span 10 %..90 % of each bin in log space, so
+    widths = edges[:-1] * ratio ** 0.9 - lefts  # none reaches <= 0 and is clipped on the log axis
     for c in CLASSES:
         counts = np.zeros(len(edges) - 1)
         for r, b in zip(recs, idx):
             counts[b] += r.local_classes.get(c, 0)
-        ax.bar(centres, counts, widths, bottom=bottom, color=CLASS_COLORS[c], label=c)
+        ax.bar(lefts, counts, widths, bottom=bottom, align="edge", color=CLASS_COLORS[c],
+               label=CLASS_LABELS[c])
         bottom += counts
     ax.set_xscale("log")
+    ax.set_xlim(edges[0] / 1.2, edges[-1] * 1.2)
+    ax.set_ylim(0, max(float(bottom.max()), 1.0) * 1.15)
+    _log_ticks(ax, "x")
     ax.set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
     ax.set_ylabel("local solutions")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", title="local solution vs best known cost",
+              title_fontsize=7)
     return _save(fig, path)
 
 
@@ -112,6 +140,7 @@ def solve_times(records: list[PoseRecord], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3))
     if len(t):
         ax.hist(t, bins=min(40, max(5, len(t) // 5)))
+    ax.set_title("solve time per pose")
     ax.set_xlabel("solve time [ms]")
     ax.set_ylabel("poses")
     return _save(fig, path)
