@@ -45,7 +45,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     table = markdown(rows)
     (out / "results.md").write_text(table)
     print(table)
-    print(f"outputs in {out}/ (poses.csv, outputs.mcap, *.png, summary.json); {time.monotonic() - t0:.1f} s")
+    print(f"outputs: {out / 'sim.mcap'}, {out / 'results.md'}, and per node {out / 'stereo'}/ and "
+          f"{out / 'range'}/ (poses.csv, outputs.mcap, *.png, summary.json); "
+          f"{time.monotonic() - t0:.1f} s")
     return 0
 
 

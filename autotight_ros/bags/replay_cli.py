@@ -1,8 +1,9 @@
 """``autotight-replay BAG --node stereo|range --out DIR``: replay a recording through a node.
 
 Writes ``DIR/poses.csv``, ``DIR/outputs.mcap``, PNG plots and ``DIR/summary.json`` and prints the
-summary. A bag without the needed topics, a truncated or foreign file, or a node that refuses its
-parameters ends with one error line and status 1.
+summary. A bag without the needed topics, a truncated or foreign file, a node that refuses its
+parameters, or an existing non-empty ``--out`` without ``--force`` ends with one error line and
+status 1.
 """
 from __future__ import annotations
 
@@ -32,6 +33,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout-s", type=float, default=60.0, help="per-input timeout")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true",
+                   help="write into an existing, non-empty --out directory (files are replaced)")
     return p
 
 
@@ -46,6 +49,10 @@ def parse_param(text: str) -> tuple[str, object]:
 
 def main(argv: Optional[list[str]] = None) -> int:
     args = _parser().parse_args(argv)
+    if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())) and not args.force:
+        print(f"autotight-replay: error: {args.out} exists and is not empty (use --force to "
+              "overwrite)", file=sys.stderr)
+        return 1
     try:
         opts = ReplayOptions(node=args.node, params_file=args.params,
                              parameters=dict(parse_param(t) for t in args.param),
