@@ -2,7 +2,9 @@
 ament_python package, and ``<install>/lib/autotight_ros/stereo_localizer`` (what
 ``ros2 run autotight_ros stereo_localizer`` executes; the pip wheels ship no ``ros2`` CLI), started
 with the environment of ``install/setup.bash`` and the installed params file, answers synthetic
-keypoints sent over DDS with a certified pose."""
+keypoints sent over DDS with a certified pose. Started under a namespace with the shipped params
+file (keyed ``/**``) plus a second file, its parameters are read back over DDS
+(``get_parameters``), and a run-time threshold change is validated over DDS (``set_parameters``)."""
 import os
 import signal
 import subprocess
@@ -16,7 +18,9 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.context import Context
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
 from sensor_msgs.msg import PointCloud2
 
 from msg_adapters.estimates import diagnostic_values, pose_from_msg
@@ -80,7 +84,9 @@ def test_installed_scripts_use_this_python_and_setup_bash_sets_the_prefix(instal
         script = install / "lib" / "autotight_ros" / exe
         assert script.is_file() and os.access(script, os.X_OK), f"{script} missing"
         shebang = Path(script.read_text().splitlines()[0][2:].strip())
-        assert shebang.parent == VENV_BIN and shebang.name.startswith("python"), shebang
+        # this venv's python (the venv may be reached through a symlinked directory)
+        assert shebang.name.startswith("python") and \
+            shebang.parent.resolve() == VENV_BIN.resolve(), shebang
     assert str(install) in setup_env["AMENT_PREFIX_PATH"].split(os.pathsep)
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
         "site-packages"
@@ -98,12 +104,24 @@ def test_installed_executable_refuses_invalid_parameter(install, setup_env):
     assert "refusing to start" in done.stderr and "'strategy'" in done.stderr
 
 
-def test_ros2_run_stereo_localizer_publishes_certified_pose(install, setup_env):
+def _call(executor, client, request, timeout=30.0):
+    assert client.wait_for_service(timeout_sec=timeout), f"no service {client.srv_name}"
+    future = client.call_async(request)
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    assert future.done(), f"{client.srv_name} did not answer"
+    return future.result()
+
+
+def test_ros2_run_stereo_localizer_publishes_certified_pose(install, setup_env, tmp_path):
     exe = install / "lib" / "autotight_ros" / "stereo_localizer"
     params = install / "share" / "autotight_ros" / "config" / "stereo_localizer.yaml"
+    site = tmp_path / "site.yaml"  # what a robot adds on top of the shipped file
+    site.write_text("/**:\n  ros__parameters:\n    map_frame: world\n    svr_min: 2.0e+6\n"
+                    "    base_frame: base_link\n")
     namespace = "/colcon_" + uuid.uuid4().hex[:8]
     proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(params),
-                             "-r", f"__ns:={namespace}"], env=setup_env,
+                             "--params-file", str(site), "-r", f"__ns:={namespace}"],
+                            env=setup_env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     context = Context()
     rclpy.init(context=context)
@@ -116,7 +134,25 @@ def test_ros2_run_stereo_localizer_publishes_certified_pose(install, setup_env):
         node.create_subscription(PoseWithCovarianceStamped, "pose", poses.append, 10)
         node.create_subscription(DiagnosticArray, "certificate", certificates.append, 10)
         node.create_publisher(PointCloud2, "landmarks", LATCHED).publish(
-            cloud_from_point_map(scene.landmarks))
+            cloud_from_point_map(scene.landmarks, frame_id="world"))
+        service = f"{namespace}/stereo_localizer"
+        names = ["map_frame", "svr_min", "base_frame", "qos_depth", "camera_frame", "rdg_max"]
+        got = _call(executor, node.create_client(GetParameters, f"{service}/get_parameters"),
+                    GetParameters.Request(names=names))
+        values = dict(zip(names, map(parameter_value_to_python, got.values)))
+        assert values == {"map_frame": "world", "svr_min": 2.0e6, "base_frame": "base_link",
+                          "qos_depth": 5, "camera_frame": "camera_left_optical",
+                          "rdg_max": 1.0e-5}
+        setter = node.create_client(SetParameters, f"{service}/set_parameters")
+        bad, ro = _call(executor, setter, SetParameters.Request(parameters=[
+            Parameter("rdg_max", value=-1.0).to_parameter_msg()])).results + \
+            _call(executor, setter, SetParameters.Request(parameters=[
+                Parameter("strategy", value="sdp").to_parameter_msg()])).results
+        assert not bad.successful and "rdg_max" in bad.reason
+        assert not ro.successful
+        ok, = _call(executor, setter, SetParameters.Request(parameters=[
+            Parameter("svr_min", value=3.0e6).to_parameter_msg()])).results
+        assert ok.successful, ok.reason
         keypoints = node.create_publisher(PointCloud2, "keypoints", 10)
         deadline = time.monotonic() + TIMEOUT_S
         certified = None
@@ -136,7 +172,7 @@ def test_ros2_run_stereo_localizer_publishes_certified_pose(install, setup_env):
         assert proc.poll() is None, f"node exited early:\n{proc.stdout.read()}"
         assert certified is not None, f"no certified pose within {TIMEOUT_S} s"
         position, _, _ = pose_from_msg(certified)
-        assert certified.header.frame_id == "map"
+        assert certified.header.frame_id == "world"
         assert float(((position - scene.pose.position) ** 2).sum()) ** 0.5 < 0.1
     finally:
         executor.shutdown(timeout_sec=1.0)
