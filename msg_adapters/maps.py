@@ -66,8 +66,8 @@ def point_map_from_yaml_data(data: Any, source: str = "map") -> PointMap:
         where = f"{source}: {keys[0]}[{k}]"
         if not isinstance(entry, dict) or set(entry) - {"id", "xyz", "frame_id"} \
                 or "id" not in entry or "xyz" not in entry:
-            raise MapFormatError(f"{where} must be a mapping with 'id', 'xyz' (and optionally "
-                                 "'frame_id')")
+            raise MapFormatError(f"{where} must be a mapping with exactly 'id' and 'xyz' (and "
+                                 "optionally 'frame_id')")
         ident, xyz = entry["id"], entry["xyz"]
         if isinstance(ident, bool) or not isinstance(ident, int):
             raise MapFormatError(f"{where}: id must be an integer, got {ident!r}")
