@@ -27,3 +27,4 @@
     odom_topic: odom
     publish_tf: true
     path_length: 1000
+    visualization_period_s: 0.5

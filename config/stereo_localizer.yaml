@@ -38,3 +38,4 @@
     odom_topic: odom             # odom -> base from nav_msgs/Odometry where tf2 is unavailable
     publish_tf: true
     path_length: 1000            # certified poses kept in the path output
+    visualization_period_s: 0.5  # s, path and map_markers at most this often (0: every pose)

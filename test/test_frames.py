@@ -65,7 +65,8 @@ def test_bad_extrinsic_is_refused():
 def test_pose_odometry_path_tf_and_markers_of_the_base_frame():
     scene = stereo_scene(seed=5, pixel_noise=0.05)
     h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
-        Parameter("base_frame", value="base_link"), Parameter("base_T_camera", value=BASE_T_CAMERA)])
+        Parameter("base_frame", value="base_link"), Parameter("base_T_camera", value=BASE_T_CAMERA),
+        Parameter("visualization_period_s", value=0.0)])
     try:
         odometry, paths, markers = [], [], []
         h.probe.create_subscription(Odometry, "odometry", odometry.append, 10)
@@ -183,5 +184,29 @@ def test_numeric_parameters_carry_ranges_and_thresholds_change_at_run_time():
         assert good.successful, good.reason
         assert node.params["svr_min"] == 1.0e7
         assert node._estimator.config.thresholds.svr_min == 1.0e7
+    finally:
+        h.close()
+
+
+def test_path_and_markers_are_throttled_but_odometry_is_not():
+    scene = stereo_scene(seed=7, pixel_noise=0.05)
+    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
+        Parameter("visualization_period_s", value=3600.0)])
+    try:
+        odometry, paths, markers = [], [], []
+        h.probe.create_subscription(Odometry, "odometry", odometry.append, 10)
+        h.probe.create_subscription(Path, "path", paths.append, 10)
+        h.probe.create_subscription(MarkerArray, "map_markers", markers.append, LATCHED)
+        h.publisher(PointCloud2, "landmarks", LATCHED).publish(cloud_from_point_map(scene.landmarks))
+        kp = h.publisher(PointCloud2, "keypoints")
+        h.wait_for_subscriber(kp)
+        stamps = [sec_to_stamp(70.0 + k) for k in range(3)]
+        for stamp in stamps:
+            kp.publish(cloud_from_keypoints(scene.ids, scene.pixels, stamp=stamp))
+            assert h.spin_until(lambda: h.pose_for(stamp) is not None, timeout=10)
+        assert h.spin_until(lambda: len(odometry) == 3 and paths and markers, timeout=10)
+        h.spin_until(lambda: False, timeout=0.3)
+        assert len(paths) == 1 and len(markers) == 1
+        assert len(h.node.frames._path_poses) == 3  # every certified pose is still recorded
     finally:
         h.close()

@@ -11,6 +11,7 @@ tf2 the ``odom -> base`` transform is read from ``nav_msgs/Odometry`` on ``odom_
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 from dataclasses import replace
 from typing import Any, Iterable, Optional
@@ -64,6 +65,9 @@ def frame_params(sensor_param: str, sensor_default: str, extrinsic: bool) -> lis
         Param("publish_tf", True, "broadcast the transform (needs tf2_ros)"),
         Param("path_length", 1000, "poses kept in the path output (0: no path)", at_least=0,
               at_most=1_000_000),
+        Param("visualization_period_s", 0.5, "path and map_markers are published at most this "
+              "often [s of wall time] (0: with every pose); the path still records every "
+              "certified pose", at_least=0.0),
     ]
     if extrinsic:
         name = "base_T_" + sensor_param.removesuffix("_frame")
@@ -96,6 +100,8 @@ class FrameOutputs:
         self._path_enabled = params["path_length"] > 0
         self.last_transforms: list = []  # what was (or, without tf2, would have been) broadcast
         self._odom_T_base: Optional[Transform] = None
+        self._viz_period_ns = int(params["visualization_period_s"] * 1e9)
+        self._last_viz_ns: Optional[int] = None
         self._broadcaster = self._tf_buffer = None
         if params["publish_tf"]:
             if TransformBroadcaster is None:
@@ -135,20 +141,31 @@ class FrameOutputs:
         return replace(estimate, pose=map_T_base.to_pose(), covariance=cov)
 
     # -- outputs --------------------------------------------------------------------------------
+    def _visualization_due(self) -> bool:
+        """True at most once per ``visualization_period_s`` (large paths/maps cost serialization
+        time on every pose otherwise)."""
+        now = time.monotonic_ns()
+        if self._last_viz_ns is not None and now - self._last_viz_ns < self._viz_period_ns:
+            return False
+        self._last_viz_ns = now
+        return True
+
     def publish(self, estimate: Estimate, pose: Optional[PoseWithCovarianceStamped], stamp: Time,
                 point_map: Optional[PointMap], used_ids: Iterable[int]) -> None:
+        if pose is not None:
+            self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
+            if estimate.certified and self._path_enabled:
+                self._path_poses.append(path_pose(pose))
+            self._broadcast(transform_from_msg(pose.pose.pose), stamp)
+        if not self._visualization_due():
+            return
         if point_map is not None:
             self.markers_pub.publish(map_markers(point_map, self.map_frame, stamp, used_ids,
                                                  estimate.certified))
-        if pose is None:
-            return
-        self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
-        if estimate.certified and self._path_enabled:
-            self._path_poses.append(path_pose(pose))
+        if self._path_poses:
             self.path.header.stamp = stamp
             self.path.poses = list(self._path_poses)
             self.path_pub.publish(self.path)
-        self._broadcast(transform_from_msg(pose.pose.pose), stamp)
 
     def _broadcast(self, map_T_base: Transform, stamp: Time) -> None:
         if self.odom_frame:
