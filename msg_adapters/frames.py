@@ -6,7 +6,7 @@ from typing import Iterable
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TransformStamped
+from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
@@ -31,6 +31,16 @@ def transform_msg(a_T_b: Transform, stamp: Time, parent: str, child: str) -> Tra
     return msg
 
 
+def transform_msg_from_pose(pose: PoseWithCovarianceStamped, child: str) -> TransformStamped:
+    """``header.frame_id -> child`` transform of a pose message (fields copied, no arithmetic)."""
+    msg = TransformStamped(header=pose.header, child_frame_id=child)
+    p = pose.pose.pose
+    tr = msg.transform
+    tr.translation.x, tr.translation.y, tr.translation.z = p.position.x, p.position.y, p.position.z
+    tr.rotation = p.orientation
+    return msg
+
+
 def transform_from_msg(msg) -> Transform:
     """Transform of a ``TransformStamped`` (or of a ``geometry_msgs/Pose``)."""
     if hasattr(msg, "transform"):
@@ -52,18 +62,27 @@ def path_pose(pose: PoseWithCovarianceStamped) -> PoseStamped:
     return PoseStamped(header=pose.header, pose=pose.pose.pose)
 
 
-def map_markers(point_map: PointMap, frame_id: str, stamp: Time, used_ids: Iterable[int],
-                certified: bool, scale: float = 0.1) -> MarkerArray:
-    """One sphere per map point (``ns`` 'map', marker id = point id) coloured by use."""
-    used = {int(i) for i in used_ids}
-    colour_used = USED_CERTIFIED if certified else USED_UNCERTIFIED
-    array = MarkerArray()
-    for ident, point in zip(point_map.ids, point_map.points):
-        m = Marker(header=Header(stamp=stamp, frame_id=frame_id), ns="map", id=int(ident),
-                   type=Marker.SPHERE, action=Marker.ADD)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in point)
-        m.pose.orientation.w = 1.0
-        m.scale.x = m.scale.y = m.scale.z = float(scale)
-        m.color = ColorRGBA(**dict(zip("rgba", colour_used if int(ident) in used else UNUSED)))
-        array.markers.append(m)
-    return array
+class MapMarkers:
+    """The map as one ``SPHERE_LIST`` marker (``ns`` 'map', id 0; ``points`` in the map's order)
+    whose per-point ``colors`` show use in the last input; the points are built once per map."""
+
+    def __init__(self, point_map: PointMap, frame_id: str, scale: float = 0.1) -> None:
+        self.source = point_map
+        self.ids = [int(i) for i in point_map.ids]
+        self.marker = Marker(header=Header(frame_id=frame_id), ns="map", id=0,
+                             type=Marker.SPHERE_LIST, action=Marker.ADD)
+        self.marker.pose.orientation.w = 1.0
+        self.marker.scale.x = self.marker.scale.y = self.marker.scale.z = float(scale)
+        self.marker.points = [Point(x=float(x), y=float(y), z=float(z))
+                              for x, y, z in point_map.points]
+        self._colours = {name: ColorRGBA(**dict(zip("rgba", rgba))) for name, rgba in
+                         (("certified", USED_CERTIFIED), ("uncertified", USED_UNCERTIFIED),
+                          ("unused", UNUSED))}
+
+    def message(self, stamp: Time, used_ids: Iterable[int], certified: bool) -> MarkerArray:
+        used = {int(i) for i in used_ids}
+        colour = self._colours["certified" if certified else "uncertified"]
+        unused = self._colours["unused"]
+        self.marker.header.stamp = stamp
+        self.marker.colors = [colour if i in used else unused for i in self.ids]
+        return MarkerArray(markers=[self.marker])

@@ -102,8 +102,11 @@ def test_pose_odometry_path_tf_and_markers_of_the_base_frame():
         assert np.allclose([tr.translation.x, tr.translation.y, tr.translation.z], position)
         assert np.allclose(Rotation.from_quat([tr.rotation.x, tr.rotation.y, tr.rotation.z,
                                                tr.rotation.w]).as_matrix(), R)
-        colours = {m.id: (m.color.r, m.color.g, m.color.b, m.color.a) for m in markers[-1].markers}
-        assert set(colours) == set(int(i) for i in scene.ids)
+        marker, = markers[-1].markers
+        assert marker.header.frame_id == "map" and len(marker.points) == len(scene.ids)
+        for point, expected in zip(marker.points, scene.landmarks.points):
+            assert np.allclose([point.x, point.y, point.z], expected)
+        colours = {int(i): (c.r, c.g, c.b, c.a) for i, c in zip(scene.landmarks.ids, marker.colors)}
         assert all(np.allclose(colours[int(i)], USED_CERTIFIED) for i in used)
         assert all(np.allclose(colours[int(i)], UNUSED) for i in scene.ids[8:])
     finally:

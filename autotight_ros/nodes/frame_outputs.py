@@ -24,7 +24,8 @@ from visualization_msgs.msg import MarkerArray
 
 from autotight_ros.geometry.frames import Transform, base_in_map
 from autotight_ros.types import Estimate, PointMap
-from msg_adapters.frames import map_markers, odometry_msg, path_pose, transform_from_msg, transform_msg
+from msg_adapters.frames import (MapMarkers, odometry_msg, path_pose, transform_from_msg,
+                                 transform_msg, transform_msg_from_pose)
 
 from .params import Param, ParameterError
 from .qos import latched_map_qos, output_qos, sensor_input_qos
@@ -102,6 +103,7 @@ class FrameOutputs:
         self._odom_T_base: Optional[Transform] = None
         self._viz_period_ns = int(params["visualization_period_s"] * 1e9)
         self._last_viz_ns: Optional[int] = None
+        self._markers: Optional[MapMarkers] = None
         self._broadcaster = self._tf_buffer = None
         if params["publish_tf"]:
             if TransformBroadcaster is None:
@@ -153,21 +155,23 @@ class FrameOutputs:
     def publish(self, estimate: Estimate, pose: Optional[PoseWithCovarianceStamped], stamp: Time,
                 point_map: Optional[PointMap], used_ids: Iterable[int]) -> None:
         if pose is not None:
-            self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
+            if self.odometry_pub.get_subscription_count():  # no serialization for nobody
+                self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
             if estimate.certified and self._path_enabled:
                 self._path_poses.append(path_pose(pose))
-            self._broadcast(transform_from_msg(pose.pose.pose), stamp)
+            self._broadcast(pose, stamp)
         if not self._visualization_due():
             return
         if point_map is not None:
-            self.markers_pub.publish(map_markers(point_map, self.map_frame, stamp, used_ids,
-                                                 estimate.certified))
-        if self._path_poses:
+            if self._markers is None or self._markers.source is not point_map:
+                self._markers = MapMarkers(point_map, self.map_frame)
+            self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.certified))
+        if self._path_poses and self.path_pub.get_subscription_count():
             self.path.header.stamp = stamp
             self.path.poses = list(self._path_poses)
             self.path_pub.publish(self.path)
 
-    def _broadcast(self, map_T_base: Transform, stamp: Time) -> None:
+    def _broadcast(self, pose: PoseWithCovarianceStamped, stamp: Time) -> None:
         if self.odom_frame:
             odom_T_base = self._latest_odom_T_base()
             if odom_T_base is None:
@@ -175,10 +179,11 @@ class FrameOutputs:
                     f"no {self.odom_frame} -> {self.base_frame} transform yet: map -> odom not "
                     "broadcast", throttle_duration_sec=5.0)
                 return
+            map_T_base = transform_from_msg(pose.pose.pose)
             msg = transform_msg(map_T_base @ odom_T_base.inverse(), stamp, self.map_frame,
                                 self.odom_frame)
         else:
-            msg = transform_msg(map_T_base, stamp, self.map_frame, self.base_frame)
+            msg = transform_msg_from_pose(pose, self.base_frame)
         self.last_transforms = [msg]
         if self._broadcaster is not None:
             self._broadcaster.sendTransform(msg)
