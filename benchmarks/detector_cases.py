@@ -1,6 +1,6 @@
 """Detector latency (issue 12): one rectified 1280x720 stereo pair -> keypoint cloud, as the
 ``stereo_tag_detector`` node does it per pair (Image -> grey, AprilTag 36h11 detection in both
-images, stereo association, cloud). The pair is rendered by ``autotight_ros.vision.synthetic``."""
+images, stereo association, cloud). The pair is rendered by ``autotight_ros.sim.tag_images``."""
 from __future__ import annotations
 
 from typing import Callable
@@ -9,7 +9,7 @@ import numpy as np
 
 from autotight_ros.types import Pose, StereoCamera
 from autotight_ros.vision.apriltags import detect_tags, make_detector, stereo_keypoints
-from autotight_ros.vision.synthetic import render_stereo, tag_facing
+from autotight_ros.sim.tag_images import render_stereo, tag_facing
 from msg_adapters.images import gray_from_image, image_from_array
 from msg_adapters.keypoints import cloud_from_keypoints
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from autotight_ros.types import Pose, StereoCamera
-from autotight_ros.vision.synthetic import tag_facing
+from autotight_ros.sim.tag_images import tag_facing
 
 CAMERA_720P = StereoCamera(fu=700.0, fv=700.0, cu=640.0, cv=360.0, baseline=0.12)
 CAMERA_VGA = StereoCamera(fu=450.0, fv=450.0, cu=320.0, cv=240.0, baseline=0.12)

@@ -9,7 +9,7 @@ from autotight_ros.geometry.stereo import project
 from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
 from autotight_ros.nodes.stereo_tag_detector import StereoTagDetectorNode
 from autotight_ros.vision.apriltags import detect_tags, make_detector, quad_centre, stereo_keypoints
-from autotight_ros.vision.synthetic import render_stereo, tag_map
+from autotight_ros.sim.tag_images import render_stereo, tag_map
 from msg_adapters.estimates import diagnostic_values, pose_from_msg
 from msg_adapters.images import ImageFormatError, array_from_image, gray_from_image, image_from_array
 from msg_adapters.keypoints import keypoints_from_cloud

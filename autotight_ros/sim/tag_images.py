@@ -15,7 +15,7 @@ import numpy as np
 
 from autotight_ros.types import PointMap, Pose, StereoCamera
 
-from .apriltags import FAMILIES
+from autotight_ros.vision.apriltags import FAMILIES
 
 MARKER_PX = 240      # side of the rendered marker image (black border included)
 QUIET_PX = 40        # white margin around it (a detector needs it)
