@@ -80,7 +80,7 @@ def test_colcon_list_identifies_ament_python_package(tmp_path):
 
 
 def test_installed_scripts_use_this_python_and_setup_bash_sets_the_prefix(install, setup_env):
-    for exe in ("stereo_localizer", "range_localizer"):
+    for exe in ("stereo_localizer", "range_localizer", "stereo_tag_detector"):
         script = install / "lib" / "autotight_ros" / exe
         assert script.is_file() and os.access(script, os.X_OK), f"{script} missing"
         shebang = Path(script.read_text().splitlines()[0][2:].strip())
@@ -93,6 +93,8 @@ def test_installed_scripts_use_this_python_and_setup_bash_sets_the_prefix(instal
     share = install / "share" / "autotight_ros"
     assert (share / "config" / "stereo_localizer.yaml").is_file()
     assert (share / "config" / "range_localizer.yaml").is_file()
+    assert (share / "config" / "stereo_tag_detector.yaml").is_file()
+    assert (share / "launch" / "stereo_pipeline.launch.py").is_file()
 
 
 def test_installed_executable_refuses_invalid_parameter(install, setup_env):

@@ -10,6 +10,8 @@ from autotight_ros.nodes.range_localizer import NODE_NAME as RANGE_NODE
 from autotight_ros.nodes.range_localizer import RANGE_PARAMS
 from autotight_ros.nodes.stereo_localizer import NODE_NAME as STEREO_NODE
 from autotight_ros.nodes.stereo_localizer import STEREO_PARAMS
+from autotight_ros.nodes.stereo_tag_detector import DETECTOR_PARAMS
+from autotight_ros.nodes.stereo_tag_detector import NODE_NAME as DETECTOR_NODE
 from autotight_ros.sdp.settings import TightnessThresholds
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -18,11 +20,12 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 @pytest.mark.parametrize("node, params, path", [
     (STEREO_NODE, STEREO_PARAMS, CONFIG / "stereo_localizer.yaml"),
     (RANGE_NODE, RANGE_PARAMS, CONFIG / "range_localizer.yaml"),
+    (DETECTOR_NODE, DETECTOR_PARAMS, CONFIG / "stereo_tag_detector.yaml"),
 ])
 def test_shipped_yaml_states_the_declared_defaults(node, params, path):
     doc = yaml.safe_load(path.read_text())
-    assert list(doc) == [node]
-    shipped = doc[node]["ros__parameters"]
+    assert list(doc) == ["/**"]  # any node name and namespace (issue 12)
+    shipped = doc["/**"]["ros__parameters"]
     declared = {p.name: p.default for p in params}
     assert sorted(shipped) == sorted(declared), "YAML and declared parameters differ"
     for name, default in declared.items():

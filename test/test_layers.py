@@ -22,6 +22,7 @@ LAYERS = [
     "local",
     "problems",
     "datasets",      # dataset readers
+    "vision",        # image front ends: AprilTag detection and stereo association (OpenCV)
     "geometry",
     "linalg",
     "shared",        # types.py, errors.py, paths.py

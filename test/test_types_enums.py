@@ -67,6 +67,7 @@ def test_every_package_error_is_an_autotight_error():
     import autotight_ros.learning.autotight  # noqa: F401
     import autotight_ros.nodes.estimator_factory  # noqa: F401
     import autotight_ros.nodes.params  # noqa: F401
+    import msg_adapters.images  # noqa: F401
 
     def below(cls):
         return {s for c in cls.__subclasses__() for s in {c} | below(c)}
@@ -74,7 +75,7 @@ def test_every_package_error_is_an_autotight_error():
     names = {c.__name__ for c in below(AutotightError)}
     assert names == {"AdapterError", "ApplicationError", "BagError", "BudgetExceeded",
                      "CameraInfoError", "CloudFormatError", "EstimatorSetupError",
-                     "InvalidMeasurement", "LearningError", "MapFormatError", "ParameterError",
+                     "ImageFormatError", "InvalidMeasurement", "LearningError", "MapFormatError", "ParameterError",
                      "PolyMatrixError", "RangeFormatError", "ReplayError", "StarlocError",
                      "TemplateError"}
     assert issubclass(InvalidMeasurement, ValueError)
