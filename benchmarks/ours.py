@@ -1,28 +1,19 @@
 """Our estimators behind the same ``solve(instance)`` interface as the peers.
 
 Each solve returns the full ``Estimate`` (pose / position plus certificate) so the report can
-state which fraction of the timed poses was certified.
+state which fraction of the timed poses was certified. Our estimators are imported directly: an
+import error is a broken suite, never a "missing" solver.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Callable
 
+from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
 from autotight_ros.types import Estimate
 
 from .instances import RangeInstance, StereoInstance
-from .peers_wahba import Unavailable
 
 STRATEGIES = {"ours_local_certify": "local_certify", "ours_sdp": "sdp"}
-
-
-def _import(module: str, name: str):
-    """``autotight_ros.estimators.<module>.<name>``, or Unavailable with the import error."""
-    try:
-        mod = importlib.import_module(f"autotight_ros.estimators.{module}")
-        return getattr(mod, name)
-    except (ImportError, AttributeError) as exc:
-        raise Unavailable(f"autotight_ros.estimators.{module}.{name} not available yet: {exc}")
 
 
 def _checked(est: Estimate) -> Estimate:
@@ -33,15 +24,13 @@ def _checked(est: Estimate) -> Estimate:
 
 def make_ours_wahba(strategy: str) -> Callable[[StereoInstance], Estimate]:
     """``WahbaEstimator`` with the default ``EstimatorConfig`` and the given strategy."""
-    config = _import("config", "EstimatorConfig")(strategy=strategy)
-    estimator = _import("wahba", "WahbaEstimator")(config)
+    estimator = WahbaEstimator(EstimatorConfig(strategy=strategy))
     return lambda inst: _checked(estimator.estimate(inst.meas))
 
 
 def make_ours_range(strategy: str) -> Callable[[RangeInstance], Estimate]:
     """``RangeOnlyEstimator`` with the default ``EstimatorConfig`` and the given strategy."""
-    config = _import("config", "EstimatorConfig")(strategy=strategy)
-    estimator = _import("range", "RangeOnlyEstimator")(config)
+    estimator = RangeOnlyEstimator(EstimatorConfig(strategy=strategy))
     return lambda inst: _checked(estimator.estimate(inst.meas))
 
 

@@ -2,9 +2,9 @@
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
 ``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``machine``) and ``DIR/latest.md``.
-A component that does not exist yet is recorded as ``{"missing": reason}``. Exit status 1 when
-the suite itself broke (a case raised, or an available solver failed on every instance, or an
-error is not finite), else 0.
+A peer that cannot run here is recorded as ``{"missing": reason}``. Exit status 1 when the suite
+itself broke (a case raised, an available solver failed on every instance, an error is not
+finite, or one of our own entries -- ``ours_*``, learning, node benchmark -- is missing), else 0.
 """
 from __future__ import annotations
 
@@ -30,11 +30,7 @@ RESULT_KEYS = ("wahba_latency_ms", "wahba_scaling_ms", "ro_latency_ms", "learnin
 
 
 def _node_case(cfg: SuiteConfig, log) -> dict:
-    try:
-        from .node_cases import node_benchmark
-    except ImportError as exc:
-        reason = f"node benchmark not importable: {exc}"
-        return {"node_throughput_hz": missing(reason), "node_latency_ms": missing(reason)}
+    from .node_cases import node_benchmark   # rclpy only here; an ImportError is a crashed case
     return node_benchmark(cfg, log)
 
 
@@ -61,12 +57,18 @@ def _solver_entries(results: dict):
             yield f"ro_latency_ms.{name}.by_anchors.{n}", c
 
 
+#: results of our own code: any of them missing means the suite is broken
+OWN_SECTIONS = ("learning_s", "node_throughput_hz", "node_latency_ms")
+
+
 def broken_entries(results: dict) -> list[str]:
-    """Entries that mean the suite or a solver is broken (not merely not written yet)."""
-    bad = []
+    """Entries that mean the suite or a solver is broken (a peer that cannot run here is not)."""
+    bad = [f"{key}: {results[key]['missing']}" for key in OWN_SECTIONS
+           if key in results and is_missing(results[key])]
     for path, e in _solver_entries(results):
         if is_missing(e):
-            if e["missing"].startswith("failed on every instance"):
+            own = path.split(".")[-1].startswith("ours_") or ".ours_" in path
+            if own or e["missing"].startswith("failed on every instance"):
                 bad.append(f"{path}: {e['missing']}")
         elif not all(math.isfinite(e[k]) for k in ("p50", "p95", "err_pos_m")):
             bad.append(f"{path}: non-finite number in {e}")

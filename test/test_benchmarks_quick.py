@@ -60,7 +60,10 @@ def test_every_reported_number_is_finite(tiny_run):
     for e in _entries(results["ro_latency_ms"]):
         assert set(e[1]["by_anchors"]) == {str(n) for n in RANGE_ANCHORS}
     node = results["node_throughput_hz"]
-    assert isinstance(node, dict) and node["missing"] or (math.isfinite(node) and node >= 0)
+    assert isinstance(node, float) and math.isfinite(node) and node > 0, node
+    for name in ("ours_local_certify", "ours_sdp"):
+        assert "missing" not in results["wahba_latency_ms"][name]
+        assert "missing" not in results["ro_latency_ms"][name]
 
 
 def test_peers_recover_the_pose_at_low_noise():
@@ -70,10 +73,7 @@ def test_peers_recover_the_pose_at_low_noise():
         pose, meas = simulate_stereo(rng, noise=0.01, n_landmarks=20)
         insts.append(StereoInstance(camera=CAM, pose_gt=pose, pixels=project(CAM, meas.points), meas=meas))
     for name, factory in PEERS.items():
-        try:
-            solve = factory()
-        except Unavailable as exc:
-            pytest.skip(str(exc))
+        solve = factory()   # every peer's library is pinned in requirements.txt: Unavailable fails
         for inst in insts:
             pose = solve(inst)
             assert pose_error(pose, inst) < 0.02, name
@@ -105,3 +105,6 @@ def test_failing_and_unavailable_solvers_are_recorded_not_raised():
     assert broken_entries({"wahba_latency_ms": {"x": entry}})  # counts as a broken suite
     assert measure_solver(unavailable, insts, plan, pose_error) == {"missing": "library not installed"}
     assert broken_entries({"wahba_latency_ms": {"y": {"missing": "library not installed"}}}) == []
+    # our own entries are never merely "missing"
+    assert broken_entries({"wahba_latency_ms": {"ours_sdp": {"missing": "ImportError"}}})
+    assert broken_entries({"node_throughput_hz": {"missing": "node benchmark not importable"}})

@@ -140,6 +140,28 @@ def test_stereo_ransac_front_end_removes_outliers():
     assert pose_errors(robust.pose, gt)[1] < pose_errors(plain.pose, gt)[1]
 
 
+def test_stereo_ransac_with_too_few_inliers_says_all_points_were_kept(monkeypatch):
+    """RANSAC's selection is used only with >= 4 inliers; otherwise every point is kept and the
+    estimate's reason says so (no silent fallback)."""
+    import autotight_ros.estimators.stereo as stereo
+
+    rng = np.random.default_rng(6)
+    cam = PAPER_TABLE_II_CAMERA
+    _, meas = simulate_stereo(rng, noise=0.2, n_landmarks=10)
+    pixels = project(cam, meas.points)
+    lm_map = PointMap(np.arange(10), meas.landmarks)
+
+    def three_inliers(camera, landmarks, left_pixels, config):
+        mask = np.zeros(len(landmarks), dtype=bool)
+        mask[:3] = True
+        return mask
+
+    monkeypatch.setattr(stereo, "ransac_inliers", three_inliers)
+    est = StereoLocalizer(cam, lm_map, EstimatorConfig(ransac=True)).localize(np.arange(10), pixels)
+    assert "RANSAC found 3 inliers (< 4): all 10 points kept" in est.reason
+    assert est.n_measurements == 10 and est.n_rejected == 0 and est.certified
+
+
 # --------------------------------------------------------------------------------- range-only
 def _best_of_many_starts(meas, rng, n=30):
     starts = rng.uniform(-5, 15, size=(n, 3))
@@ -193,3 +215,21 @@ def test_range_localizer_rejects_bad_ranges():
     assert loc.localize([10, 11], [1.0]).status == "invalid_input"
     e = RangeOnlyEstimator().estimate(RangeMeasurements(anchors[:3], r[:3]))
     assert e.status == "invalid_input"
+
+
+def test_analytic_constraints_on_range_only_state_the_primary_fallback():
+    """Range-only has no analytic redundant set: the estimator uses the primary constraints and
+    says so (the node logs the note at start); the result equals the primary configuration's."""
+    from autotight_ros.estimators import RangeOnlyEstimator
+
+    analytic = RangeOnlyEstimator(EstimatorConfig(constraints="analytic"))
+    primary = RangeOnlyEstimator(EstimatorConfig(constraints="primary"))
+    assert "primary constraints only" in analytic.provider.note and primary.provider.note == ""
+    rng = np.random.default_rng(5)
+    anchors = rng.uniform(0, 5, size=(6, 3))
+    theta = np.array([2.0, 2.5, 1.0])
+    meas = RangeMeasurements(anchors=anchors, ranges=np.linalg.norm(anchors - theta, axis=1) + 0.01,
+                             ids=np.arange(6))
+    a, b = analytic.estimate(meas), primary.estimate(meas)
+    assert a.certified == b.certified and np.allclose(a.position, b.position)
+    assert WahbaEstimator(EstimatorConfig(constraints="analytic")).provider.note == ""

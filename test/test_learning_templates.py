@@ -125,8 +125,7 @@ def test_provider_returns_primary_first_without_duplicates(saved):
 ])
 def test_shipped_templates_load_and_apply(problem, lifting, lifter, n_constraints):
     path = default_template_path(problem, lifting)
-    if not path.exists():
-        pytest.skip(f"{path} not generated yet (make templates)")
+    assert path.is_file(), f"shipped template {path} is missing (make templates)"
     tset = load_templates(path)
     assert tset.problem == problem and tset.lifting == lifting
     assert tset.setup and tset.learning_seconds > 0 and tset.counts["n_found"] >= n_constraints
@@ -139,13 +138,11 @@ def test_shipped_templates_load_and_apply(problem, lifting, lifter, n_constraint
 
 
 def test_estimators_use_shipped_templates():
-    """EstimatorConfig(constraints="templates") resolves to the shipped files once the learning
-    provider is registered, and range-only y certifies a noisy position with them."""
-    import autotight_ros.constraints.template_provider  # noqa: F401  (registers "templates")
+    """EstimatorConfig(constraints="templates") resolves to the shipped files (no registration
+    step), and range-only y certifies a noisy position with them."""
     from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, make_provider
 
-    if not default_template_path("range-only", "y").exists():
-        pytest.skip("shipped templates not generated yet")
+    assert default_template_path("range-only", "y").is_file(), "shipped range-only y templates missing"
     config = EstimatorConfig(constraints="templates", range_lifting="y", strategy="sdp")
     assert isinstance(make_provider(config, WahbaLifter()), TemplateConstraints)
     lifter = RangeOnlyLifter(n_positions=1, lifting="y")

@@ -209,21 +209,33 @@ def test_eigenbasis_barrier_steps_equal_a_direct_implementation():
         assert np.allclose(next(gen), ref, atol=1e-9 * np.abs(ref).max())
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_fast_certificate_bound_never_exceeds_the_best_local_minimum(seed):
-    """Soundness of the fast path: a certified lower bound is <= the cost of the best of many
-    local solutions (a proxy for the global optimum), on small instances with local minima."""
-    gt, meas = simulate_stereo(np.random.default_rng(seed + 40), noise=0.5, n_landmarks=6)
-    est = WahbaEstimator(EstimatorConfig(sdp_fallback=False)).estimate(meas)
-    rng = np.random.default_rng(seed)
-    costs = []
-    for _ in range(30):
-        init = Pose(C=random_rotation(rng), t=gt.t + rng.normal(size=3))
-        costs.append(gauss_newton_se3(meas, init, max_iter=200).cost)
-    best = min(costs)
-    if est.certified:
-        assert est.dual_cost <= best * (1 + 1e-6) + 1e-9
-        assert est.cost <= best * (1 + 1e-3) + 1e-9
+def test_fast_certificate_bound_never_exceeds_the_best_local_minimum():
+    """Soundness of the fast path: on small instances with local minima, the estimate from the
+    default start is certified with a lower bound <= the best of many local solutions (a proxy
+    for the global optimum); from starts turned by pi about each camera axis, every certified
+    estimate obeys the same bounds and every one stuck in a worse local minimum is rejected
+    (and such minima are met)."""
+    rejected_minima = 0
+    for seed in range(6):
+        gt, meas = simulate_stereo(np.random.default_rng(seed + 40), noise=0.5, n_landmarks=6)
+        estimator = WahbaEstimator(EstimatorConfig(sdp_fallback=False))
+        rng = np.random.default_rng(seed)
+        costs = []
+        for _ in range(30):
+            init = Pose(C=random_rotation(rng), t=gt.t + rng.normal(size=3))
+            costs.append(gauss_newton_se3(meas, init, max_iter=200).cost)
+        best = min(costs)
+        default = estimator.estimate(meas)
+        assert default.certified, (seed, default.reason)
+        turned = [Pose(C=exp_so3(np.pi * axis) @ gt.C, t=exp_so3(np.pi * axis) @ gt.t)
+                  for axis in np.eye(3)]
+        for est in [default] + [estimator.estimate(meas, init=init) for init in turned]:
+            if est.certified:
+                assert est.dual_cost <= best * (1 + 1e-6) + 1e-9, seed
+                assert est.cost <= best * (1 + 1e-3) + 1e-9, seed
+            elif est.cost > best * (1 + 1e-3) + 1e-9:
+                rejected_minima += 1
+    assert rejected_minima > 0, "no local minimum was reached: the check above proved nothing"
 
 
 def test_local_certify_reports_infinite_svr_only_with_corank_one():

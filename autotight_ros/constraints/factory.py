@@ -15,5 +15,6 @@ def make_provider(config, lifter) -> ConstraintProvider:
     if name == "analytic":
         if hasattr(lifter, "analytic_redundant_constraints"):
             return AnalyticWahbaConstraints()
-        return PrimaryOnly()  # range-only z: the substitution constraints are already tight
+        return PrimaryOnly(note=f"constraints 'analytic': {lifter.name} has no analytic redundant set "
+                                "(paper 001 eq 25 is Wahba's); using the primary constraints only")
     raise ValueError(f"constraint set {name!r} is not available (known: primary, analytic, templates)")

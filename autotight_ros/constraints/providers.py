@@ -19,6 +19,8 @@ class ConstraintProvider:
 
     name = "provider"
     depends_on_parameters = False
+    #: why this set differs from the one configured ("" when it is the configured one)
+    note = ""
 
     def constraints(self, lifter, parameters: Optional[dict] = None) -> list[sp.csr_matrix]:
         return list(lifter.get_A_primary()) + list(self.redundant(lifter, parameters))
@@ -31,6 +33,9 @@ class PrimaryOnly(ConstraintProvider):
     """No redundant constraints (the plain relaxation of paper 000 eq 7)."""
 
     name = "primary"
+
+    def __init__(self, note: str = ""):
+        self.note = note
 
 
 class AnalyticWahbaConstraints(ConstraintProvider):

@@ -80,13 +80,21 @@ class StereoLocalizer:
 
     def measurements(self, ids, pixels) -> tuple[Optional[WahbaMeasurements], Counter, str]:
         """(measurements or None, drop reasons, error) from raw keypoints."""
+        meas, drops, err, _ = self._measurements(ids, pixels)
+        return meas, drops, err
+
+    def _measurements(self, ids, pixels):
+        """:meth:`measurements` plus notes on what the front end did not do (e.g. a RANSAC
+        result that was not used)."""
         drops: Counter = Counter()
+        notes: list[str] = []
         ids = np.asarray(ids).reshape(-1)
         pixels = np.asarray(pixels, dtype=float)
         if pixels.ndim != 2 or pixels.shape != (len(ids), 4):
-            return None, drops, f"pixels must have shape (N, 4) = ({len(ids)}, 4), got {pixels.shape}"
+            why = f"pixels must have shape (N, 4) = ({len(ids)}, 4), got {pixels.shape}"
+            return None, drops, why, notes
         if len(np.unique(ids)) != len(ids):
-            return None, drops, "duplicate landmark ids in one frame"
+            return None, drops, "duplicate landmark ids in one frame", notes
         landmarks, known = self.map.lookup(ids)
         if np.any(~known):
             drops["unknown landmark id"] += int(np.sum(~known))
@@ -107,14 +115,17 @@ class StereoLocalizer:
                 drops["RANSAC outlier"] += int(np.sum(~inl))
                 landmarks, ids_k, points, weights = (landmarks[inl], ids_k[inl], points[inl],
                                                      weights[inl])
+            else:   # too few inliers to define a pose: RANSAC's selection is not used
+                notes.append(f"RANSAC found {int(inl.sum())} inliers (< 4): all {len(points)} "
+                             "points kept")
         meas = WahbaMeasurements(landmarks=landmarks, points=points, weights=weights, ids=ids_k)
-        return meas, drops, ""
+        return meas, drops, "", notes
 
     def localize(self, ids, pixels, stamp: Optional[float] = None) -> Estimate:
         try:
-            meas, drops, err = self.measurements(ids, pixels)
+            meas, drops, err, notes = self._measurements(ids, pixels)
         except (InvalidMeasurement, ValueError, np.linalg.LinAlgError) as exc:
-            meas, drops, err = None, Counter(), str(exc)
+            meas, drops, err, notes = None, Counter(), str(exc), []
         n_rej = sum(drops.values())
         if meas is None:
             return Estimate(status=Status.INVALID_INPUT, reason=err, stamp=stamp, n_rejected=n_rej)
@@ -127,6 +138,7 @@ class StereoLocalizer:
         est = self.estimator.estimate(meas, stamp=stamp)
         est.n_rejected = n_rej
         if drops:
-            note = f"dropped: {_reason_summary(drops)}"
+            notes = notes + [f"dropped: {_reason_summary(drops)}"]
+        for note in notes:
             est.reason = f"{est.reason}; {note}" if est.reason else note
         return est

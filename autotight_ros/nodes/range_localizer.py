@@ -53,6 +53,8 @@ class RangeLocalizerNode(LocalizerNode):
             self._estimator = make_range_localizer(self.params).estimator
         except EstimatorSetupError as err:
             raise ParameterError(str(err)) from err
+        if self._estimator.provider.note:
+            self.get_logger().warning(self._estimator.provider.note)
         if self.point_map is not None:
             self.on_map_changed()
         self.create_subscription(Range, "ranges", self.guarded_with_info("ranges", self._on_range),
