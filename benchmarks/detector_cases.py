@@ -51,3 +51,9 @@ def detector_latency(cfg: SuiteConfig, log: Callable[[str], None] = print) -> di
         log(f"detector {encoding} {WIDTH}x{HEIGHT}: p50 {res.p50:.2f} ms, p95 {res.p95:.2f} ms, "
             f"{out[encoding]['keypoints']} keypoints")
     return out
+
+
+if __name__ == "__main__":  # python -m benchmarks.detector_cases: the full-run case alone
+    import json
+
+    print(json.dumps(detector_latency(SuiteConfig()), indent=1))
