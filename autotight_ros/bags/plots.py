@@ -8,7 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.ticker import LogLocator, NullFormatter  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from .metrics import CLASSES, PoseRecord  # noqa: E402
 
@@ -21,9 +21,15 @@ CLASS_LABELS = {"tp": "tp: certified, global optimum",
 
 
 def _log_ticks(ax, which: str = "y") -> None:
-    """At most ~6 labelled decades on a log axis, unlabelled minor ticks (no overlapping labels)."""
+    """Readable ticks on a log axis: at most ~6 labelled decades, unlabelled minor ticks; an axis
+    spanning less than two decades labels 1-2-5 steps instead (else it would show no label)."""
     axis = ax.yaxis if which == "y" else ax.xaxis
-    axis.set_major_locator(LogLocator(base=10.0, numticks=6))
+    lo, hi = sorted(abs(v) for v in (ax.get_ylim() if which == "y" else ax.get_xlim()))
+    narrow = lo > 0 and np.log10(hi / lo) < 2.0
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0) if narrow else (1.0,),
+                                      numticks=8))
+    if narrow:
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(2, 10) * 0.1, numticks=12))
     axis.set_minor_formatter(NullFormatter())
 
@@ -94,7 +100,7 @@ def tightness(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
         else:
             _log_ticks(ax, "x")
             _log_ticks(ax, "y")
-    axes[0].set_title("tightness vs measurement residual (paper 000 fig. 18)")
+    axes[0].set_title("tightness vs residual (paper 000 fig. 18)", fontsize=10)
     axes[0].legend(fontsize=8)
     axes[1].set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
     return _save(fig, path)
@@ -103,7 +109,7 @@ def tightness(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
 def certification_classes(records: list[PoseRecord], path: Path, stereo: bool) -> Path:
     """Fig. 19: counts of tp/tn/fn/fp of local starts binned by max residual."""
     recs = [r for r in records if r.local_classes and np.isfinite(r.max_residual)]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(9.5, 4))
     ax.set_title("certificates of local solutions (paper 000 fig. 19)")
     if not recs:
         ax.text(0.5, 0.5, "no local starts (run with --local-inits K)", ha="center", transform=ax.transAxes)
@@ -129,8 +135,8 @@ def certification_classes(records: list[PoseRecord], path: Path, stereo: bool) -
     _log_ticks(ax, "x")
     ax.set_xlabel("max residual at ground truth [" + ("px" if stereo else "m") + "]")
     ax.set_ylabel("local solutions")
-    ax.legend(fontsize=7, loc="upper left", title="local solution vs best known cost",
-              title_fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),  # outside: covers no bar
+              title="local solution vs best known cost", title_fontsize=7)
     return _save(fig, path)
 
 
