@@ -62,19 +62,32 @@ def test_bad_extrinsic_is_refused():
             Parameter("base_T_camera", value=BASE_T_CAMERA)])
 
 
-def test_pose_odometry_path_tf_and_markers_of_the_base_frame():
-    scene = stereo_scene(seed=5, pixel_noise=0.05)
-    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
-        Parameter("base_frame", value="base_link"), Parameter("base_T_camera", value=BASE_T_CAMERA),
-        Parameter("visualization_period_s", value=0.0)])
+def _frame_rig(scene, **params):
+    """Stereo node with ``params``, a probe collecting odometry/path/markers, the map published
+    and the keypoint publisher matched; returns (harness, keypoint publisher, outputs)."""
+    h = NodeHarness(StereoLocalizerNode,
+                    parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    out = {"odometry": [], "path": [], "map_markers": []}
     try:
-        odometry, paths, markers = [], [], []
-        h.probe.create_subscription(Odometry, "odometry", odometry.append, 10)
-        h.probe.create_subscription(Path, "path", paths.append, 10)
-        h.probe.create_subscription(MarkerArray, "map_markers", markers.append, LATCHED)
-        h.publisher(PointCloud2, "landmarks", LATCHED).publish(cloud_from_point_map(scene.landmarks))
+        for topic, kind, qos in (("odometry", Odometry, 10), ("path", Path, 10),
+                                 ("map_markers", MarkerArray, LATCHED)):
+            h.probe.create_subscription(kind, topic, out[topic].append, qos)
+        h.publisher(PointCloud2, "landmarks", LATCHED).publish(
+            cloud_from_point_map(scene.landmarks))
         kp = h.publisher(PointCloud2, "keypoints")
         h.wait_for_subscriber(kp)
+    except BaseException:
+        h.close()
+        raise
+    return h, kp, out
+
+
+def test_pose_odometry_path_tf_and_markers_of_the_base_frame():
+    scene = stereo_scene(seed=5, pixel_noise=0.05)
+    h, kp, out = _frame_rig(scene, base_frame="base_link", base_T_camera=BASE_T_CAMERA,
+                            visualization_period_s=0.0)
+    odometry, paths, markers = out["odometry"], out["path"], out["map_markers"]
+    try:
         used = scene.ids[:8]
         stamp = sec_to_stamp(50.0)
         for _ in range(40):
@@ -193,16 +206,9 @@ def test_numeric_parameters_carry_ranges_and_thresholds_change_at_run_time():
 
 def test_path_and_markers_are_throttled_but_odometry_is_not():
     scene = stereo_scene(seed=7, pixel_noise=0.05)
-    h = NodeHarness(StereoLocalizerNode, parameter_overrides=[
-        Parameter("visualization_period_s", value=3600.0)])
+    h, kp, out = _frame_rig(scene, visualization_period_s=3600.0)
+    odometry, paths, markers = out["odometry"], out["path"], out["map_markers"]
     try:
-        odometry, paths, markers = [], [], []
-        h.probe.create_subscription(Odometry, "odometry", odometry.append, 10)
-        h.probe.create_subscription(Path, "path", paths.append, 10)
-        h.probe.create_subscription(MarkerArray, "map_markers", markers.append, LATCHED)
-        h.publisher(PointCloud2, "landmarks", LATCHED).publish(cloud_from_point_map(scene.landmarks))
-        kp = h.publisher(PointCloud2, "keypoints")
-        h.wait_for_subscriber(kp)
         stamps = [sec_to_stamp(70.0 + k) for k in range(3)]
         for stamp in stamps:
             kp.publish(cloud_from_keypoints(scene.ids, scene.pixels, stamp=stamp))
