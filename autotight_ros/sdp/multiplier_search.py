@@ -6,11 +6,10 @@ x_hat, ``S(z) = U^T H(y0 + N z) U`` (U orthonormal, ``U^T x_hat = 0``) must be P
 ``t`` subject to ``S(z) - t I >= 0`` with damped Newton steps on the log-det barrier
 ``-kappa t - log det(S(z) - t I) - log(R^2 - |z|^2)``, started strictly feasible at
 ``z = 0, t < lambda_min(S(0))``. Every iterate is handed to the certifier, which stops at the
-first certified one (:func:`search_multipliers`: the first with ``lambda_min(S(z)) > 0``). With
-``kappa = (n-1)/|t_0|`` the first Newton step sufficed on every benchmark pose (130 poses,
-10-100 landmarks; with ``kappa = 1/|t_0|`` and a stop on ``t > 0`` it took 18 steps on average).
-This is a standard barrier method for a tiny SDP (k + 1 variables, one (n-1)x(n-1) cone) written out because Clarabel's per-call
-overhead (~1 ms) dominates at this size. The result is only a *candidate*: soundness comes from
+first certified one (:func:`search_multipliers`: the first with ``lambda_min(S(z)) > 0``).
+``kappa = (n-1)/|t_0|`` puts the central-path offset ``(n-1)/kappa`` at ~``|t_0|`` (step counts:
+docs/performance.md, item 7). This is a standard barrier method for a tiny SDP (k + 1 variables,
+one (n-1)x(n-1) cone), written out because Clarabel's per-call overhead dominates at this size. The result is only a *candidate*: soundness comes from
 re-evaluating the lower bound with the returned multipliers (certificate.py).
 """
 from __future__ import annotations
