@@ -19,14 +19,17 @@ $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m autotight_ros.kernels.warmup
+	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
+	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
+	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m autotight_ros.estimators.precompile
 	touch $(STAMP)
 
 venv: $(STAMP)
 
 # compile the numba kernels into the venv's cache (also done by the venv step above)
 kernels: $(STAMP)
-	$(PY) -m autotight_ros.kernels.warmup
+	$(PY) -m autotight_ros.estimators.precompile
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -14,8 +14,6 @@ from benchmarks.cases import measure_solver, pose_error
 from benchmarks.config import RANGE_ANCHORS, SuiteConfig
 from benchmarks.instances import StereoInstance, range_instances, stereo_instances
 from benchmarks.peers_range import RANGE_PEERS
-from benchmarks import ours
-from benchmarks.cases import measure_all
 from benchmarks.peers_wahba import FASTEST_OF, PEERS, Unavailable
 from benchmarks.run import RESULT_KEYS, broken_entries, run_suite
 from benchmarks.timing import TimingPlan, time_solver
@@ -70,7 +68,10 @@ def test_every_reported_number_is_finite(tiny_run):
     for e in _entries(results["ro_latency_ms"]):
         assert set(e[1]["by_anchors"]) == {str(n) for n in RANGE_ANCHORS}
     node = results["node_throughput_hz"]
-    assert isinstance(node, dict) and node["missing"] or (math.isfinite(node) and node >= 0)
+    assert isinstance(node, float) and math.isfinite(node) and node > 0, node
+    for name in ("ours_local_certify", "ours_sdp"):
+        assert "missing" not in results["wahba_latency_ms"][name]
+        assert "missing" not in results["ro_latency_ms"][name]
 
 
 def test_peers_recover_the_pose_at_low_noise():
@@ -80,10 +81,7 @@ def test_peers_recover_the_pose_at_low_noise():
         pose, meas = simulate_stereo(rng, noise=0.01, n_landmarks=20)
         insts.append(StereoInstance(camera=CAM, pose_gt=pose, pixels=project(CAM, meas.points), meas=meas))
     for name, factory in PEERS.items():
-        try:
-            solve = factory()
-        except Unavailable as exc:
-            pytest.skip(str(exc))
+        solve = factory()   # every peer's library is pinned in requirements.txt: Unavailable fails
         for inst in insts:
             pose = solve(inst)
             assert pose_error(pose, inst) < 0.02, name
@@ -115,14 +113,6 @@ def test_failing_and_unavailable_solvers_are_recorded_not_raised():
     assert broken_entries({"wahba_latency_ms": {"x": entry}})  # counts as a broken suite
     assert measure_solver(unavailable, insts, plan, pose_error) == {"missing": "library not installed"}
     assert broken_entries({"wahba_latency_ms": {"y": {"missing": "library not installed"}}}) == []
-
-
-def test_an_import_error_of_our_estimator_is_a_failure_not_missing(monkeypatch):
-    def broken_import(name):
-        raise ImportError(f"cannot import {name}")
-
-    monkeypatch.setattr(ours.importlib, "import_module", broken_import)
-    insts = stereo_instances(seed=0, n_instances=1, n_landmarks=5)
-    with pytest.raises(ImportError):
-        measure_all(ours.wahba_solvers(), insts, TimingPlan(warmup=0, repeats=1, min_repeats=1),
-                    pose_error, log=lambda _msg: None)
+    # our own entries are never merely "missing"
+    assert broken_entries({"wahba_latency_ms": {"ours_sdp": {"missing": "ImportError"}}})
+    assert broken_entries({"node_throughput_hz": {"missing": "node benchmark not importable"}})

@@ -23,6 +23,7 @@ LAYERS = [
     "kernels",       # compiled numeric twins of the hot path (docs/performance.md)
     "problems",
     "datasets",      # dataset readers
+    "vision",        # image front ends: AprilTag detection and stereo association (OpenCV)
     "geometry",
     "linalg",
     "shared",        # types.py, errors.py, paths.py
