@@ -146,7 +146,18 @@ class Estimate:
     timings: dict = field(default_factory=dict)
     stamp: Optional[float] = None
     n_rejected: int = 0
+    # chi-square consistency of the optimum with the noise model (estimators/consistency.py)
+    chi2: float = float("nan")
+    chi2_bound: float = float("nan")
+    chi2_dof: int = 0
+    consistent: Optional[bool] = None
+    outlier_ids: list = field(default_factory=list)   # landmarks the robust front end rejected
 
     @property
     def ok(self) -> bool:
         return self.status in ("certified", "not_certified")
+
+    @property
+    def trusted(self) -> bool:
+        """Certified and consistent with the noise model (issue 11)."""
+        return bool(self.certified and self.consistent)

@@ -6,8 +6,9 @@ covariance = 6x6 row-major over ``[x, y, z, rot_x, rot_y, rot_z]`` in the map fr
 estimate (paper 001 Lemma 1 FIM relation, computed by the estimator). Range-only estimates have no
 orientation: identity quaternion and ``UNKNOWN_VARIANCE`` on the rotation block.
 
-Diagnostic levels: OK = certified, WARN = estimate not certified or input rejected, ERROR = the
-solver failed (status ``solver_error``).
+Diagnostic levels: OK = trusted (certified and consistent with the noise model, issue 11),
+WARN = certified but "inconsistent with the noise model" (the pose is still published), not
+certified, or input rejected; ERROR = the solver failed (status ``solver_error``).
 """
 from __future__ import annotations
 
@@ -34,7 +35,8 @@ STATUS_LEVELS = {
 }
 # Key/values every certificate diagnostic carries (design.md), in this order.
 CERTIFICATE_KEYS = ("certified", "status", "svr", "rdg", "cost", "dual_cost", "n_measurements",
-                    "n_rejected", "method", "solve_ms", "reason")
+                    "n_rejected", "method", "solve_ms", "reason", "consistent", "trusted", "chi2",
+                    "chi2_bound", "chi2_dof", "n_outliers", "outlier_ids")
 
 
 def has_pose(estimate: Estimate) -> bool:
@@ -96,7 +98,11 @@ def diagnostic_status_from_estimate(estimate: Estimate, name: str, hardware_id: 
                                     extra: Optional[Mapping[str, Any]] = None) -> DiagnosticStatus:
     """Certificate status: level from the estimate status, message = 'certified' or the reason."""
     level = STATUS_LEVELS.get(estimate.status, DiagnosticStatus.ERROR)
-    if estimate.status == "certified":
+    inconsistent = estimate.status == "certified" and estimate.consistent is False
+    if inconsistent:
+        level = DiagnosticStatus.WARN
+        message = "certified, inconsistent with the noise model"
+    elif estimate.status == "certified":
         message = "certified"
     else:
         message = f"{estimate.status}: {estimate.reason}" if estimate.reason else estimate.status
@@ -106,6 +112,10 @@ def diagnostic_status_from_estimate(estimate: Estimate, name: str, hardware_id: 
         "rdg": estimate.rdg, "cost": estimate.cost, "dual_cost": estimate.dual_cost,
         "n_measurements": int(estimate.n_measurements), "n_rejected": int(estimate.n_rejected),
         "method": estimate.method, "solve_ms": float(solve_ms), "reason": estimate.reason,
+        "consistent": bool(estimate.consistent), "trusted": estimate.trusted,
+        "chi2": estimate.chi2, "chi2_bound": estimate.chi2_bound, "chi2_dof": int(estimate.chi2_dof),
+        "n_outliers": len(estimate.outlier_ids),
+        "outlier_ids": ",".join(str(i) for i in estimate.outlier_ids),
     }
     for stage, ms in (estimate.timings or {}).items():
         if stage != "total":

@@ -52,6 +52,12 @@ class PoseRecord:
     sdp_svr: float = math.nan                # SVR / RDG of the SDP relaxation (local-start study)
     sdp_rdg: float = math.nan
     local_classes: dict = field(default_factory=dict)   # class -> count over the K starts
+    consistent: bool = False                 # chi2 test of the optimum (estimators/consistency.py)
+    trusted: bool = False                    # certified and consistent
+    chi2: float = math.nan
+    chi2_bound: float = math.nan
+    n_outliers: int = 0                      # landmarks rejected by the RANSAC front end
+    outlier_ids: str = ""
 
     def row(self) -> dict:
         d = asdict(self)
@@ -113,6 +119,26 @@ def _pct(values, q) -> float:
     return float(np.percentile(v, q)) if len(v) else math.nan
 
 
+def trust_summary(with_pose: list[PoseRecord]) -> dict:
+    """% consistent / trusted and the errors of trusted poses (issue 11)."""
+    trusted = [r for r in with_pose if r.trusted]
+    n = len(with_pose)
+    pos = [r.position_error_m for r in trusted]
+    rot = [r.rotation_error_deg for r in trusted]
+    finite = lambda v: [x for x in v if np.isfinite(x)]  # noqa: E731
+    return {
+        "n_consistent": sum(1 for r in with_pose if r.consistent),
+        "n_trusted": len(trusted),
+        "percent_consistent": 100.0 * sum(1 for r in with_pose if r.consistent) / n if n else math.nan,
+        "percent_trusted": 100.0 * len(trusted) / n if n else math.nan,
+        "rmse_position_trusted_m": _rmse(pos),
+        "median_position_trusted_m": _pct(pos, 50),
+        "max_position_trusted_m": max(finite(pos), default=math.nan),
+        "max_rotation_trusted_deg": max(finite(rot), default=math.nan),
+        "n_outliers": int(sum(r.n_outliers for r in with_pose)),
+    }
+
+
 def summarize(records: list[PoseRecord], n_inputs: int, node: str, extra: Optional[dict] = None) -> dict:
     """summary.json content: counts, RMSE over poses with ground truth, solve-time percentiles."""
     with_pose = [r for r in records if r.position is not None]
@@ -134,6 +160,7 @@ def summarize(records: list[PoseRecord], n_inputs: int, node: str, extra: Option
     if node == "stereo":
         summary["rmse_rotation_deg"] = _rmse([r.rotation_error_deg for r in with_pose])
     summary["percent_certified"] = 100.0 * summary["n_certified"] / summary["n_poses"] if with_pose else math.nan
+    summary.update(trust_summary(with_pose))
     if any(r.local_classes for r in records):
         for c in CLASSES:
             summary[c] = int(sum(r.local_classes.get(c, 0) for r in records))

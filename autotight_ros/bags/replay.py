@@ -339,7 +339,12 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                        certified=bool(values.get("certified", False)), method=str(values.get("method", "")),
                        svr=_f(values.get("svr")), rdg=_f(values.get("rdg")), cost=_f(values.get("cost")),
                        dual_cost=_f(values.get("dual_cost")), n_measurements=int(values.get("n_measurements", 0) or 0),
-                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")))
+                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")),
+                       consistent=bool(values.get("consistent", False)),
+                       trusted=bool(values.get("trusted", False)), chi2=_f(values.get("chi2")),
+                       chi2_bound=_f(values.get("chi2_bound")),
+                       n_outliers=int(values.get("n_outliers", 0) or 0),
+                       outlier_ids=str(values.get("outlier_ids", "")))
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:

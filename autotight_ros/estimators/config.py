@@ -37,7 +37,12 @@ class EstimatorConfig:
     ransac: bool = False                  # stereo front end (cv2.solvePnPRansac), off by default
     ransac_reprojection_px: float = 3.0
     ransac_iterations: int = 100
-    ransac_confidence: float = 0.99
+    ransac_confidence: float = 0.999
+    ransac_method: str = "points3"        # "points3": 3-point absolute orientation + chi2 gate
+                                          # (estimators/robust_stereo.py); "epnp": cv2.solvePnPRansac
+    ransac_gate_level: float = 0.999      # chi2(3) quantile of the Mahalanobis inlier gate
+    ransac_max_iterations: int = 2000     # cap of the adaptive iteration count
+    consistency_level: float = 0.999      # chi2 quantile of the consistency test (consistency.py)
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -48,5 +53,10 @@ class EstimatorConfig:
             raise ValueError("max_solve_ms must be > 0 or None")
         if self.min_measurements is not None and self.min_measurements < 1:
             raise ValueError("min_measurements must be >= 1")
+        if self.ransac_method not in ("points3", "epnp"):
+            raise ValueError("ransac_method must be 'points3' or 'epnp'")
+        for name in ("consistency_level", "ransac_gate_level", "ransac_confidence"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise ValueError(f"{name} must lie in (0, 1), got {getattr(self, name)}")
         if self.range_lifting not in ("z", "y"):
             raise ValueError("range_lifting must be 'z' or 'y'")

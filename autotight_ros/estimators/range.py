@@ -11,6 +11,7 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.consistency import check_range
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
 from autotight_ros.types import Estimate, PointMap, RangeMeasurements
 
@@ -57,6 +58,7 @@ class RangeLocalizer:
         sig = None if sigmas is None else np.asarray(sigmas, dtype=float).reshape(-1)[keep]
         meas = RangeMeasurements(anchors=anchors[keep], ranges=r[keep], sigmas=sig, ids=ids[keep])
         est = self.estimator.estimate(meas, stamp=stamp)
+        check_range(est, meas, self.config.consistency_level)
         est.n_rejected = n_rej
         if drops:
             est.reason = f"{est.reason}; dropped: {summary}" if est.reason else f"dropped: {summary}"

@@ -1,9 +1,12 @@
 """Stereo facade: ids + rectified pixels + camera + landmark map -> certified pose.
 
 Steps: look up ids in the map (unknown ids dropped) -> triangulate (paper 001 eqs 39-44; invalid
-disparities / non-finite pixels dropped) -> optional RANSAC (cv2.solvePnPRansac on the left
-pixels, off by default) -> minimum count -> :class:`WahbaEstimator`. Never raises on bad data:
-returns ``Estimate(status="invalid_input", reason=...)`` with counted drop reasons.
+disparities / non-finite pixels dropped) -> optional RANSAC (``ransac``; default method
+``points3``: 3-point absolute orientation on the triangulated points with a Mahalanobis chi2 gate,
+``estimators/robust_stereo.py``; ``epnp``: cv2.solvePnPRansac on the left pixels) -> minimum
+count -> :class:`WahbaEstimator` -> chi2 consistency test (``estimators/consistency.py``).
+Too few RANSAC inliers give ``invalid_input`` (no pose, never certified). Never raises on bad
+data: returns ``Estimate(status="invalid_input", reason=...)`` with counted drop reasons.
 """
 from __future__ import annotations
 
@@ -13,6 +16,8 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.consistency import check_wahba
+from autotight_ros.estimators.robust_stereo import ransac_points
 from autotight_ros.estimators.wahba import WahbaEstimator
 from autotight_ros.geometry.stereo import triangulate
 from autotight_ros.types import (Estimate, InvalidMeasurement, PointMap, StereoCamera,
@@ -101,14 +106,34 @@ class StereoLocalizer:
             drops["singular triangulation covariance (disparity too small or pixels too large)"] += int(np.sum(~usable))
             landmarks, ids_k, pix_k = landmarks[usable], ids_k[usable], pix_k[usable]
             points, weights = points[usable], weights[usable]
-        if self.config.ransac and len(points) >= 4:
-            inl = ransac_inliers(self.camera, landmarks, pix_k[:, :2], self.config)
-            if inl.sum() >= 4:
-                drops["RANSAC outlier"] += int(np.sum(~inl))
-                landmarks, ids_k, points, weights = (landmarks[inl], ids_k[inl], points[inl],
-                                                     weights[inl])
         meas = WahbaMeasurements(landmarks=landmarks, points=points, weights=weights, ids=ids_k)
         return meas, drops, ""
+
+    def robust_inliers(self, meas: WahbaMeasurements, pixels_left=None) -> np.ndarray:
+        """Inlier mask of the configured RANSAC method (see module docstring)."""
+        c = self.config
+        if c.ransac_method == "epnp":
+            return ransac_inliers(self.camera, meas.landmarks, pixels_left, c)
+        return ransac_points(meas.landmarks, meas.points, meas.weights, gate_level=c.ransac_gate_level,
+                             confidence=c.ransac_confidence, max_iterations=c.ransac_max_iterations,
+                             rng=np.random.default_rng(len(meas))).inliers
+
+    def _select_inliers(self, meas: WahbaMeasurements, ids, pixels):
+        """(inlier measurements, outlier ids) or (None, reason) when too few inliers remain."""
+        need = max(4, self.estimator.min_measurements)
+        if len(meas) < need:
+            return None, f"RANSAC needs at least {need} landmarks to test for outliers, got {len(meas)}"
+        left = None
+        if self.config.ransac_method == "epnp":
+            rows = {int(i): k for k, i in enumerate(np.asarray(ids).reshape(-1))}
+            left = np.asarray(pixels, dtype=float)[[rows[int(i)] for i in meas.ids], :2]
+        inl = self.robust_inliers(meas, left)
+        if inl.sum() < need:
+            return None, (f"RANSAC ({self.config.ransac_method}) kept {int(inl.sum())} inliers of "
+                          f"{len(meas)}, need at least {need}: not estimated")
+        out_ids = [int(i) for i in np.asarray(meas.ids)[~inl]]
+        return WahbaMeasurements(landmarks=meas.landmarks[inl], points=meas.points[inl],
+                                 weights=meas.weights[inl], ids=meas.ids[inl]), out_ids
 
     def localize(self, ids, pixels, stamp: Optional[float] = None) -> Estimate:
         try:
@@ -124,7 +149,19 @@ class StereoLocalizer:
                 why += f" (dropped: {_reason_summary(drops)})"
             return Estimate(status="invalid_input", reason=why, stamp=stamp,
                             n_measurements=len(meas), n_rejected=n_rej)
+        outliers: list = []
+        if self.config.ransac:
+            sel, extra = self._select_inliers(meas, ids, pixels)
+            if sel is None:
+                return Estimate(status="invalid_input", reason=extra, stamp=stamp,
+                                n_measurements=len(meas), n_rejected=n_rej)
+            meas, outliers = sel, extra
+            if outliers:
+                drops["RANSAC outlier"] += len(outliers)
+                n_rej += len(outliers)
         est = self.estimator.estimate(meas, stamp=stamp)
+        check_wahba(est, meas, self.config.consistency_level)
+        est.outlier_ids = outliers
         est.n_rejected = n_rej
         if drops:
             note = f"dropped: {_reason_summary(drops)}"

@@ -40,7 +40,9 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
                                max_solve_ms=params["max_solve_ms"] or None,
                                min_measurements=params["min_measurements"],
                                ransac=bool(params.get("ransac", False)),
-                               ransac_reprojection_px=float(params.get("ransac_reprojection_px", 3.0)))
+                               ransac_reprojection_px=float(params.get("ransac_reprojection_px", 3.0)),
+                               ransac_method=str(params.get("ransac_method", "points3")),
+                               consistency_level=float(params.get("consistency_level", 0.999)))
     except ValueError as err:
         raise EstimatorSetupError(f"estimator parameters: {err}") from err
 

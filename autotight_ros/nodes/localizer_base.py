@@ -49,6 +49,9 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
               greater_than=0.0),
         Param("min_measurements", min_measurements, "fewest valid measurements for an estimate",
               at_least=1),
+        Param("consistency_level", 0.999, "chi2 quantile of the consistency test of the whitened "
+              "residual (3N-6 / N-3 dof); OK only for certified and consistent poses",
+              check=lambda v: "must lie in (0, 1)" if not 0.0 < v < 1.0 else None),
         Param("max_solve_ms", 0.0, "time budget of one solve [ms]; 0: no limit", at_least=0.0),
         Param("qos_depth", qos_depth, "depth of the input and output queues (keep last)", at_least=1),
     ]
