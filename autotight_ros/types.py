@@ -28,15 +28,19 @@ class StereoCamera:
     baseline: float
     sigma_u: float = 1.0
     sigma_v: float = 1.0
+    pixel_correlation: float = 0.0   # correlation of the left/right pixel noise (issue 11)
 
     def __post_init__(self) -> None:
-        vals = (self.fu, self.fv, self.cu, self.cv, self.baseline, self.sigma_u, self.sigma_v)
+        vals = (self.fu, self.fv, self.cu, self.cv, self.baseline, self.sigma_u, self.sigma_v,
+                self.pixel_correlation)
         if not all(np.isfinite(v) for v in vals):
             raise InvalidMeasurement(f"stereo camera parameters must be finite, got {vals}")
         if self.fu <= 0 or self.fv <= 0 or self.baseline <= 0:
             raise InvalidMeasurement("stereo camera needs fu > 0, fv > 0 and baseline > 0")
         if self.sigma_u <= 0 or self.sigma_v <= 0:
             raise InvalidMeasurement("pixel noise sigma_u and sigma_v must be > 0")
+        if not -1.0 < self.pixel_correlation < 1.0:
+            raise InvalidMeasurement("pixel_correlation must lie in (-1, 1)")
 
 
 @dataclass

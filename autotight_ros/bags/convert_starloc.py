@@ -5,6 +5,15 @@ Stamps: ``time_s - t0 + START_TIME_S`` with ``t0`` the earliest time of the stre
 Ranges: ``range_calib`` (bias-calibrated) where the run has it (setups s1-s4), else the raw
 ``range`` (s5); variance ``std**2`` where given, else 0. Only the ranges of one tag (``from_id``,
 default 1) are converted: the two tags of s1-s4 sit at different places on the rig.
+Ground truth (issue 11, :func:`convert_starloc` defaults): the corrections table of
+``datasets/starloc_corrections.py`` is applied (``corrections=False`` to disable) and camera poses
+are the rig pose x one constant rig-to-camera transform estimated robustly per run
+(``datasets/rig_camera.py``; ``info["n_glitch_rows"]`` counts csv rows whose ``cam_*`` disagree);
+csv rows with non-finite values are dropped and counted (``n_dropped_nonfinite_rows``).
+Pixel noise (issue 11): estimated by the calibration fixed point
+(``calibration/stereo_noise.py``, started at ``CALIBRATION_START_SIGMA_PX``) from post-fit
+residuals, never from the ground-truth pixels; ``info["detections"]`` marks real detections
+(replays switch the RANSAC front end on).
 """
 from __future__ import annotations
 
@@ -17,11 +26,13 @@ from autotight_ros.datasets.starloc import StarlocRun, load_run
 from .recording import START_TIME_S, RangeSample, Recording, StereoFrame, seconds_to_ns
 
 KINDS = ("stereo", "uwb")
+#: start of the noise calibration fixed point [px]
+CALIBRATION_START_SIGMA_PX = 2.0
 
 
 def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id: int = 1,
                            calibrated_ranges: bool = True, start_s: float = 0.0,
-                           duration_s: Optional[float] = None) -> Recording:
+                           duration_s: Optional[float] = None, calibrate_noise: bool = True) -> Recording:
     """Recording of ``run``; ``start_s``/``duration_s`` cut a slice (seconds from the run start)."""
     unknown = set(kinds) - set(KINDS)
     if unknown:
@@ -45,7 +56,17 @@ def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id
             frames.append(StereoFrame(stamp(t), ids, pixels, pose))
     ranges = []
     info = {"dataset": "STAR-loc", "run": run.name, "setup": run.setup,
-            "landmark_version": run.landmark_version, "time_offset_s": t0 - START_TIME_S}
+            "landmark_version": run.landmark_version, "time_offset_s": t0 - START_TIME_S,
+            "corrections": list(run.corrections), "ground_truth": run.ground_truth}
+    camera = run.camera
+    if use_stereo:
+        info.update(detections=True, n_glitch_rows=run.n_glitch_rows,
+                    n_dropped_nonfinite_rows=run.stereo.n_dropped_nonfinite)
+        if calibrate_noise and frames:
+            from autotight_ros.calibration.stereo_noise import calibrated_recording_camera
+
+            camera, info["pixel_noise"] = calibrated_recording_camera(
+                run.camera, run.landmarks, frames, CALIBRATION_START_SIGMA_PX)
     if use_uwb:
         uwb = run.uwb
         if tag_id not in set(uwb.tag_ids.tolist()):
@@ -64,11 +85,15 @@ def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id
         info.update(range_column="range_calib" if use_calib else "range", tag_id=tag_id,
                     anchor_association={str(k): v for k, v in run.anchor_association.items()},
                     median_range_std=float(np.median(uwb.std)) if uwb.std is not None else None)
-    return Recording(name=run.name, source=f"STAR-loc/{run.name}", camera=run.camera if use_stereo else None,
+    return Recording(name=run.name, source=f"STAR-loc/{run.name}", camera=camera if use_stereo else None,
                      image_size=(0, 0), landmarks=run.landmarks if use_stereo else None,
                      anchors=run.anchors() if use_uwb else None, frames=frames, ranges=ranges, info=info)
 
 
-def convert_starloc(root, run_name: str, **kw) -> Recording:
-    return recording_from_starloc(load_run(root, run_name), **kw)
+def convert_starloc(root, run_name: str, corrections: bool = True, ground_truth: str = "rig",
+                    **kw) -> Recording:
+    """Recording of a STAR-loc run: corrections table applied and ground truth = rig pose x the
+    robust constant rig-to-camera transform by default (issue 11; see module docstring)."""
+    return recording_from_starloc(load_run(root, run_name, corrections=corrections,
+                                           ground_truth=ground_truth), **kw)
 

@@ -13,7 +13,7 @@ import importlib
 import json
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -72,6 +72,7 @@ def recording_messages(rec: Recording) -> Iterator[tuple[str, int, object]]:
     if rec.camera is not None:
         info.setdefault("pixel_sigma_u", rec.camera.sigma_u)
         info.setdefault("pixel_sigma_v", rec.camera.sigma_v)
+        info.setdefault("pixel_correlation", rec.camera.pixel_correlation)
     yield T.INFO, t0, String(data=json.dumps(info, sort_keys=True))
     if rec.landmarks is not None:
         yield T.LANDMARK_MAP, t0, cloud_from_point_map(rec.landmarks, stamp0, T.MAP_FRAME)
@@ -247,6 +248,7 @@ def recording_from_raw(messages: list[RawMessage], name: str = "") -> Recording:
     if cam_left is not None and cam_right is not None:
         camera = stereo_camera_from_camera_info(cam_left, cam_right, float(info.get("pixel_sigma_u", 1.0)),
                                                 float(info.get("pixel_sigma_v", 1.0)))
+        camera = replace(camera, pixel_correlation=float(info.get("pixel_correlation", 0.0)))
     return Recording(name=info.get("name", name), source=info.get("source", ""), camera=camera,
                      image_size=(int(cam_left.width), int(cam_left.height)) if cam_left else (0, 0),
                      landmarks=landmarks, anchors=anchors, frames=frames, ranges=ranges, info=info)

@@ -150,7 +150,10 @@ def node_parameters(rec: Recording, opts: ReplayOptions) -> dict:
         params.update(map_topic=T.LANDMARK_MAP, camera_info_left_topic=T.CAMERA_INFO_LEFT,
                       camera_info_right_topic=T.CAMERA_INFO_RIGHT, camera_info_latched=True)
         if rec.camera is not None:
-            params.update(pixel_sigma_u=float(rec.camera.sigma_u), pixel_sigma_v=float(rec.camera.sigma_v))
+            params.update(pixel_sigma_u=float(rec.camera.sigma_u), pixel_sigma_v=float(rec.camera.sigma_v),
+                          pixel_correlation=float(rec.camera.pixel_correlation))
+            if rec.info.get("detections"):    # real detections: outliers expected (issue 11)
+                params.update(ransac=True)
     else:
         params.update(map_topic=T.ANCHOR_MAP)
     if opts.params_file is not None:

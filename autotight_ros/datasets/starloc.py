@@ -41,6 +41,9 @@ STEREO_COLUMNS = ("time_s", "apriltag_id", "left_u", "left_v", "right_u", "right
 # The csv files call the camera position cam_x.. while the dataset README says cam_pos_x..
 CAM_POSITION_ALTERNATIVES = (("cam_x", "cam_y", "cam_z"), ("cam_pos_x", "cam_pos_y", "cam_pos_z"))
 CAM_QUAT_COLUMNS = ("cam_rot_x", "cam_rot_y", "cam_rot_z", "cam_w")
+#: ground-truth rig (body) pose: position and quaternion q_wr (rig -> world; checked on the data:
+#: rig^-1 * camera is one constant transform in most rows only in this convention)
+RIG_COLUMNS = ("x", "y", "z", "rot_x", "rot_y", "rot_z", "w")
 UWB_COLUMNS = ("time_s", "range", "from_id", "to_id", "tag_pos_x", "tag_pos_y", "tag_pos_z",
                "bias", "gt_range")
 UWB_CALIBRATED_COLUMNS = ("range_calib", "bias_calib", "std")   # s1-s4 only
@@ -64,6 +67,9 @@ class StereoDetections:
     gt_pixels: np.ndarray       # (N,4) ground-truth pixels
     cam_position: np.ndarray    # (N,3) camera position in the world
     cam_C: np.ndarray           # (N,3,3) world -> camera rotation
+    rig_position: Optional[np.ndarray] = None   # (N,3) rig (body) position, columns x, y, z
+    rig_R: Optional[np.ndarray] = None          # (N,3,3) rig -> world rotation (rot_x..w = q_wr)
+    n_dropped_nonfinite: int = 0                # csv rows dropped for non-finite values
 
     def __len__(self) -> int:
         return len(self.time_s)
@@ -105,6 +111,9 @@ class StarlocRun:
     stereo: Optional[StereoDetections] = None
     uwb: Optional[UwbRanges] = None
     anchor_association: dict = field(default_factory=dict)   # radio id -> marker id
+    corrections: list = field(default_factory=list)          # applied (starloc_corrections.py)
+    ground_truth: str = "csv"                                # "csv" (cam_*) or "rig" (rig x X)
+    n_glitch_rows: int = 0                                   # rows whose cam_* disagrees with rig x X
 
     def anchors(self) -> PointMap:
         """Anchor map keyed by radio id (the ids that appear in ``uwb.to_id``)."""
@@ -241,6 +250,18 @@ def read_stereo(path: Path) -> StereoDetections:
         raise StarlocError(f"{path} lacks camera position columns {CAM_POSITION_ALTERNATIVES[0]}")
     from autotight_ros.geometry.so3 import matrix_from_quat_xyzw
 
+    finite = np.all(np.isfinite(np.stack(list(t.values()), 1)), axis=1)
+    n_dropped = int((~finite).sum())
+    if n_dropped:   # issue 11: drop (and count) rows with non-finite values instead of refusing the run
+        t = {k: v[finite] for k, v in t.items()}
+        if not finite.any():
+            raise StarlocError(f"{path}: every row has a non-finite value")
+    rig_position = rig_R = None
+    if all(c in t for c in RIG_COLUMNS):
+        rig_position = np.stack([t[c] for c in RIG_COLUMNS[:3]], 1)
+        rig_R = np.array([matrix_from_quat_xyzw(q) for q in np.stack([t[c] for c in RIG_COLUMNS[3:]], 1)
+                          ]).reshape(-1, 3, 3)
+
     quats = np.stack([t[c] for c in CAM_QUAT_COLUMNS], 1)
     norms = np.linalg.norm(quats, axis=1)
     if len(quats) and not np.all(np.abs(norms - 1.0) < 1e-3):
@@ -252,6 +273,7 @@ def read_stereo(path: Path) -> StereoDetections:
         gt_pixels=np.stack([t[c] for c in ("gt_left_u", "gt_left_v", "gt_right_u", "gt_right_v")], 1),
         cam_position=np.stack([t[c] for c in pos_cols], 1),
         cam_C=np.array([matrix_from_quat_xyzw(q) for q in quats]).reshape(-1, 3, 3),
+        rig_position=rig_position, rig_R=rig_R, n_dropped_nonfinite=n_dropped,
     )
 
 
@@ -288,12 +310,18 @@ def associate_anchors(uwb: UwbRanges, markers: PointMap, tol: float = ANCHOR_MAT
     return out
 
 
-def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None) -> StarlocRun:
+def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None,
+             corrections: bool = False, ground_truth: str = "csv") -> StarlocRun:
     """Read run ``run`` of the STAR-loc directory ``root`` (stereo and/or UWB as present).
 
     ``pixel_sigma`` (u, v) [px] sets the camera noise; default: estimated from the run's
-    ground-truth pixels (:meth:`StarlocRun.pixel_sigma`).
+    ground-truth pixels (:meth:`StarlocRun.pixel_sigma`). ``corrections``: apply the table of
+    ``starloc_corrections.py``. ``ground_truth="rig"``: camera poses = rig pose x the constant
+    rig-to-camera transform estimated robustly from the run (``rig_camera.py``) instead of the
+    csv ``cam_*`` columns; the rows that disagree are counted in ``n_glitch_rows``.
     """
+    if ground_truth not in ("csv", "rig"):
+        raise StarlocError(f"ground_truth must be 'csv' or 'rig', got {ground_truth!r}")
     root = Path(root)
     if not root.is_dir():
         raise StarlocError(f"STAR-loc directory {root} does not exist")
@@ -315,6 +343,16 @@ def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None) 
                      stereo=stereo, uwb=uwb)
     if uwb is not None:
         out.anchor_association = associate_anchors(uwb, markers)
+    if corrections:
+        from .starloc_corrections import corrected_landmarks
+
+        out.landmarks, out.corrections = corrected_landmarks(out.landmarks, version)
+    if ground_truth == "rig" and stereo is not None and len(stereo) and stereo.rig_R is not None:
+        from .rig_camera import camera_poses_from_rig, estimate_rig_camera
+
+        X = estimate_rig_camera(stereo.rig_R, stereo.rig_position, stereo.cam_C, stereo.cam_position)
+        stereo.cam_C, stereo.cam_position = camera_poses_from_rig(stereo.rig_R, stereo.rig_position, X)
+        out.ground_truth, out.n_glitch_rows = "rig", X.n_glitch
     su, sv = pixel_sigma if pixel_sigma is not None else out.pixel_sigma()
     out.camera = StereoCamera(fu=calib["fu"], fv=calib["fv"], cu=calib["cu"], cv=calib["cv"],
                               baseline=calib["b"], sigma_u=su, sigma_v=sv)

@@ -50,9 +50,16 @@ def project(camera: StereoCamera, p_cam) -> np.ndarray:
 
 
 def intermediate_covariance(camera: StereoCamera) -> np.ndarray:
-    """Covariance Sigma_y of y = [u_l, v_l, d] (eq 40), from Sigma_p = diag(su^2, sv^2, su^2, sv^2)."""
+    """Covariance Sigma_y = A Sigma_p A^T of y = [u_l, v_l, d] = A p (eq 40).
+
+    Sigma_p of p = [u_l, v_l, u_r, v_r]: variances (su^2, sv^2, su^2, sv^2), and left/right
+    correlation rho = ``camera.pixel_correlation`` (cov(u_l, u_r) = rho su^2; cov(v_l, v_r) does
+    not enter, v_r is unused). With A = [[1,0,0,0],[0,1,0,0],[1,0,-1,0]]:
+    var(d) = 2 su^2 (1 - rho), cov(u_l, d) = su^2 (1 - rho); rho = 0 is eq 40 of paper 001.
+    """
     su2, sv2 = camera.sigma_u**2, camera.sigma_v**2
-    return np.array([[su2, 0.0, su2], [0.0, sv2, 0.0], [su2, 0.0, 2.0 * su2]])
+    c = 1.0 - float(getattr(camera, "pixel_correlation", 0.0))
+    return np.array([[su2, 0.0, su2 * c], [0.0, sv2, 0.0], [su2 * c, 0.0, 2.0 * su2 * c]])
 
 
 def triangulation_jacobian(camera: StereoCamera, u_l, v_l, d) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from typing import Any, Optional
 
 from builtin_interfaces.msg import Time
@@ -40,14 +41,20 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     positive("baseline", 0.24, "stereo baseline [m]"),
     positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)"),
     positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]"),
+    Param("pixel_correlation", 0.0, "correlation of left/right pixel noise (u_l, u_r) in the "
+          "stereo covariance (geometry/stereo.py intermediate_covariance)",
+          check=lambda v: "must lie in (-1, 1)" if not -1.0 < v < 1.0 else None),
     Param("camera_info_left_topic", "", "left CameraInfo topic; set with the right one to read "
           "the intrinsics from CameraInfo instead of fu..baseline"),
     Param("camera_info_right_topic", "", "right CameraInfo topic (baseline = -P[3]/P[0])"),
     Param("camera_info_latched", False, "subscribe CameraInfo transient-local (latched) instead "
           "of sensor-data QoS"),
-    Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
-          "inliers before the certified solve; off for data with known association"),
-    positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
+    Param("ransac", False, "RANSAC front end selects inliers before the certified solve (too "
+          "few inliers: no pose); off for data with known association"),
+    Param("ransac_method", "points3", "points3: 3-point absolute orientation on triangulated "
+          "points, Mahalanobis chi2 gate (estimators/robust_stereo.py); epnp: cv2.solvePnPRansac",
+          choices=("points3", "epnp")),
+    positive("ransac_reprojection_px", 3.0, "epnp RANSAC inlier threshold on the left image [px]"),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
              "message is parked)"),
@@ -104,7 +111,7 @@ class StereoLocalizerNode(LocalizerNode):
         try:
             return StereoCamera(fu=p["fu"], fv=p["fv"], cu=p["cu"], cv=p["cv"],
                                 baseline=p["baseline"], sigma_u=p["pixel_sigma_u"],
-                                sigma_v=p["pixel_sigma_v"])
+                                sigma_v=p["pixel_sigma_v"], pixel_correlation=p["pixel_correlation"])
         except InvalidMeasurement as err:
             raise ParameterError(f"camera parameters fu..pixel_sigma_v: {err}") from err
 
@@ -129,6 +136,7 @@ class StereoLocalizerNode(LocalizerNode):
             camera = stereo_camera_from_camera_info(
                 self._camera_infos["left"], self._camera_infos["right"],
                 self.params["pixel_sigma_u"], self.params["pixel_sigma_v"])
+            camera = replace(camera, pixel_correlation=self.params["pixel_correlation"])
         except AdapterError as err:
             self.reject(f"camera info rejected: {err}", msg.header.stamp)
             return

@@ -1,0 +1,1 @@
+"""Noise calibration from post-fit residuals (issue 11)."""

@@ -1,0 +1,66 @@
+"""``autotight-calibrate BAG --node stereo --out params.yaml``: noise of a recording, from itself.
+
+stereo: pixel sigma_u, sigma_v and the left/right correlation by the fixed point of
+``calibration/stereo_noise.py`` (post-fit residuals of certified poses, RANSAC on); writes a ROS 2
+params YAML (``stereo_localizer: ros__parameters: {pixel_sigma_u, pixel_sigma_v,
+pixel_correlation, ransac}``) that the node (``--ros-args --params-file``) and ``autotight-replay
+--params`` load. (``--node range`` is not implemented yet: issue 11 leaves it open.)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+
+def _yaml(node_name: str, params: dict) -> str:
+    import yaml
+
+    return yaml.safe_dump({node_name: {"ros__parameters": params}}, sort_keys=True)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog="autotight-calibrate", description=__doc__.split("\n\n")[0])
+    p.add_argument("bag", type=Path)
+    p.add_argument("--node", choices=("stereo",), default="stereo")
+    p.add_argument("--out", type=Path, required=True, help="params YAML to write")
+    p.add_argument("--start-sigma", type=float, default=None, help="stereo: start of the fixed point [px]")
+    p.add_argument("--max-frames", type=int, default=300)
+    p.add_argument("--max-iterations", type=int, default=8)
+    args = p.parse_args(argv)
+    from autotight_ros.bags.mcap_io import BagError, read_recording
+
+    try:
+        rec, _ = read_recording(args.bag)
+        params, report = _stereo(rec, args)
+        text = _yaml("stereo_localizer", params)
+    except (BagError, ValueError, OSError) as err:
+        print(f"autotight-calibrate: error: {err}", file=sys.stderr)
+        return 1
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(json.dumps(report, indent=1, default=float))
+    return 0
+
+
+def _stereo(rec, args) -> tuple[dict, dict]:
+    from dataclasses import replace
+
+    from .stereo_noise import calibrate_stereo
+
+    if rec.camera is None or rec.landmarks is None or not rec.frames:
+        raise ValueError(f"{args.bag} has no stereo frames, camera and landmark map")
+    cam = rec.camera if args.start_sigma is None else replace(rec.camera, sigma_u=args.start_sigma,
+                                                              sigma_v=args.start_sigma)
+    noise = calibrate_stereo(cam, rec.landmarks, ((f.ids, f.pixels) for f in rec.frames),
+                             max_iterations=args.max_iterations, max_frames=args.max_frames)
+    params = dict(noise.params(), ransac=True)
+    report = {"node": "stereo", **params, "iterations": noise.iterations, "converged": noise.converged,
+              "n_frames": noise.n_frames, "n_residuals": noise.n_residuals, "history": noise.history}
+    return params, report
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""Pixel noise (sigma_u, sigma_v, left/right correlation) from post-fit residuals (issue 11).
+
+Fixed point: with the current noise model, every frame is solved by the package (RANSAC front end
+on, certified poses only); the post-fit pixel residuals ``r = measured - project(C m - t)``
+(paper 001 eq 38) of the inliers give robust scales (1.4826 * MAD):
+
+- sigma_u from ``u_l`` and ``u_r`` residuals, sigma_v from ``v_l`` and ``v_r``;
+- the correlation rho of ``u_l`` and ``u_r`` from the scales of their sum and difference
+  (var(r_l + r_r) = 2 s^2 (1 + rho), var(r_l - r_r) = 2 s^2 (1 - rho)):
+  ``rho = (s_+^2 - s_-^2) / (s_+^2 + s_-^2)``;
+- scales corrected for the 6 pose parameters fitted per frame (``sqrt(3N / (3N - 6F))``).
+
+The model is updated and the frames solved again until sigma changes by less than ``tol``
+(relative) and rho by less than ``tol`` (absolute). Ground truth is never used.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Iterable, Optional
+
+import numpy as np
+
+from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.stereo import StereoLocalizer
+from autotight_ros.geometry.stereo import project
+from autotight_ros.types import PointMap, StereoCamera
+
+MAD_SCALE = 1.4826
+MAX_RHO = 0.999
+MIN_SIGMA_PX = 1e-3
+
+
+@dataclass
+class StereoNoise:
+    sigma_u: float
+    sigma_v: float
+    pixel_correlation: float
+    iterations: int = 0
+    n_frames: int = 0                 # frames whose certified pose gave residuals (last iteration)
+    n_residuals: int = 0              # landmarks behind the estimate (last iteration)
+    converged: bool = False
+    history: list = field(default_factory=list)
+
+    def params(self) -> dict:
+        """Node parameters (stereo_localizer) of this estimate."""
+        return {"pixel_sigma_u": float(self.sigma_u), "pixel_sigma_v": float(self.sigma_v),
+                "pixel_correlation": float(self.pixel_correlation)}
+
+
+def _mad(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return MAD_SCALE * float(np.median(np.abs(x - np.median(x)))) if len(x) else math.nan
+
+
+def noise_from_residuals(res: np.ndarray, n_frames: int) -> tuple[float, float, float]:
+    """(sigma_u, sigma_v, rho) of post-fit residuals (K, 4) [u_l, v_l, u_r, v_r] of ``n_frames``."""
+    k = len(res)
+    dof = max(3 * k - 6 * n_frames, 1)
+    corr = math.sqrt(3 * k / dof)
+    su = _mad(np.concatenate([res[:, 0], res[:, 2]])) * corr
+    sv = _mad(np.concatenate([res[:, 1], res[:, 3]])) * corr
+    sp, sm = _mad(res[:, 0] + res[:, 2]), _mad(res[:, 0] - res[:, 2])
+    rho = (sp**2 - sm**2) / (sp**2 + sm**2) if sp + sm > 0 else 0.0
+    return max(su, MIN_SIGMA_PX), max(sv, MIN_SIGMA_PX), float(np.clip(rho, -MAX_RHO, MAX_RHO))
+
+
+def post_fit_residuals(camera: StereoCamera, landmarks: PointMap, frames, config: EstimatorConfig
+                       ) -> tuple[np.ndarray, int]:
+    """Residuals (K, 4) of the inliers of certified frames and the number of such frames."""
+    loc = StereoLocalizer(camera, landmarks, config)
+    out, n = [], 0
+    for ids, pixels in frames:
+        est = loc.localize(ids, pixels)
+        if not est.certified or est.pose is None:
+            continue
+        ids = np.asarray(ids).reshape(-1)
+        pts, known = landmarks.lookup(ids)
+        keep = known & ~np.isin(ids, np.asarray(est.outlier_ids, dtype=ids.dtype))
+        pred = project(camera, pts[keep] @ est.pose.C.T - est.pose.t)
+        r = np.asarray(pixels, dtype=float)[keep] - pred
+        r = r[np.all(np.isfinite(r), axis=1)]
+        if len(r):
+            out.append(r)
+            n += 1
+    return (np.vstack(out) if out else np.zeros((0, 4))), n
+
+
+def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable, *,
+                     config: Optional[EstimatorConfig] = None, max_iterations: int = 8,
+                     tol: float = 0.02, max_frames: int = 300, min_landmarks: int = 5) -> StereoNoise:
+    """Fixed-point estimate of the stereo pixel noise (module docstring); ``frames`` yields
+    ``(ids, pixels)``; at most ``max_frames`` frames (evenly spaced) with >= ``min_landmarks``."""
+    frames = [(np.asarray(i), np.asarray(p, dtype=float)) for i, p in frames
+              if int(landmarks.lookup(i)[1].sum()) >= min_landmarks]
+    if not frames:
+        raise ValueError(f"no frame with at least {min_landmarks} known landmarks to calibrate on")
+    if len(frames) > max_frames:
+        frames = [frames[k] for k in np.linspace(0, len(frames) - 1, max_frames).astype(int)]
+    config = config or EstimatorConfig(ransac=True)
+    cam = camera
+    noise = StereoNoise(cam.sigma_u, cam.sigma_v, cam.pixel_correlation)
+    for it in range(1, max_iterations + 1):
+        res, n = post_fit_residuals(cam, landmarks, frames, config)
+        if n == 0:
+            raise ValueError(f"calibration: no certified frame with the noise model "
+                             f"sigma=({cam.sigma_u:.3g}, {cam.sigma_v:.3g}) px, rho={cam.pixel_correlation:.3g}")
+        su, sv, rho = noise_from_residuals(res, n)
+        noise.history.append({"sigma_u": su, "sigma_v": sv, "pixel_correlation": rho, "n_frames": n})
+        done = (abs(su - cam.sigma_u) <= tol * cam.sigma_u and abs(sv - cam.sigma_v) <= tol * cam.sigma_v
+                and abs(rho - cam.pixel_correlation) <= tol)
+        cam = replace(cam, sigma_u=su, sigma_v=sv, pixel_correlation=rho)
+        noise = StereoNoise(su, sv, rho, it, n, len(res), done, noise.history)
+        if done:
+            break
+    return noise
+
+
+def calibrated_recording_camera(camera: StereoCamera, landmarks: PointMap, frames, start_sigma_px=None
+                                ) -> tuple[StereoCamera, dict]:
+    """Converters: (camera with the calibrated noise, info entry describing the estimate).
+    ``frames`` are StereoFrames; ``start_sigma_px`` (default: the camera's) starts the fixed point."""
+    cam0 = camera if start_sigma_px is None else replace(camera, sigma_u=start_sigma_px, sigma_v=start_sigma_px)
+    noise = calibrate_stereo(cam0, landmarks, ((f.ids, f.pixels) for f in frames))
+    info = {"method": "autotight-calibrate fixed point on post-fit residuals of certified poses "
+                      "(calibration/stereo_noise.py); ground truth not used",
+            "sigma_u": noise.sigma_u, "sigma_v": noise.sigma_v, "pixel_correlation": noise.pixel_correlation,
+            "iterations": noise.iterations, "converged": noise.converged, "n_frames": noise.n_frames}
+    return replace(camera, sigma_u=noise.sigma_u, sigma_v=noise.sigma_v,
+                   pixel_correlation=noise.pixel_correlation), info

@@ -1,0 +1,165 @@
+"""Issue 11: data audit (swapped landmarks, ground-truth glitch rows), corrections, noise calibration."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autotight_ros.datasets.audit import audit_starloc_run, landmark_report
+from autotight_ros.datasets.rig_camera import camera_poses_from_rig, estimate_rig_camera
+from autotight_ros.geometry.so3 import exp_so3
+from autotight_ros.geometry.stereo import project
+from autotight_ros.types import PointMap, StereoCamera
+
+CAM = StereoCamera(fu=1000.0, fv=1000.0, cu=640.0, cv=360.0, baseline=0.12, sigma_u=1.0, sigma_v=1.0)
+
+
+def _trajectory(rng, n):
+    rig_R = np.array([exp_so3(rng.normal(size=3) * 0.3) for _ in range(n)])
+    rig_p = rng.uniform(-1, 1, size=(n, 3)) + np.array([0.0, 0.0, 1.5])
+    return rig_R, rig_p
+
+
+def test_rig_camera_constant_and_glitches_found():
+    rng = np.random.default_rng(0)
+    rig_R, rig_p = _trajectory(rng, 200)
+    R_rc, p_rc = exp_so3([1.5, 0.2, -0.4]), np.array([0.15, 0.06, 0.02])
+    cam_Rwc = rig_R @ R_rc
+    cam_p = rig_p + rig_R @ p_rc
+    glitch = np.zeros(200, dtype=bool)
+    glitch[[5, 77, 150]] = True
+    cam_Rwc[glitch] = cam_Rwc[glitch] @ exp_so3([0.0, 0.3, 0.0])     # 17 deg off
+    cam_p[150] += 0.5
+    X = estimate_rig_camera(rig_R, rig_p, np.swapaxes(cam_Rwc, 1, 2), cam_p)
+    assert np.array_equal(X.glitch, glitch)
+    assert np.allclose(X.R_rc, R_rc, atol=1e-9) and np.allclose(X.p_rc, p_rc, atol=1e-9)
+    C, p = camera_poses_from_rig(rig_R, rig_p, X)
+    assert np.allclose(np.swapaxes(C, 1, 2), rig_R @ R_rc) and np.allclose(p, rig_p + rig_R @ p_rc)
+
+
+def _detections(rng, landmarks, n_frames=60):
+    """Camera at the origin region looking along +z at landmarks 3-5 m away; all landmarks seen."""
+    ids, pixels, Cs, ps = [], [], [], []
+    for _ in range(n_frames):
+        C = exp_so3(rng.normal(size=3) * 0.05)
+        p = rng.normal(size=3) * 0.1
+        p_cam = (landmarks.points - p) @ C.T
+        px = project(CAM, p_cam) + rng.normal(size=(len(landmarks), 4)) * 0.5
+        ids.append(landmarks.ids)
+        pixels.append(px)
+        Cs.append(np.repeat(C[None], len(landmarks), 0))
+        ps.append(np.repeat(p[None], len(landmarks), 0))
+    return np.concatenate(ids), np.vstack(pixels), np.vstack(Cs), np.vstack(ps)
+
+
+def test_landmark_report_finds_swap_and_move():
+    rng = np.random.default_rng(1)
+    pts = np.column_stack([rng.uniform(-1.5, 1.5, 12), rng.uniform(-1, 1, 12), rng.uniform(3, 5, 12)])
+    true = PointMap(np.arange(10, 22), pts)
+    ids, pixels, C, p = _detections(rng, true)
+    published = pts.copy()
+    published[[2, 7]] = pts[[7, 2]]           # tags 12 and 17 swapped in the "file"
+    published[4] += [0.0, 0.6, 0.0]           # tag 14 moved
+    rep = landmark_report(CAM, PointMap(true.ids, published), ids, pixels, C, p)
+    assert rep["swapped"] == [[12, 17]]
+    assert rep["moved"] == [12, 14, 17]
+    clean = landmark_report(CAM, true, ids, pixels, C, p)
+    assert clean["moved"] == [] and clean["swapped"] == []
+
+
+def test_audit_finds_v1_swap_and_glitch_rows(datasets_dir):
+    root = datasets_dir / "starloc"
+    rep = audit_starloc_run(root, "loop-3d_s1")
+    assert rep["landmarks"]["swapped"] == [[35, 36]]
+    assert rep["ground_truth"]["n_glitch_rows"] > 0
+    z = audit_starloc_run(root, "zigzag_s3")          # v2 map: nothing swapped
+    assert z["landmarks"]["swapped"] == [] and z["ground_truth"]["n_glitch_rows"] > 0
+
+
+def test_glitch_rows_are_wrong_in_cam_columns_not_in_pixels(datasets_dir):
+    """Independent evidence: at the glitch rows the measured pixels agree with rig x X, not cam_*."""
+    from autotight_ros.datasets.starloc import load_run
+
+    r = load_run(datasets_dir / "starloc", "zigzag_s3")
+    d = r.stereo
+    X = estimate_rig_camera(d.rig_R, d.rig_position, d.cam_C, d.cam_position)
+    C, p = camera_poses_from_rig(d.rig_R, d.rig_position, X)
+    pts, known = r.landmarks.lookup(d.tag_ids)
+    rows = X.glitch & known
+
+    def res(CC, pp):
+        pred = project(r.camera, np.einsum("kij,kj->ki", CC[rows], pts[rows] - pp[rows]))
+        return np.median(np.linalg.norm(d.pixels[rows, :2] - pred[:, :2], axis=1))
+
+    assert res(C, p) < 0.7 * res(d.cam_C, d.cam_position)   # measured: 22 px vs 37 px
+
+
+def test_converter_applies_corrections_and_rig_ground_truth(datasets_dir):
+    from autotight_ros.bags.convert_starloc import convert_starloc
+
+    root = datasets_dir / "starloc"
+    rec = convert_starloc(root, "loop-3d_s1", kinds=["stereo"], duration_s=5.0, calibrate_noise=False)
+    raw = convert_starloc(root, "loop-3d_s1", kinds=["stereo"], duration_s=5.0, calibrate_noise=False,
+                          corrections=False, ground_truth="csv")
+    assert rec.info["corrections"] and not raw.info["corrections"]
+    assert rec.info["ground_truth"] == "rig" and rec.info["n_glitch_rows"] > 0
+    a, b = (rec.landmarks.lookup([35, 36])[0], raw.landmarks.lookup([35, 36])[0])
+    assert np.allclose(a, b[::-1])
+
+
+def test_nonfinite_rows_dropped_and_counted(datasets_dir, tmp_path):
+    from autotight_ros.datasets.starloc import read_stereo
+
+    src = datasets_dir / "starloc" / "data" / "zigzag_s3" / "apriltag_cal_individual.csv"
+    lines = src.read_text().splitlines()[:21]
+    cols = lines[1].split(",")
+    cols[2] = "nan"
+    lines.append(",".join(cols))
+    path = tmp_path / "apriltag_cal_individual.csv"
+    path.write_text("\n".join(lines) + "\n")
+    det = read_stereo(path)
+    assert det.n_dropped_nonfinite == 1 and len(det) == 20
+
+
+def test_calibration_recovers_simulated_noise():
+    """Fixed point from a wrong start (3 px, rho 0) recovers sigma and the left/right correlation."""
+    from dataclasses import replace
+
+    from autotight_ros.calibration.stereo_noise import calibrate_stereo
+
+    rng = np.random.default_rng(4)
+    pts = np.column_stack([rng.uniform(-2, 2, 30), rng.uniform(-1, 1, 30), rng.uniform(2, 6, 30)])
+    lm = PointMap(np.arange(30), pts)
+    su, sv, rho = 0.8, 0.6, 0.9
+    frames = []
+    for _ in range(80):
+        C = exp_so3(rng.normal(size=3) * 0.05)
+        p = rng.normal(size=3) * 0.2
+        p_cam = (pts - p) @ C.T
+        cov = np.array([[su**2, rho * su**2], [rho * su**2, su**2]])
+        u = rng.multivariate_normal([0, 0], cov, size=30)
+        v = rng.multivariate_normal([0, 0], [[sv**2, 0.9 * sv**2], [0.9 * sv**2, sv**2]], size=30)
+        noise = np.column_stack([u[:, 0], v[:, 0], u[:, 1], v[:, 1]])
+        sel = rng.choice(30, 10, replace=False)
+        frames.append((sel, (project(CAM, p_cam) + noise)[sel]))
+    noise = calibrate_stereo(replace(CAM, sigma_u=3.0, sigma_v=3.0), lm, frames, max_iterations=10)
+    assert noise.sigma_u == pytest.approx(su, rel=0.15) and noise.sigma_v == pytest.approx(sv, rel=0.15)
+    assert noise.pixel_correlation == pytest.approx(rho, abs=0.05)
+
+
+def test_correlated_triangulation_covariance_monte_carlo():
+    """eq 40 with correlated u_l/u_r (geometry/stereo.py) against sampled triangulations."""
+    from dataclasses import replace
+
+    from autotight_ros.geometry.stereo import triangulate
+
+    cam = replace(CAM, sigma_u=1.0, sigma_v=0.7, pixel_correlation=0.8)
+    rng = np.random.default_rng(5)
+    clean = project(cam, np.array([[0.3, -0.2, 3.0]]))[0]
+    n = 20000
+    u = rng.multivariate_normal([0, 0], [[1.0, 0.8], [0.8, 1.0]], size=n)
+    v = rng.normal(size=n) * 0.7
+    px = clean + np.column_stack([u[:, 0], v, u[:, 1], v])
+    pts = triangulate(cam, px).points
+    model = triangulate(cam, clean[None]).covariances[0]
+    emp = np.cov(pts.T)
+    assert np.allclose(emp, model, rtol=0.1, atol=0.02 * np.abs(model).max())
