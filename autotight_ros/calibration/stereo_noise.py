@@ -11,7 +11,12 @@ on, certified poses only); the post-fit pixel residuals ``r = measured - project
 - scales corrected for the 6 pose parameters fitted per frame (``sqrt(3N / (3N - 6F))``).
 
 The model is updated and the frames solved again until sigma changes by less than ``tol``
-(relative) and rho by less than ``tol`` (absolute). Ground truth is never used.
+(relative) and rho by less than ``tol`` (absolute), at most ``shape_iterations`` times.
+Per-pixel residuals do not see how much of the noise the 6 pose parameters absorbed (the
+leverage differs between disparity and image directions), so the overall scale is then fixed by
+the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
+certified frames (J_k the whitened cost, ``estimators/consistency.py``), sigma <- sigma sqrt(f),
+repeated until |f - 1| < ``tol``. Ground truth is never used.
 """
 from __future__ import annotations
 
@@ -86,9 +91,24 @@ def post_fit_residuals(camera: StereoCamera, landmarks: PointMap, frames, config
     return (np.vstack(out) if out else np.zeros((0, 4))), n
 
 
+def variance_factor(camera: StereoCamera, landmarks: PointMap, frames, config: EstimatorConfig
+                    ) -> tuple[float, int]:
+    """(robust variance factor f, number of certified frames) of the noise model ``camera``."""
+    from scipy.stats import chi2
+
+    loc = StereoLocalizer(camera, landmarks, config)
+    ratios = []
+    for ids, pixels in frames:
+        est = loc.localize(ids, pixels)
+        if est.certified and est.chi2_dof > 0 and math.isfinite(est.chi2):
+            ratios.append(est.chi2 / chi2.median(est.chi2_dof))
+    return (float(np.median(ratios)) if ratios else math.nan), len(ratios)
+
+
 def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable, *,
                      config: Optional[EstimatorConfig] = None, max_iterations: int = 8,
-                     tol: float = 0.02, max_frames: int = 300, min_landmarks: int = 5) -> StereoNoise:
+                     tol: float = 0.02, max_frames: int = 300, min_landmarks: int = 5,
+                     shape_iterations: int = 4) -> StereoNoise:
     """Fixed-point estimate of the stereo pixel noise (module docstring); ``frames`` yields
     ``(ids, pixels)``; at most ``max_frames`` frames (evenly spaced) with >= ``min_landmarks``."""
     frames = [(np.asarray(i), np.asarray(p, dtype=float)) for i, p in frames
@@ -100,7 +120,8 @@ def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable
     config = config or EstimatorConfig(ransac=True)
     cam = camera
     noise = StereoNoise(cam.sigma_u, cam.sigma_v, cam.pixel_correlation)
-    for it in range(1, max_iterations + 1):
+    it = 0
+    for it in range(1, min(shape_iterations, max_iterations) + 1):
         res, n = post_fit_residuals(cam, landmarks, frames, config)
         if n == 0:
             raise ValueError(f"calibration: no certified frame with the noise model "
@@ -112,6 +133,18 @@ def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable
         cam = replace(cam, sigma_u=su, sigma_v=sv, pixel_correlation=rho)
         noise = StereoNoise(su, sv, rho, it, n, len(res), done, noise.history)
         if done:
+            break
+    for it in range(it + 1, max_iterations + 1):
+        f, n = variance_factor(cam, landmarks, frames, config)
+        if not math.isfinite(f) or f <= 0:
+            break
+        s = math.sqrt(f)
+        cam = replace(cam, sigma_u=cam.sigma_u * s, sigma_v=cam.sigma_v * s)
+        noise.history.append({"variance_factor": f, "sigma_u": cam.sigma_u, "sigma_v": cam.sigma_v,
+                              "n_frames": n})
+        noise = StereoNoise(cam.sigma_u, cam.sigma_v, cam.pixel_correlation, it, n, noise.n_residuals,
+                            abs(f - 1.0) < tol, noise.history)
+        if noise.converged:
             break
     return noise
 
