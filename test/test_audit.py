@@ -163,3 +163,42 @@ def test_correlated_triangulation_covariance_monte_carlo():
     model = triangulate(cam, clean[None]).covariances[0]
     emp = np.cov(pts.T)
     assert np.allclose(emp, model, rtol=0.1, atol=0.02 * np.abs(model).max())
+
+
+def test_range_calibration_recovers_bias_and_sigma():
+    from autotight_ros.calibration.range_noise import calibrate_ranges
+
+    rng = np.random.default_rng(6)
+    anchors = PointMap(np.arange(8) + 1, np.column_stack([rng.uniform(-4, 4, 8), rng.uniform(-4, 4, 8),
+                                                          rng.uniform(0, 3, 8)]))
+    bias = rng.uniform(-0.3, 0.3, 8)
+    ids, ranges = [], []
+    for k in range(150):
+        x = np.array([2 * np.cos(k / 20), 2 * np.sin(k / 20), 1.0 + 0.5 * np.sin(k / 7)])
+        for j in rng.permutation(8):
+            ids.append(j + 1)
+            ranges.append(np.linalg.norm(anchors.points[j] - x) + bias[j] + rng.normal() * 0.05)
+    noise = calibrate_ranges(anchors, ids, ranges)
+    est = np.array([noise.bias[j + 1] for j in range(8)])
+    assert np.max(np.abs(est - bias)) < 0.05
+    assert noise.sigma == pytest.approx(0.05, rel=0.25)
+
+
+def test_calibrate_cli_writes_params_the_replay_loads(tmp_path):
+    from autotight_ros.bags.mcap_io import write_recording
+    from autotight_ros.bags.replay import load_params_file
+    from autotight_ros.bags.simulate import SimulationConfig, simulate
+    from autotight_ros.calibration.cli import main
+
+    rec = simulate(SimulationConfig(seed=2, n_frames=40, max_per_frame=25, min_per_frame=20, pixel_sigma_u=0.7,
+                                    pixel_sigma_v=0.7))
+    bag = write_recording(rec, tmp_path / "sim.mcap")
+    assert main([str(bag), "--node", "stereo", "--out", str(tmp_path / "s.yaml"), "--start-sigma", "3.0"]) == 0
+    p = load_params_file(tmp_path / "s.yaml", "stereo")
+    assert p["ransac"] is True and p["pixel_sigma_u"] == pytest.approx(0.7, rel=0.25)
+    # simulated noise is independent; the post-fit estimate is biased negative by the pose fit
+    # (docs/bags.md), less so with many landmarks per frame
+    assert abs(p["pixel_correlation"]) < 0.2
+    assert main([str(bag), "--node", "range", "--out", str(tmp_path / "r.yaml")]) == 0
+    assert load_params_file(tmp_path / "r.yaml", "range")["range_sigma"] == pytest.approx(0.05, rel=0.3)
+    assert main([str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "x.yaml")]) == 1

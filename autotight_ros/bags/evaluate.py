@@ -54,6 +54,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="node parameter")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--no-peers", action="store_true", help="skip the side-by-side peers table (bags/peers.py)")
     args = p.parse_args(argv)
     if not args.datasets.is_dir():
         print(f"evaluate: error: datasets directory {args.datasets} does not exist", file=sys.stderr)
@@ -86,6 +87,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         summaries[f"{label}-{node}"] = s
         print(f"{label} ({node}): {s['n_poses']} poses, {s['percent_certified']:.1f} % certified, "
               f"fp {s.get('fp', '-')}  [{time.monotonic() - t0:.0f} s]", file=sys.stderr)
+    if not args.no_peers:
+        from .peers_eval import run_peers, run_range_sources
+
+        run_peers(args.out, [(label, node) for label, node, _ in todo], args.seed, args.max_frames)
+        run_range_sources(args.out, args.datasets, [label for label, node, _ in todo if node == "range"],
+                          args.seed, args.max_frames)
     table = markdown(rows)
     (args.out / "results.md").write_text(table)
     (args.out / "summaries.json").write_text(json.dumps(summaries, indent=1, default=str))

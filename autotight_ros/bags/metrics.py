@@ -58,6 +58,7 @@ class PoseRecord:
     chi2_bound: float = math.nan
     n_outliers: int = 0                      # landmarks rejected by the RANSAC front end
     outlier_ids: str = ""
+    position_mahalanobis2: float = math.nan  # e^T Sigma_pos^-1 e of the position error (published cov)
 
     def row(self) -> dict:
         d = asdict(self)
@@ -119,6 +120,30 @@ def _pct(values, q) -> float:
     return float(np.percentile(v, q)) if len(v) else math.nan
 
 
+#: ellipse coverage: a pose is inside its own 99 % ellipse when e^T Sigma^-1 e <= chi2.ppf(0.99, 3)
+ELLIPSE_LEVEL = 0.99
+
+
+def position_mahalanobis2(position, gt_position, covariance) -> float:
+    """e^T Sigma_pos^-1 e with Sigma_pos the 3x3 position block of a published 6x6 covariance."""
+    S = np.asarray(covariance, dtype=float)[:3, :3]
+    e = np.asarray(position, dtype=float) - np.asarray(gt_position, dtype=float)
+    try:
+        return float(e @ np.linalg.solve(S, e)) if np.all(np.isfinite(S)) else math.nan
+    except np.linalg.LinAlgError:
+        return math.nan
+
+
+def ellipse_coverage(records: list[PoseRecord], level: float = ELLIPSE_LEVEL) -> float:
+    """% of the records whose position error lies inside their own ``level`` ellipse (3 dof)."""
+    from scipy.stats import chi2
+
+    m = [r.position_mahalanobis2 for r in records if np.isfinite(r.position_mahalanobis2)]
+    if not m:
+        return math.nan
+    return 100.0 * float(np.mean(np.asarray(m) <= chi2.ppf(level, 3)))
+
+
 def trust_summary(with_pose: list[PoseRecord]) -> dict:
     """% consistent / trusted and the errors of trusted poses (issue 11)."""
     trusted = [r for r in with_pose if r.trusted]
@@ -136,6 +161,7 @@ def trust_summary(with_pose: list[PoseRecord]) -> dict:
         "max_position_trusted_m": max(finite(pos), default=math.nan),
         "max_rotation_trusted_deg": max(finite(rot), default=math.nan),
         "n_outliers": int(sum(r.n_outliers for r in with_pose)),
+        "ellipse_coverage_99_trusted": ellipse_coverage(trusted),
     }
 
 

@@ -36,7 +36,8 @@ from autotight_ros.types import PointMap
 
 from . import topics as T
 from .mcap_io import BagError, RawMessage, read_recording, stamp_from_ns, write_messages
-from .metrics import PoseRecord, pose_errors, range_max_residual, stereo_max_residual, summarize
+from .metrics import (PoseRecord, pose_errors, position_mahalanobis2, range_max_residual,
+                      stereo_max_residual, summarize)
 from .recording import Recording
 
 NODES = ("stereo", "range")
@@ -351,7 +352,7 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:
-            position, R_est, _ = pose_from_msg(pose)
+            position, R_est, pose_cov = pose_from_msg(pose)
             r.position = position.tolist()
             if node == "stereo":
                 r.quat_xyzw = quat_xyzw_from_matrix(R_est).tolist()
@@ -366,6 +367,7 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                 if pose is not None:
                     r.position_error_m, r.rotation_error_deg = pose_errors(
                         position, R_est, gt.position, matrix_from_quat_xyzw(r.gt_quat_xyzw))
+                    r.position_mahalanobis2 = position_mahalanobis2(position, gt.position, pose_cov)
         else:
             window = [m for m in pending if m.stamp_ns <= stamp]
             pending = [m for m in pending if m.stamp_ns > stamp]
@@ -378,6 +380,7 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                     r.max_residual = range_max_residual(anchors, ids, rng_vals, gt)
                 if pose is not None:
                     r.position_error_m, _ = pose_errors(position, None, gt, None)
+                    r.position_mahalanobis2 = position_mahalanobis2(position, gt, pose_cov)
             r._window = window  # used by the local-start study
         r._input = by_stamp.get(stamp) if node == "stereo" else None
         records.append(r)

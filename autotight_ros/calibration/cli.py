@@ -4,7 +4,10 @@ stereo: pixel sigma_u, sigma_v and the left/right correlation by the fixed point
 ``calibration/stereo_noise.py`` (post-fit residuals of certified poses, RANSAC on); writes a ROS 2
 params YAML (``stereo_localizer: ros__parameters: {pixel_sigma_u, pixel_sigma_v,
 pixel_correlation, ransac}``) that the node (``--ros-args --params-file``) and ``autotight-replay
---params`` load. (``--node range`` is not implemented yet: issue 11 leaves it open.)
+--params`` load. range: the range sigma and one bias per anchor by the joint robust solve of
+``calibration/range_noise.py``; the YAML sets ``range_localizer.range_sigma`` (the node has no
+bias parameter: the biases are printed in the JSON report, and ``bags/range_eval.py`` applies them
+to the recording).
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ def _yaml(node_name: str, params: dict) -> str:
 def main(argv: Optional[list[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="autotight-calibrate", description=__doc__.split("\n\n")[0])
     p.add_argument("bag", type=Path)
-    p.add_argument("--node", choices=("stereo",), default="stereo")
+    p.add_argument("--node", choices=("stereo", "range"), default="stereo")
     p.add_argument("--out", type=Path, required=True, help="params YAML to write")
     p.add_argument("--start-sigma", type=float, default=None, help="stereo: start of the fixed point [px]")
     p.add_argument("--max-frames", type=int, default=300)
@@ -34,8 +37,12 @@ def main(argv: Optional[list[str]] = None) -> int:
 
     try:
         rec, _ = read_recording(args.bag)
-        params, report = _stereo(rec, args)
-        text = _yaml("stereo_localizer", params)
+        if args.node == "stereo":
+            params, report = _stereo(rec, args)
+            text = _yaml("stereo_localizer", params)
+        else:
+            params, report = _range(rec, args)
+            text = _yaml("range_localizer", params)
     except (BagError, ValueError, OSError) as err:
         print(f"autotight-calibrate: error: {err}", file=sys.stderr)
         return 1
@@ -59,6 +66,18 @@ def _stereo(rec, args) -> tuple[dict, dict]:
     params = dict(noise.params(), ransac=True)
     report = {"node": "stereo", **params, "iterations": noise.iterations, "converged": noise.converged,
               "n_frames": noise.n_frames, "n_residuals": noise.n_residuals, "history": noise.history}
+    return params, report
+
+
+def _range(rec, args) -> tuple[dict, dict]:
+    from .range_noise import calibrate_ranges
+
+    if rec.anchors is None or not rec.ranges:
+        raise ValueError(f"{args.bag} has no ranges and anchor map")
+    noise = calibrate_ranges(rec.anchors, [r.anchor_id for r in rec.ranges], [r.range for r in rec.ranges])
+    params = {"range_sigma": float(noise.sigma)}
+    report = {"node": "range", **params, "bias_m": {str(k): v for k, v in noise.bias.items()},
+              "n_windows": noise.n_windows, "converged": noise.converged}
     return params, report
 
 
