@@ -120,7 +120,7 @@ def test_ransac_finds_swapped_landmarks_and_certifies_inliers():
     robust = StereoLocalizer(CAM, lm, EstimatorConfig(ransac=True)).localize(ids, pixels)
     assert sorted(robust.outlier_ids) == sorted([30, 30 + int(k)])
     assert robust.certified and robust.trusted and robust.n_measurements == 8
-    assert pose_errors(robust.pose, pose)[0] < 0.1 < pose_errors(plain.pose, pose)[0]
+    assert pose_errors(robust.pose, pose)[1] < 0.1 < pose_errors(plain.pose, pose)[1]   # (rot, pos)
     assert not plain.consistent      # the swap is visible to the consistency test as well
     values = diagnostic_values(diagnostic_status_from_estimate(robust, "x"))
     assert values["n_outliers"] == 2

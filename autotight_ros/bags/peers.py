@@ -162,8 +162,8 @@ def evaluate_recording(rec, protocols=("paper", "all"), seed: int = 0, methods=M
             out = []
             for ids, px, gt in frames:
                 pose, certified, trusted = solve(ids, px)
-                err = pose_errors(pose, gt) if pose is not None else (math.nan, math.nan)
-                out.append((pose is not None, certified, trusted, err[0], math.degrees(err[1])))
+                rot, pos = pose_errors(pose, gt) if pose is not None else (math.nan, math.nan)
+                out.append((pose is not None, certified, trusted, pos, math.degrees(rot)))
             results[name] = out
         pkg_trusted = [r[2] for r in results.get("package_robust", results.get("package", []))]
         for name, out in results.items():
