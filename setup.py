@@ -29,7 +29,7 @@ setup(
             "autotight-learn = autotight_ros.learning.cli:main",
             "autotight-bag = autotight_ros.bags.cli:main",
             "autotight-replay = autotight_ros.bags.replay_cli:main",
-            "autotight-calibrate = autotight_ros.calibration.cli:main",
+            "autotight-calibrate = autotight_ros.bags.calibrate_cli:main",
         ],
     },
 )

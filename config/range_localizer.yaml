@@ -16,5 +16,6 @@ range_localizer:
     rdg_max: 1.0e-5
     eps_max: 1.0e-3
     min_measurements: 4
+    consistency_level: 0.999     # chi2 quantile of the consistency test (OK only when trusted)
     max_solve_ms: 0.0
     qos_depth: 50

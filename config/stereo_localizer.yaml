@@ -14,6 +14,7 @@ stereo_localizer:
     baseline: 0.24
     pixel_sigma_u: 1.0           # px
     pixel_sigma_v: 1.0           # px
+    pixel_correlation: 0.0       # left/right pixel noise correlation (autotight-calibrate)
     camera_info_left_topic: ""
     camera_info_right_topic: ""
     camera_info_latched: false
@@ -24,8 +25,10 @@ stereo_localizer:
     rdg_max: 1.0e-5              # per-pose gap; paper 000 judges tightness at 0.1 %
     eps_max: 1.0e-3              # paper 000 VII-C certificate residual
     min_measurements: 3
+    consistency_level: 0.999     # chi2 quantile of the consistency test (OK only when trusted)
     max_solve_ms: 0.0            # 0: no limit
     qos_depth: 5
     ransac: false                # RANSAC inlier selection before the certified solve
+    ransac_method: points3       # points3 (3-point + chi2 gate) | epnp (OpenCV)
     ransac_reprojection_px: 3.0  # px, left image
     process_period_s: 0.001      # s, solve delay of keypoints parked during a solve

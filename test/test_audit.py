@@ -188,7 +188,7 @@ def test_calibrate_cli_writes_params_the_replay_loads(tmp_path):
     from autotight_ros.bags.mcap_io import write_recording
     from autotight_ros.bags.replay import load_params_file
     from autotight_ros.bags.simulate import SimulationConfig, simulate
-    from autotight_ros.calibration.cli import main
+    from autotight_ros.bags.calibrate_cli import main
 
     rec = simulate(SimulationConfig(seed=2, n_frames=40, max_per_frame=25, min_per_frame=20, pixel_sigma_u=0.7,
                                     pixel_sigma_v=0.7))

@@ -15,6 +15,7 @@ LAYERS = [
     "msg_adapters",
     "learning",      # offline: AutoTight, AutoTemplate, reduction, autotight-learn
     "validation",    # soundness and dataset checkers
+    "calibration",   # noise calibration from post-fit residuals (issue 11)
     "estimators",
     "constraints",
     "sdp",

@@ -152,10 +152,17 @@ def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable
 def calibrated_recording_camera(camera: StereoCamera, landmarks: PointMap, frames, start_sigma_px=None
                                 ) -> tuple[StereoCamera, dict]:
     """Converters: (camera with the calibrated noise, info entry describing the estimate).
-    ``frames`` are StereoFrames; ``start_sigma_px`` (default: the camera's) starts the fixed point."""
+    ``frames`` are StereoFrames; ``start_sigma_px`` (default: the camera's) starts the fixed point.
+    When the recording cannot be calibrated (e.g. a short slice without frames of >= 5 landmarks)
+    the start model is kept and the info says why (``calibrated: false``)."""
     cam0 = camera if start_sigma_px is None else replace(camera, sigma_u=start_sigma_px, sigma_v=start_sigma_px)
-    noise = calibrate_stereo(cam0, landmarks, ((f.ids, f.pixels) for f in frames))
-    info = {"method": "autotight-calibrate fixed point on post-fit residuals of certified poses "
+    try:
+        noise = calibrate_stereo(cam0, landmarks, ((f.ids, f.pixels) for f in frames))
+    except ValueError as err:
+        return cam0, {"calibrated": False, "reason": f"{err}; start model kept",
+                      "sigma_u": cam0.sigma_u, "sigma_v": cam0.sigma_v,
+                      "pixel_correlation": cam0.pixel_correlation}
+    info = {"calibrated": True, "method": "autotight-calibrate fixed point on post-fit residuals of certified poses "
                       "(calibration/stereo_noise.py); ground truth not used",
             "sigma_u": noise.sigma_u, "sigma_v": noise.sigma_v, "pixel_correlation": noise.pixel_correlation,
             "iterations": noise.iterations, "converged": noise.converged, "n_frames": noise.n_frames}

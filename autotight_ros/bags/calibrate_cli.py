@@ -33,7 +33,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--max-frames", type=int, default=300)
     p.add_argument("--max-iterations", type=int, default=8)
     args = p.parse_args(argv)
-    from autotight_ros.bags.mcap_io import BagError, read_recording
+    from .mcap_io import BagError, read_recording
 
     try:
         rec, _ = read_recording(args.bag)
@@ -55,7 +55,7 @@ def main(argv: Optional[list[str]] = None) -> int:
 def _stereo(rec, args) -> tuple[dict, dict]:
     from dataclasses import replace
 
-    from .stereo_noise import calibrate_stereo
+    from autotight_ros.calibration.stereo_noise import calibrate_stereo
 
     if rec.camera is None or rec.landmarks is None or not rec.frames:
         raise ValueError(f"{args.bag} has no stereo frames, camera and landmark map")
@@ -70,7 +70,7 @@ def _stereo(rec, args) -> tuple[dict, dict]:
 
 
 def _range(rec, args) -> tuple[dict, dict]:
-    from .range_noise import calibrate_ranges
+    from autotight_ros.calibration.range_noise import calibrate_ranges
 
     if rec.anchors is None or not rec.ranges:
         raise ValueError(f"{args.bag} has no ranges and anchor map")
