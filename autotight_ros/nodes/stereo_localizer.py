@@ -28,6 +28,7 @@ from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_stereo_localizer
+from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params
 from .params import Param, ParameterError, positive
 from .qos import latched_map_qos, sensor_input_qos
@@ -40,8 +41,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("cu", 321.68, "principal point u [px]"),
     Param("cv", 247.48, "principal point v [px]"),
     positive("baseline", 0.24, "stereo baseline [m]"),
-    positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)"),
-    positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]"),
+    positive("pixel_sigma_u", 1.0, "pixel noise std, u [px] (paper 001 eq 39-44)", dynamic=True),
+    positive("pixel_sigma_v", 1.0, "pixel noise std, v [px]", dynamic=True),
     Param("pixel_correlation", 0.0, "correlation of left/right pixel noise (u_l, u_r) in the "
           "stereo covariance (geometry/stereo.py intermediate_covariance)",
           check=lambda v: "must lie in (-1, 1)" if not -1.0 < v < 1.0 else None),
@@ -55,15 +56,18 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("ransac_method", "points3", "points3: 3-point absolute orientation on triangulated "
           "points, Mahalanobis chi2 gate (estimators/robust_stereo.py); epnp: cv2.solvePnPRansac",
           choices=("points3", "epnp")),
-    positive("ransac_reprojection_px", EstimatorConfig().ransac_reprojection_px, "epnp RANSAC inlier threshold on the left image [px]"),
+    positive("ransac_reprojection_px", EstimatorConfig().ransac_reprojection_px,
+             "epnp RANSAC inlier threshold on the left image [px]", dynamic=True),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
              "message is parked)"),
-]
+] + frame_params("camera_frame", "camera_left_optical", extrinsic=True)
 
 
 class StereoLocalizerNode(LocalizerNode):
     """Stereo keypoints + landmark map -> certified pose (never raises from a callback)."""
+
+    SENSOR_FRAME_PARAM = "camera_frame"
 
     def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
         self.camera: Optional[StereoCamera] = None
@@ -119,6 +123,21 @@ class StereoLocalizerNode(LocalizerNode):
     def on_map_changed(self) -> None:
         self._rebuild()
 
+    def on_params_changed(self, names) -> None:
+        """New thresholds / noise: rebuild the estimator (validated before by check_params)."""
+        if self.camera is not None and not self.params["camera_info_left_topic"]:
+            self.camera = self._camera_from_params()
+        elif self.camera is not None and {"pixel_sigma_u", "pixel_sigma_v"} & set(names):
+            self.camera = replace(self.camera, sigma_u=self.params["pixel_sigma_u"],
+                                  sigma_v=self.params["pixel_sigma_v"])
+        try:
+            self._estimator = make_stereo_localizer(
+                self.params, self.camera or self._camera_from_params()).estimator
+        except EstimatorSetupError as err:
+            self._setup_error = str(err)
+            return
+        self._rebuild()
+
     def _rebuild(self) -> None:
         self._localizer, self._setup_error = None, ""
         if self.camera is not None and self.point_map is not None:
@@ -143,7 +162,9 @@ class StereoLocalizerNode(LocalizerNode):
             return
         if camera != self.camera:
             self.camera = camera
-            self.get_logger().info(f"intrinsics from CameraInfo: {camera}")
+            self.get_logger().info(
+                f"intrinsics from CameraInfo: fu {camera.fu:.6g}, fv {camera.fv:.6g}, "
+                f"cu {camera.cu:.6g}, cv {camera.cv:.6g} px, baseline {camera.baseline:.6g} m")
             self._rebuild()
 
     # -- keypoints ------------------------------------------------------------------------------
@@ -202,13 +223,15 @@ class StereoLocalizerNode(LocalizerNode):
         if self._localizer is None:
             return self.reject(f"no landmark map yet (waiting on '{self.params['map_topic']}')",
                                stamp, len(ids))
+        self.last_input_ids = ids
         estimate = self._localizer.localize(ids, pixels, stamp=stamp_to_sec(stamp))
         return self.publish_estimate(estimate, stamp)
 
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``stereo_localizer`` (``ros2 run autotight_ros stereo_localizer``)."""
-    return run_node(StereoLocalizerNode, NODE_NAME, args)
+    return run_node(StereoLocalizerNode, NODE_NAME, args, STEREO_PARAMS,
+                    "Certified stereo-keypoint pose per frame (matrix-weighted Wahba, paper 001).")
 
 
 if __name__ == "__main__":
