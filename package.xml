@@ -32,8 +32,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- pip-only (no rosdep key known to us; install with `pip install -r requirements.txt`):
-       cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay).
-       Benchmarks only: gtsam, pytest-benchmark. -->
+       cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay),
+       gtsam (the peers of make eval, bags/peers.py). Benchmarks only: pytest-benchmark. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
