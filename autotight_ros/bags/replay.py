@@ -38,7 +38,8 @@ from autotight_ros.errors import AutotightError
 
 from . import topics as T
 from .mcap_io import BagError, RawMessage, read_recording, stamp_from_ns, write_messages
-from .metrics import PoseRecord, pose_errors, range_max_residual, stereo_max_residual, summarize
+from .metrics import (PoseRecord, pose_errors, position_mahalanobis2, range_max_residual,
+                      stereo_max_residual, summarize)
 from .recording import Recording
 
 NODES = ("stereo", "range")
@@ -152,7 +153,10 @@ def node_parameters(rec: Recording, opts: ReplayOptions) -> dict:
         params.update(map_topic=T.LANDMARK_MAP, camera_info_left_topic=T.CAMERA_INFO_LEFT,
                       camera_info_right_topic=T.CAMERA_INFO_RIGHT, camera_info_latched=True)
         if rec.camera is not None:
-            params.update(pixel_sigma_u=float(rec.camera.sigma_u), pixel_sigma_v=float(rec.camera.sigma_v))
+            params.update(pixel_sigma_u=float(rec.camera.sigma_u), pixel_sigma_v=float(rec.camera.sigma_v),
+                          pixel_correlation=float(rec.camera.pixel_correlation))
+            if rec.info.get("detections"):    # real detections: outliers expected (issue 11)
+                params.update(ransac=True)
     else:
         params.update(map_topic=T.ANCHOR_MAP)
     if opts.params_file is not None:
@@ -341,11 +345,16 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                        certified=bool(values.get("certified", False)), method=str(values.get("method", "")),
                        svr=_f(values.get("svr")), rdg=_f(values.get("rdg")), cost=_f(values.get("cost")),
                        dual_cost=_f(values.get("dual_cost")), n_measurements=int(values.get("n_measurements", 0) or 0),
-                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")))
+                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")),
+                       consistent=bool(values.get("consistent", False)),
+                       trusted=bool(values.get("trusted", False)), chi2=_f(values.get("chi2")),
+                       chi2_bound=_f(values.get("chi2_bound")),
+                       n_outliers=int(values.get("n_outliers", 0) or 0),
+                       outlier_ids=str(values.get("outlier_ids", "")))
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:
-            position, R_est, _ = pose_from_msg(pose)
+            position, R_est, pose_cov = pose_from_msg(pose)
             r.position = position.tolist()
             if node == "stereo":
                 r.quat_xyzw = quat_xyzw_from_matrix(R_est).tolist()
@@ -360,6 +369,7 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                 if pose is not None:
                     r.position_error_m, r.rotation_error_deg = pose_errors(
                         position, R_est, gt.position, matrix_from_quat_xyzw(r.gt_quat_xyzw))
+                    r.position_mahalanobis2 = position_mahalanobis2(position, gt.position, pose_cov)
         else:
             window = [m for m in pending if m.stamp_ns <= stamp]
             pending = [m for m in pending if m.stamp_ns > stamp]
@@ -372,6 +382,7 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                     r.max_residual = range_max_residual(anchors, ids, rng_vals, gt)
                 if pose is not None:
                     r.position_error_m, _ = pose_errors(position, None, gt, None)
+                    r.position_mahalanobis2 = position_mahalanobis2(position, gt, pose_cov)
             r._window = window  # used by the local-start study
         r._input = by_stamp.get(stamp) if node == "stereo" else None
         records.append(r)

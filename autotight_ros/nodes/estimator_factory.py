@@ -40,7 +40,10 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
                                min_measurements=params["min_measurements"],
                                ransac=bool(params.get("ransac", EstimatorConfig.ransac)),
                                ransac_reprojection_px=float(params.get("ransac_reprojection_px",
-                                                                       EstimatorConfig.ransac_reprojection_px)))
+                                                                        EstimatorConfig.ransac_reprojection_px)),
+                               ransac_method=str(params.get("ransac_method", EstimatorConfig.ransac_method)),
+                               consistency_level=float(params.get("consistency_level",
+                                                                  EstimatorConfig.consistency_level)))
     except ValueError as err:
         raise EstimatorSetupError(f"estimator parameters: {err}") from err
 
