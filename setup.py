@@ -29,6 +29,8 @@ setup(
             "autotight-learn = autotight_ros.learning.cli:main",
             "autotight-bag = autotight_ros.bags.cli:main",
             "autotight-replay = autotight_ros.bags.replay_cli:main",
+            "autotight-eval = autotight_ros.bags.evaluate:main",
+            "autotight-study = autotight_ros.studies.cli:main",
         ],
     },
 )

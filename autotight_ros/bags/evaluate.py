@@ -1,10 +1,15 @@
-"""``python -m autotight_ros.bags.evaluate --datasets DIR --out DIR`` (``make eval``).
+"""``autotight-eval --datasets DIR --out DIR`` (``make eval``; also ``python -m autotight_ros.bags.evaluate``).
 
-Converts every run present under ``DIR`` (STAR-loc stereo and UWB runs, starrynight stereo) into
-MCAP, replays each through its node with the paper 000 VII-B protocol (stereo: frames with more
-than 4 landmarks, capped at ``--max-landmarks`` 8; range-only: 4 anchors drawn at random per run),
-with ``--local-inits`` random local starts per pose, and prints one Markdown table (also written
-to ``OUT/results.md``; per-run outputs in ``OUT/<run>-<node>/``).
+Converts every run present under ``DIR`` (STAR-loc stereo and UWB runs, starrynight stereo, and
+any ``DIR/*.mcap`` recording) into MCAP, replays each through its node with the paper 000 VII-B
+protocol (stereo: frames with more than 4 landmarks, capped at ``--max-landmarks`` 8; range-only:
+4 anchors drawn at random per run), with ``--local-inits`` random local starts per pose, and
+prints one Markdown table (also written to ``OUT/results.md``; per-run outputs in
+``OUT/<run>-<node>/``).
+
+One task per (recording, node, ``--params`` file) on Dask (``autotight_ros.cluster``): a local
+cluster with one worker process per core by default, ``--cluster tcp://HOST:PORT`` for an existing
+scheduler, ``--workers 1`` in-process without Dask. A failed task is a table row with its error.
 """
 from __future__ import annotations
 
@@ -15,33 +20,13 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from .mcap_io import write_recording
-from .replay import ReplayError, ReplayOptions, replay
-from .report import markdown, row
+from autotight_ros.atomic_io import write_text_atomic
+
+from .eval_tasks import clean_staging, error_row, find_tasks, merge, run_task, table_rows
+from .report import markdown
 
 
-def jobs(datasets: Path, runs: Optional[list[str]] = None):
-    """(label, node, recording factory) for every run present."""
-    from autotight_ros.datasets.starloc import available_runs
-
-    out = []
-    starloc = datasets / "starloc"
-    if (starloc / "dataset_params.json").is_file():
-        from .convert_starloc import convert_starloc
-
-        for run, kinds in available_runs(starloc).items():
-            for kind, node in (("stereo", "stereo"), ("uwb", "range")):
-                if kind in kinds and (not runs or run in runs):
-                    out.append((run, node, lambda run=run, kind=kind: convert_starloc(starloc, run, kinds=[kind])))
-    mat = datasets / "starrynight" / "dataset3.mat"
-    if mat.is_file() and (not runs or "starrynight" in runs):
-        from .convert_starrynight import convert_starrynight
-
-        out.append(("starrynight", "stereo", lambda: convert_starrynight(mat)))
-    return out
-
-
-def main(argv: Optional[list[str]] = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="autotight-eval", description=__doc__.split("\n\n")[0])
     p.add_argument("--datasets", type=Path, default=Path("../shared/datasets"))
     p.add_argument("--out", type=Path, default=Path("out/eval"))
@@ -53,44 +38,87 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--max-frames", type=int, default=None, help="at most N inputs per run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="node parameter")
+    p.add_argument("--params", action="append", type=Path, default=[], metavar="FILE",
+                   help="ROS 2 params YAML; each file is one parameter set (one task per run and file)")
+    p.add_argument("--cluster", default="local", help="'local' (default) or a scheduler tcp://HOST:PORT")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local cluster size (default: one per core); 1 = in-process, no Dask")
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    args = _parser().parse_args(argv)
+    from autotight_ros.cluster import ClusterError, check_cluster
+
+    from .replay import ReplayError
+    from .replay_cli import parse_param
+
     if not args.datasets.is_dir():
         print(f"evaluate: error: datasets directory {args.datasets} does not exist", file=sys.stderr)
         return 1
-    from .replay_cli import parse_param
-
-    params = dict(parse_param(t) for t in args.param)
-    todo = jobs(args.datasets, args.runs)
+    missing = [str(f) for f in args.params if not f.is_file()]
+    try:
+        check_cluster(args.cluster, args.workers)
+        if missing:
+            raise ValueError(f"params file(s) {missing} do not exist")
+        params = dict(parse_param(t) for t in args.param)
+    except (ClusterError, ReplayError, ValueError) as err:
+        print(f"evaluate: error: {err}", file=sys.stderr)
+        return 1
+    options = dict(seed=args.seed, local_inits=args.local_inits, min_landmarks=args.min_landmarks,
+                   max_landmarks=args.max_landmarks, n_anchors=args.anchors, max_frames=args.max_frames,
+                   parameters=params, progress=False)
+    todo = find_tasks(args.datasets, args.runs, args.params, options)
     if not todo:
-        print(f"evaluate: error: no STAR-loc or starrynight run found under {args.datasets}", file=sys.stderr)
+        print(f"evaluate: error: no STAR-loc, starrynight or MCAP recording found under {args.datasets}",
+              file=sys.stderr)
         return 1
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, summaries, failures = [], {}, 0
-    for label, node, make in todo:
-        t0 = time.monotonic()
-        bag = args.out / f"{label}-{node}.mcap"
-        try:
-            if bag.exists():
-                bag.unlink()
-            write_recording(make(), bag)
-            s = replay(bag, args.out / f"{label}-{node}", ReplayOptions(
-                node=node, seed=args.seed, local_inits=args.local_inits, min_landmarks=args.min_landmarks,
-                max_landmarks=args.max_landmarks, n_anchors=args.anchors, max_frames=args.max_frames,
-                parameters=params, progress=not args.quiet))
-        except (ReplayError, ValueError, OSError) as err:
-            print(f"evaluate: {label} ({node}) failed: {err}", file=sys.stderr)
-            failures += 1
-            continue
-        rows.append(row(label, s))
-        summaries[f"{label}-{node}"] = s
-        print(f"{label} ({node}): {s['n_poses']} poses, {s['percent_certified']:.1f} % certified, "
-              f"fp {s.get('fp', '-')}  [{time.monotonic() - t0:.0f} s]", file=sys.stderr)
-    table = markdown(rows)
-    (args.out / "results.md").write_text(table)
-    (args.out / "summaries.json").write_text(json.dumps(summaries, indent=1, default=str))
+    t0 = time.monotonic()
+    try:
+        rows = evaluate(todo, args.out, cluster=args.cluster, workers=args.workers, progress=not args.quiet)
+    except ClusterError as err:
+        print(f"evaluate: error: {err}", file=sys.stderr)
+        return 1
+    table = write_results(rows, args.out)
     print(table)
-    return 1 if failures else 0
+    print(f"evaluate: {len(rows)} tasks in {time.monotonic() - t0:.1f} s", file=sys.stderr)
+    return 1 if any(r["error"] for r in rows) else 0
+
+
+def evaluate(tasks, out: Path, cluster: str = "local", workers: Optional[int] = None, client=None,
+             progress: bool = True) -> list[dict]:
+    """Run ``tasks`` (see :mod:`.eval_tasks`), merging each run folder as it finishes; rows in task order."""
+    import functools
+
+    from autotight_ros.cluster import run_tasks
+
+    def merged(_, row):
+        merge(row, out)
+        s = row["summary"]
+        if row["error"]:
+            print(f"evaluate: {row['name']} failed: {row['error']}", file=sys.stderr)
+        else:
+            print(f"{row['name']}: {s['n_poses']} poses, {s['percent_certified']:.1f} % certified, "
+                  f"fp {s.get('fp', '-')}  [{row['wall_s']:.0f} s]", file=sys.stderr)
+
+    try:
+        return run_tasks(functools.partial(run_task, out=out), tasks, cluster=cluster, workers=workers,
+                         client=client, keys=[t.name for t in tasks], on_result=merged, on_error=error_row,
+                         desc="evaluate", progress=progress)
+    finally:
+        clean_staging(out)
+
+
+def write_results(rows: list[dict], out: Path) -> str:
+    """``OUT/results.md`` and ``OUT/summaries.json`` (atomic), as the serial evaluation wrote them."""
+    columns, cells = table_rows(rows)
+    table = markdown(cells, columns)
+    write_text_atomic(out / "results.md", table)
+    summaries = {r["name"]: r["summary"] for r in rows if r["summary"]}
+    write_text_atomic(out / "summaries.json", json.dumps(summaries, indent=1, default=str))
+    return table
 
 
 if __name__ == "__main__":

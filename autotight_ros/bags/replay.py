@@ -25,6 +25,7 @@ import functools
 import json
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from autotight_ros.atomic_io import write_text_atomic
 from autotight_ros.types import PointMap
 
 from . import topics as T
@@ -44,6 +46,12 @@ REQUIRED_TOPICS = {
     "stereo": (T.KEYPOINTS, T.LANDMARK_MAP, T.CAMERA_INFO_LEFT, T.CAMERA_INFO_RIGHT),
     "range": (T.RANGES, T.ANCHOR_MAP),
 }
+
+
+# Process-wide state touched by a replay: the discovery env var around rclpy.init, and pyplot.
+# Concurrent replays in threads of one process (a multi-threaded Dask worker) take these locks.
+_ENV_LOCK = threading.Lock()
+_PLOT_LOCK = threading.Lock()
 
 
 class ReplayError(RuntimeError):
@@ -208,16 +216,19 @@ class NodeHarness:
         # Isolation: with discovery OFF the context talks only to itself, so another process on the
         # same ROS_DOMAIN_ID (a parallel replay or test) cannot inject or steal messages.
         # AUTOTIGHT_REPLAY_DISCOVERY=LOCALHOST lets e.g. `ros2 topic echo` watch a replay instead.
-        saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("AUTOTIGHT_REPLAY_DISCOVERY", "OFF")
-        self.context = rclpy.Context()
-        try:
-            rclpy.init(context=self.context)
-        finally:
-            if saved is None:
-                os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-            else:
-                os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+        # rcl_init reads the variable once, into this context's options; the lock keeps another
+        # thread's save/restore from interleaving with ours.
+        with _ENV_LOCK:
+            saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("AUTOTIGHT_REPLAY_DISCOVERY", "OFF")
+            self.context = rclpy.Context()
+            try:
+                rclpy.init(context=self.context)
+            finally:
+                if saved is None:
+                    os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+                else:
+                    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
         self.kind = node_kind
         remaps = ["--ros-args", "-r", f"pose:={T.OUT_POSE}", "-r", f"certificate:={T.OUT_CERTIFICATE}",
                   "-r", f"keypoints:={T.KEYPOINTS}", "-r", f"ranges:={T.RANGES}"]
@@ -473,8 +484,9 @@ def replay(bag, out_dir, opts: ReplayOptions, local_study: Optional[Callable] = 
     if opts.write_plots:
         from .plots import write_all
 
-        write_all(records, out_dir, opts.node == "stereo", f"{rec.name} ({opts.node})")
-    (out_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2, sort_keys=True))
+        with _PLOT_LOCK:
+            write_all(records, out_dir, opts.node == "stereo", f"{rec.name} ({opts.node})")
+    write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2, sort_keys=True))
     return summary
 
 
