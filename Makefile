@@ -29,8 +29,12 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m autotight_ros.bags.demo --out $(OUT)/demo
 
+# autotight-eval (same main as the console script); CLUSTER=tcp://HOST:PORT, WORKERS=1 for in-process
+CLUSTER ?= local
+WORKERS ?=
 eval: $(STAMP)
-	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval
+	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out benchmarks/results

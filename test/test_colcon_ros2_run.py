@@ -80,7 +80,7 @@ def test_installed_scripts_use_this_python_and_setup_bash_sets_the_prefix(instal
         script = install / "lib" / "autotight_ros" / exe
         assert script.is_file() and os.access(script, os.X_OK), f"{script} missing"
         shebang = Path(script.read_text().splitlines()[0][2:].strip())
-        assert shebang.parent == VENV_BIN and shebang.name.startswith("python"), shebang
+        assert shebang.parent.resolve() == VENV_BIN.resolve() and shebang.name.startswith("python"), shebang
     assert str(install) in setup_env["AMENT_PREFIX_PATH"].split(os.pathsep)
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
         "site-packages"
@@ -96,6 +96,13 @@ def test_installed_executable_refuses_invalid_parameter(install, setup_env):
                           capture_output=True, text=True, timeout=TIMEOUT_S)
     assert done.returncode == 2
     assert "refusing to start" in done.stderr and "'strategy'" in done.stderr
+
+
+def test_installed_eval_and_study_scripts_answer(install, setup_env):
+    for exe, flag in (("autotight-eval", "--cluster"), ("autotight-study", "tightness")):
+        done = subprocess.run([str(install / "lib" / "autotight_ros" / exe), "--help"], env=setup_env,
+                              capture_output=True, text=True, timeout=TIMEOUT_S)
+        assert done.returncode == 0 and flag in done.stdout, done.stderr
 
 
 def test_ros2_run_stereo_localizer_publishes_certified_pose(install, setup_env):

@@ -1,0 +1,1 @@
+"""Studies as independent Dask tasks (``autotight-study``): tightness maps and learning scaling."""
