@@ -150,7 +150,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_hand_started_scheduler_and_two_workers(datasets, serial, tmp_path):
+@pytest.fixture(scope="module")
+def hand_cluster():
+    """``dask scheduler`` + two ``dask worker`` processes on 127.0.0.1, killed afterwards."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT), os.environ.get("PYTHONPATH", "")]))
@@ -170,9 +172,7 @@ def test_hand_started_scheduler_and_two_workers(datasets, serial, tmp_path):
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=60)
             assert len(client.scheduler_info()["workers"]) == 2
-        out = tmp_path / "hand"
-        assert eval_main(["--datasets", str(datasets), "--out", str(out), "--cluster", address, *ARGS]) == 0
-        assert view(out) == view(serial)
+        yield address
     finally:
         for p in reversed(procs):
             if p.poll() is None:
@@ -185,13 +185,21 @@ def test_hand_started_scheduler_and_two_workers(datasets, serial, tmp_path):
                 p.wait(5)
 
 
-def test_failing_task_is_a_table_row_and_the_others_finish(datasets, tmp_path, capsys):
+def test_hand_started_scheduler_and_two_workers(datasets, serial, tmp_path, hand_cluster):
+    out = tmp_path / "hand"
+    assert eval_main(["--datasets", str(datasets), "--out", str(out), "--cluster", hand_cluster, *ARGS]) == 0
+    assert view(out) == view(serial)
+
+
+@pytest.mark.parametrize("where", ["in-process", "cluster"])
+def test_failing_task_is_a_table_row_and_the_others_finish(datasets, tmp_path, hand_cluster, where):
     fleet = tmp_path / "fleet"
     fleet.mkdir()
     (fleet / "sim1.mcap").symlink_to(datasets / "sim1.mcap")
     (fleet / "broken.mcap").write_bytes(b"\x89MCAP0\r\n not really")
     out = tmp_path / "out"
-    assert eval_main(["--datasets", str(fleet), "--out", str(out), "--workers", "1", *ARGS]) == 1
+    run_on = ["--workers", "1"] if where == "in-process" else ["--cluster", hand_cluster]
+    assert eval_main(["--datasets", str(fleet), "--out", str(out), *run_on, *ARGS]) == 1
     table = (out / "results.md").read_text().splitlines()
     assert table[0].endswith("| error |")
     broken = [r for r in table if r.startswith("| broken ")]
