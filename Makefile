@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval bench bench-quick templates soundness overload clean
+.PHONY: venv test demo eval studies bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
@@ -34,6 +34,16 @@ CLUSTER ?= local
 WORKERS ?=
 eval: $(STAMP)
 	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+
+# paper 001-style tightness maps and the paper 000 fig 7 scaling study, as Dask tasks
+STUDIES := tools/results/studies
+studies: $(STAMP)
+	$(PY) -m autotight_ros.studies.cli tightness --problem wahba --grid noise=0.1:10:5,distance=1:10:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli tightness --problem range-only --grid noise=0.01:1:5,distance=1:30:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli scaling --sizes 1 2 5 10 20 --out $(STUDIES) \
 		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
 bench: $(STAMP)

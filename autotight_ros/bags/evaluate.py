@@ -66,6 +66,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (ClusterError, ReplayError, ValueError) as err:
         print(f"evaluate: error: {err}", file=sys.stderr)
         return 1
+    if args.cluster != "local":   # remote workers resolve paths themselves: give them absolute ones
+        args.datasets, args.out = args.datasets.resolve(), args.out.resolve()
+        args.params = [f.resolve() for f in args.params]
     options = dict(seed=args.seed, local_inits=args.local_inits, min_landmarks=args.min_landmarks,
                    max_landmarks=args.max_landmarks, n_anchors=args.anchors, max_frames=args.max_frames,
                    parameters=params, progress=False)

@@ -106,7 +106,7 @@ def _scaling(args) -> int:
     from . import scaling as sc
 
     todo = sc.tasks(args.sizes, args.lifting, args.seed, args.scratch_max,
-                    str(args.templates) if args.templates else None)
+                    str(args.templates.resolve()) if args.templates else None)
     rows = _run(sc.run_size, todo, sc.error_size, args, f"scaling {args.lifting}")
     ok = [r for r in rows if not r["error"]]
     args.out.mkdir(parents=True, exist_ok=True)
