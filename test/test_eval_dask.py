@@ -224,3 +224,30 @@ def test_bad_cluster_arguments_are_one_error_line(datasets, tmp_path, capsys):
     for extra in (["--cluster", "udp://x"], ["--workers", "0"], ["--params", str(tmp_path / "none.yaml")]):
         assert eval_main(["--datasets", str(datasets), "--out", str(tmp_path / "o"), *extra]) == 1
         assert "error:" in capsys.readouterr().err
+
+
+def test_atomic_write_leaves_old_file_or_new_file(tmp_path, monkeypatch):
+    from autotight_ros import atomic_io
+
+    target = tmp_path / "summary.json"
+    atomic_io.write_text_atomic(target, '{"old": 1}')
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask           # like open(path, "w")
+    real_fdopen = os.fdopen
+
+    def half_writing_fdopen(fd, mode="r", *args, **kw):
+        """The new content reaches the temporary file half-way, then the disk fills up."""
+        fh = real_fdopen(fd, mode, *args, **kw)
+        fh.write('{"new": ')
+
+        def fail(_):
+            raise OSError("disk full")
+        fh.write = fail
+        return fh
+
+    monkeypatch.setattr(atomic_io.os, "fdopen", half_writing_fdopen)
+    with pytest.raises(OSError, match="disk full"):
+        atomic_io.write_text_atomic(target, '{"new": 2}')
+    assert target.read_text() == '{"old": 1}'
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]      # no temporary file left
