@@ -26,10 +26,12 @@ import uuid
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Optional, Sequence
 
+from autotight_ros.errors import AutotightError
+
 _ADDRESS = re.compile(r"^tcp://[^\s/:]+:\d{1,5}$")
 
 
-class ClusterError(ValueError):
+class ClusterError(AutotightError, ValueError):
     """Bad ``--cluster``/``--workers`` value or an unreachable scheduler."""
 
 

@@ -11,10 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from autotight_ros import small_linalg
+from autotight_ros.linalg import lapack
+from autotight_ros.linalg.finite_diff import central_hessian
 from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
 from autotight_ros.estimators.wahba import _Checked, _Conditioned, _WahbaAdapter
-from autotight_ros.geometry.so3 import exp_so3, hat, random_rotation
+from autotight_ros.geometry.so3 import exp_so3, hat, project_so3, random_rotation
 from autotight_ros.local.q_solvers import (exp_so3_small, gauss_newton_wahba_q,
                                            levenberg_marquardt_range_q, wahba_chart_jacobian)
 from autotight_ros.local.range_gn import gauss_newton_range
@@ -98,12 +99,7 @@ def test_q_newton_hessian_matches_finite_differences():
         x = LIFTER.lift(Pose(C=exp_so3(xi[:3]) @ C, t=t + xi[3:]))
         return x @ Q @ x
 
-    h = 1e-4
-    H_fd = np.zeros((6, 6))
-    for i in range(6):
-        for j in range(6):
-            ei, ej = np.eye(6)[i] * h, np.eye(6)[j] * h
-            H_fd[i, j] = (f(ei + ej) - f(ei - ej) - f(ej - ei) + f(-ei - ej)) / (4 * h * h)
+    H_fd = central_hessian(f, np.zeros(6), 1e-4)
     x = LIFTER.lift(Pose(C=C, t=t))
     L = wahba_chart_jacobian(x)
     r = Q @ x
@@ -128,26 +124,26 @@ def test_range_q_solver_matches_residual_lm(seed):
     assert abs(cost - ref.cost) <= 1e-6 * max(ref.cost, 1e-12) + 1e-12
 
 
-def test_small_linalg_matches_numpy():
+def test_lapack_wrappers_match_numpy():
     rng = np.random.default_rng(6)
     A = rng.normal(size=(7, 7))
     S = A @ A.T + np.eye(7)
     b = rng.normal(size=7)
-    x, ok = small_linalg.spd_solve(S, b)
+    x, ok = lapack.spd_solve(S, b)
     assert ok and np.allclose(x, np.linalg.solve(S, b))
-    assert not small_linalg.spd_solve(-S, b)[1]
-    assert np.allclose(small_linalg.solve(A, b), np.linalg.solve(A, b))
-    assert np.allclose(small_linalg.eigvalsh(S), np.linalg.eigvalsh(S))
-    w, V = small_linalg.eigh(S)
+    assert not lapack.spd_solve(-S, b)[1]
+    assert np.allclose(lapack.solve(A, b), np.linalg.solve(A, b))
+    assert np.allclose(lapack.eigvalsh(S), np.linalg.eigvalsh(S))
+    w, V = lapack.eigh(S)
     assert np.allclose((V * w) @ V.T, S)
     M = rng.normal(size=(3, 3))
-    R = small_linalg.nearest_rotation(M)
+    R = project_so3(M)
     assert np.allclose(R.T @ R, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     U, _, Vt = np.linalg.svd(M)
     R_ref = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
     assert np.allclose(R, R_ref)
     with pytest.raises(np.linalg.LinAlgError):
-        small_linalg.solve(np.zeros((3, 3)), np.ones(3))
+        lapack.solve(np.zeros((3, 3)), np.ones(3))
 
 
 def _certificate_inputs(seed):
@@ -213,21 +209,33 @@ def test_eigenbasis_barrier_steps_equal_a_direct_implementation():
         assert np.allclose(next(gen), ref, atol=1e-9 * np.abs(ref).max())
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_fast_certificate_bound_never_exceeds_the_best_local_minimum(seed):
-    """Soundness of the fast path: a certified lower bound is <= the cost of the best of many
-    local solutions (a proxy for the global optimum), on small instances with local minima."""
-    gt, meas = simulate_stereo(np.random.default_rng(seed + 40), noise=0.5, n_landmarks=6)
-    est = WahbaEstimator(EstimatorConfig(sdp_fallback=False)).estimate(meas)
-    rng = np.random.default_rng(seed)
-    costs = []
-    for _ in range(30):
-        init = Pose(C=random_rotation(rng), t=gt.t + rng.normal(size=3))
-        costs.append(gauss_newton_se3(meas, init, max_iter=200).cost)
-    best = min(costs)
-    if est.certified:
-        assert est.dual_cost <= best * (1 + 1e-6) + 1e-9
-        assert est.cost <= best * (1 + 1e-3) + 1e-9
+def test_fast_certificate_bound_never_exceeds_the_best_local_minimum():
+    """Soundness of the fast path: on small instances with local minima, the estimate from the
+    default start is certified with a lower bound <= the best of many local solutions (a proxy
+    for the global optimum); from starts turned by pi about each camera axis, every certified
+    estimate obeys the same bounds and every one stuck in a worse local minimum is rejected
+    (and such minima are met)."""
+    rejected_minima = 0
+    for seed in range(6):
+        gt, meas = simulate_stereo(np.random.default_rng(seed + 40), noise=0.5, n_landmarks=6)
+        estimator = WahbaEstimator(EstimatorConfig(sdp_fallback=False))
+        rng = np.random.default_rng(seed)
+        costs = []
+        for _ in range(30):
+            init = Pose(C=random_rotation(rng), t=gt.t + rng.normal(size=3))
+            costs.append(gauss_newton_se3(meas, init, max_iter=200).cost)
+        best = min(costs)
+        default = estimator.estimate(meas)
+        assert default.certified, (seed, default.reason)
+        turned = [Pose(C=exp_so3(np.pi * axis) @ gt.C, t=exp_so3(np.pi * axis) @ gt.t)
+                  for axis in np.eye(3)]
+        for est in [default] + [estimator.estimate(meas, init=init) for init in turned]:
+            if est.certified:
+                assert est.dual_cost <= best * (1 + 1e-6) + 1e-9, seed
+                assert est.cost <= best * (1 + 1e-3) + 1e-9, seed
+            elif est.cost > best * (1 + 1e-3) + 1e-9:
+                rejected_minima += 1
+    assert rejected_minima > 0, "no local minimum was reached: the check above proved nothing"
 
 
 def test_local_certify_reports_infinite_svr_only_with_corank_one():

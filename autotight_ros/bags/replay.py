@@ -36,6 +36,8 @@ import numpy as np
 from autotight_ros.atomic_io import write_text_atomic
 from autotight_ros.types import PointMap
 
+from autotight_ros.errors import AutotightError
+
 from . import topics as T
 from .mcap_io import BagError, RawMessage, read_recording, stamp_from_ns, write_messages
 from .metrics import PoseRecord, pose_errors, range_max_residual, stereo_max_residual, summarize
@@ -54,7 +56,7 @@ _ENV_LOCK = threading.Lock()
 _PLOT_LOCK = threading.Lock()
 
 
-class ReplayError(RuntimeError):
+class ReplayError(AutotightError, RuntimeError):
     """The replay cannot run (bag lacks topics, node refused its parameters, an output timed out)."""
 
 

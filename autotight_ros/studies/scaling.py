@@ -34,10 +34,10 @@ def tasks(sizes: list[int], lifting: str, seed: int, scratch_max: int,
 
 def run_size(task: SizeTask) -> dict:
     """The Dask task (templates are loaded in the worker: no matrices travel over the network)."""
-    from autotight_ros.learning.provider import default_template_path
+    from autotight_ros.constraints.template_provider import default_template_path
     from autotight_ros.learning.scaling import study_size
     from autotight_ros.learning.specs import LEARNING_BOX
-    from autotight_ros.learning.templates import load_templates
+    from autotight_ros.constraints.templates import load_templates
 
     try:
         tset = load_templates(task.templates or default_template_path("range-only", task.lifting))

@@ -25,11 +25,13 @@ from typing import Optional
 
 import numpy as np
 
+from autotight_ros.errors import AutotightError
+
 PROBLEMS = ("wahba", "range-only")
 AXES = ("noise", "distance")
 
 
-class StudyError(ValueError):
+class StudyError(AutotightError, ValueError):
     """A bad study argument (grid, problem, trials)."""
 
 
