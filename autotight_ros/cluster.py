@@ -58,8 +58,14 @@ def open_client(cluster: str = "local", workers: Optional[int] = None,
     from distributed import Client, LocalCluster
 
     if cluster == "local":
-        with LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address=None, silence_logs=40) as local:
+        import dask
+
+        # The workers' statistical profiler samples every thread's stack every 10 ms: CPU that a
+        # 2-core machine needs for the tasks. Off for our own cluster (a given cluster keeps its own).
+        no_profiler = dask.config.set({"distributed.worker.profile.enabled": False})
+        with no_profiler, LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
+                                       processes=True, host="127.0.0.1", dashboard_address=None,
+                                       silence_logs=40) as local:
             with Client(local) as client:
                 yield client
         return
