@@ -32,7 +32,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- pip-only (no rosdep key known to us; install with `pip install -r requirements.txt`):
-       cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay).
+       cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay),
+       dask and distributed (autotight-eval, autotight-study).
        Benchmarks only: gtsam, pytest-benchmark. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parent.parent
 ROSDEP_KEY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
               "cv2": "python3-opencv", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm",
               "tf2_ros": "tf2_ros_py"}
-PIP_ONLY = {"cvxpy", "clarabel", "rosbags", "mcap"}
+PIP_ONLY = {"cvxpy", "clarabel", "rosbags", "mcap", "dask", "distributed"}
 OWN = {"autotight_ros", "msg_adapters"}
 
 
