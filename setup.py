@@ -33,6 +33,7 @@ setup(
             "autotight-replay = autotight_ros.bags.replay_cli:main",
             "autotight-eval = autotight_ros.bags.evaluate:main",
             "autotight-study = autotight_ros.studies.cli:main",
+            "autotight-calibrate = autotight_ros.bags.calibrate_cli:main",
         ],
     },
 )

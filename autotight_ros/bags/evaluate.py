@@ -44,6 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="local cluster size (default: one per core); 1 = in-process, no Dask")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--no-peers", action="store_true", help="skip the side-by-side peers table (bags/peers.py)")
     return p
 
 
@@ -84,6 +85,14 @@ def main(argv: Optional[list[str]] = None) -> int:
     except ClusterError as err:
         print(f"evaluate: error: {err}", file=sys.stderr)
         return 1
+    if not args.no_peers:   # after the tasks, here: they read the run folders the tasks wrote
+        from .peers_eval import run_peers, run_range_sources
+
+        done = [t for t, r in zip(todo, rows) if not r["error"] and not t.params]
+        run_peers(args.out, [(t.run, t.node) for t in done], args.seed, args.max_frames)
+        run_range_sources(args.out, args.datasets,
+                          [t.run for t in done if t.node == "range" and t.source == "starloc"],
+                          args.seed, args.max_frames)
     table = write_results(rows, args.out)
     print(table)
     print(f"evaluate: {len(rows)} tasks in {time.monotonic() - t0:.1f} s", file=sys.stderr)
