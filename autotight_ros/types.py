@@ -146,6 +146,8 @@ class Estimate:
     timings: dict = field(default_factory=dict)
     stamp: Optional[float] = None
     n_rejected: int = 0
+    radius_pos_m: float = float("inf")    # every global optimum lies within this distance [m]
+    radius_rot_deg: float = float("inf")  # and this rotation angle [deg] (NaN: no rotation)
 
     @property
     def ok(self) -> bool:

@@ -61,6 +61,7 @@ class ProblemAdapter:
     def lift(self, theta) -> np.ndarray: ...
     def theta_from_x(self, x) -> Any: ...
     def x_norm_sq_bound(self, cost_upper: float) -> float: ...
+    def radius_units(self, lifted_radius: float, x) -> tuple[float, float]: ...
 
 
 @dataclass
@@ -77,6 +78,28 @@ class CoreResult:
     status: str = "not_certified"
     timings: dict = field(default_factory=dict)
     fast_certificate: bool = False
+    radius_pos_m: float = float("inf")    # any global optimum lies within this of the estimate
+    radius_rot_deg: float = float("inf")  # (docs/certificate-radius.md); inf: nothing proved
+
+
+CONSTRAINTS_WRONG = "constraints are wrong"
+
+
+def radius_verdict(prob, lifted_radius: float, x, thresholds) -> tuple[float, float, str]:
+    """(radius_pos_m, radius_rot_deg, why-not) of a lifted radius through the problem's
+    conditioning; why-not is empty when both are within the named thresholds
+    (``TightnessThresholds.radius_pos_max_m`` / ``radius_rot_max_deg``)."""
+    pos, rot = prob.radius_units(lifted_radius, x)
+    over = []
+    if not pos <= thresholds.radius_pos_max_m:
+        over.append(f"position radius {pos:.3g} m > {thresholds.radius_pos_max_m:g} m")
+    if not (rot <= thresholds.radius_rot_max_deg or np.isnan(rot)):
+        over.append(f"rotation radius {rot:.3g} deg > {thresholds.radius_rot_max_deg:g} deg")
+    why = ""
+    if over:
+        why = ("global optimum not unique within the thresholds (" + ", ".join(over) +
+               "): another pose may fit the data equally well")
+    return pos, rot, why
 
 
 class SolverCore:
@@ -119,6 +142,14 @@ class SolverCore:
         out.timings["certify"] = (time.perf_counter() - t0) * 1e3
         out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
             theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
+        if cert.inconsistent:
+            out.status, out.reason = "solver_error", f"{CONSTRAINTS_WRONG}: {cert.reason}"
+            return out
+        x = prob.lift(theta)
+        out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(
+            prob, cert.radius, x, self.config.thresholds)
+        if cert.certified and why:
+            cert.certified, cert.reason = False, why
         if cert.certified:
             out.certified, out.status, out.fast_certificate = True, "certified", True
             out.method = f"local_certify/{cert.method}"
@@ -162,17 +193,32 @@ class SolverCore:
         out.theta, out.svr, out.cost, out.dual_cost, out.rdg, out.H = theta, res.svr, f, lower, gap, res.H
         thr = self.config.thresholds
         rank_one = res.svr >= thr.svr_min
-        if rank_one and gap > thr.rdg_max:
-            # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers
+        # the radius proof with the SDP's own dual H; a bound above the feasible cost beyond
+        # round-off means the constraints are wrong
+        lifted, inconsistent = self.certifier.radius_of(prob.Q, x, res.rho, res.lam, bound)
+        why = radius_verdict(prob, lifted, x, thr)[2]
+        if rank_one and (gap > thr.rdg_max or why) and not inconsistent:
+            # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers;
+            # any valid multipliers prove both the bound and a radius, so the better one is kept
             cert = self.certifier.certify(prob.Q, x, bound, use_sdp=False,
                                           multipliers=(res.rho, res.lam))
+            inconsistent = inconsistent or cert.inconsistent
             if cert.certified:
                 out.dual_cost, out.rdg, out.H = cert.dual_cost, cert.rdg, cert.H
-                gap = cert.rdg
+                gap, lifted = cert.rdg, min(lifted, cert.radius)
         out.certified = bool(rank_one and gap <= thr.rdg_max)
+        out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(prob, lifted, x, thr)
         out.timings["extract"] = (time.perf_counter() - t0) * 1e3
+        if inconsistent:
+            out.certified, out.status = False, "solver_error"
+            out.reason = (f"{CONSTRAINTS_WRONG}: SDP lower bound {lower:.6g} is above the "
+                          f"feasible cost {f:.6g} beyond round-off")
+            return out
+        if out.certified and why:
+            out.certified = False
+            out.reason = why
         out.status = "certified" if out.certified else "not_certified"
-        if not out.certified:
+        if not out.certified and not out.reason:
             out.reason = (f"SDP not tight: SVR {res.svr:.3g} (min {thr.svr_min:g}), "
                           f"RDG {gap:.3g} (max {thr.rdg_max:g})")
         return out

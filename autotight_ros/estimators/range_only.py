@@ -2,9 +2,11 @@
 
 Conditioning: ``problems.range_only.condition_ranges`` centres the anchors and scales by their RMS
 spread s (the cost scales by s^-4; minimisers map one to one); the sdp layer divides Q by its
-Frobenius norm. Cost is eq 26 unweighted (as in the paper), so the covariance reported from
-Lemma 1 of paper 001 is that of this unweighted cost, scaled by the residual variance estimate
-``f / (N - 3)`` (documented in docs/core-sdp.md).
+Frobenius norm. With range stds (``RangeMeasurements.sigmas``, from ``Range.variance`` or the node's
+``range_sigma``) the cost is the weighted eq 26 (:func:`range_weights`) in the cost, the
+certificate and the covariance (Lemma 1 of paper 001: (L^T H L)^-1). Without them it is eq 26
+unweighted (as in the paper) and the covariance is scaled by the residual variance estimate
+``f / (N - 3)`` (docs/core-sdp.md).
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.constraint_check import checked_constraints
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import SolverCore, run_guarded
 from autotight_ros import small_linalg
@@ -33,20 +36,23 @@ LINEAR_INIT_RCOND = 1e-9
 class _RangeAdapter:
     """ProblemAdapter of core.py on the conditioned Q (5x5 for the z lifting: O(1) after Q)."""
 
-    def __init__(self, lifter: RangeOnlyLifter, cm: RangeMeasurements):
-        self.lifter, self.meas = lifter, cm
+    def __init__(self, lifter: RangeOnlyLifter, cm: RangeMeasurements, scale: float = 1.0):
+        self.lifter, self.meas, self.scale = lifter, cm, float(scale)
         a = cm.anchors
         self._r2 = cm.ranges * cm.ranges
         self._anchor_norms = np.sqrt((a * a).sum(axis=1))
-        self.Q = self._cost_matrix(a, self._r2) if lifter.lifting == "z" else lifter.get_Q(cm)
+        self.weights = range_weights(cm)
+        w = np.ones(len(a)) if self.weights is None else self.weights
+        self.Q = (self._cost_matrix(a, self._r2, w) if lifter.lifting == "z"
+                  else lifter.get_Q(cm, weights=[w]))
 
-    def _cost_matrix(self, a, r2) -> np.ndarray:
-        """Q = R^T R with rows [d_k^2 - |m_k|^2, 2 m_k, -1] (RangeOnlyLifter.residual_rows, z)."""
+    def _cost_matrix(self, a, r2, w) -> np.ndarray:
+        """Q = R^T diag(w) R with rows [d_k^2 - |m_k|^2, 2 m_k, -1] (residual_rows, z)."""
         R = np.empty((len(a), 5))
         R[:, 0] = r2 - self._anchor_norms**2
         R[:, 1:4] = 2.0 * a
         R[:, 4] = -1.0
-        return R.T @ R
+        return R.T @ (w[:, None] * R)
 
     def _initial_position(self):
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
@@ -63,7 +69,7 @@ class _RangeAdapter:
         start = init if init is not None else self._initial_position()
         if self.lifter.lifting == "z":
             return levenberg_marquardt_range_q(self.Q, start)[0]
-        return gauss_newton_range(self.meas, init=start).position
+        return gauss_newton_range(self.meas, init=start, weights=self.weights).position
 
     def refine(self, theta):
         return self.local_solve(np.asarray(theta, dtype=float).reshape(-1))
@@ -76,12 +82,34 @@ class _RangeAdapter:
     def theta_from_x(self, x):
         return self.lifter.theta_from_x(x).reshape(-1)
 
+    def radius_units(self, lifted_radius: float, x) -> tuple[float, float]:
+        """Lifted radius -> (metres, NaN): the position block of x is theta' = (theta - a_bar)/s
+        (docs/certificate-radius.md, "Range-only")."""
+        return self.scale * lifted_radius, float("nan")
+
     def x_norm_sq_bound(self, cost_upper: float) -> float:
-        """f(theta) <= f_hat implies (d_k^2 - |m_k - theta|^2)^2 <= f_hat for every k, so
-        |theta| <= min_k |m_k| + sqrt(d_k^2 + sqrt(f_hat)); |x|^2 = 1 + |theta|^2 + |theta|^4
+        """f(theta) <= f_hat implies w_k (d_k^2 - |m_k - theta|^2)^2 <= f_hat for every k, so
+        |theta| <= min_k |m_k| + sqrt(d_k^2 + sqrt(f_hat / w_k)); |x|^2 = 1 + |theta|^2 + |theta|^4
         for both liftings (|vech(theta theta^T)| = |theta|^2)."""
-        r = float(np.min(self._anchor_norms + np.sqrt(self._r2 + math.sqrt(max(cost_upper, 0.0)))))
+        w = np.ones(len(self._r2)) if self.weights is None else self.weights
+        r = float(np.min(self._anchor_norms
+                         + np.sqrt(self._r2 + np.sqrt(max(cost_upper, 0.0) / w))))
         return 1.0 + r**2 + r**4
+
+
+def range_weights(cm: RangeMeasurements) -> Optional[np.ndarray]:
+    """Weights of the squared residuals r_k = d_k^2 - |m_k - theta|^2 from the range stds
+    (weighted eq 26): var(r_k) ~ 4 d_k^2 sigma_k^2 to first order, so w_k = 1 / (4 sigma_k^2
+    (d_k^2 + sigma_k^2)) (the sigma^2 term keeps w finite at d ~ 0). The weighted cost is then a
+    chi-square value and is invariant under the conditioning (w' = s^4 w, r' = r / s^2).
+    None (unweighted, as in the paper) when no sigmas are given."""
+    if cm.sigmas is None:
+        return None
+    sig = np.asarray(cm.sigmas, dtype=float).reshape(-1)
+    if sig.shape != cm.ranges.shape or not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+        raise InvalidMeasurement("range sigmas must be finite, > 0 and one per range")
+    v = sig * sig
+    return 1.0 / (4.0 * v * (cm.ranges * cm.ranges + v))
 
 
 def _condition(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeConditioning]:
@@ -108,8 +136,8 @@ class RangeOnlyEstimator:
         self.provider = provider or make_provider(self.config, self.lifter)
         self._core = None
         if not self.provider.depends_on_parameters:
-            self._core = SolverCore(self.lifter.get_A0(), self.provider.constraints(self.lifter),
-                                    self.config)
+            self._core = SolverCore(self.lifter.get_A0(),
+                                    checked_constraints(self.provider, self.lifter), self.config)
 
     @property
     def min_measurements(self) -> int:
@@ -132,9 +160,9 @@ class RangeOnlyEstimator:
     def _estimate(self, meas, init, t_start) -> Estimate:
         t0 = time.perf_counter()
         cm, cond = _condition(meas)
-        prob = _RangeAdapter(self.lifter, cm)
-        core = self._core or SolverCore(self.lifter.get_A0(), self.provider.constraints(
-            self.lifter, {"anchors": meas.anchors}), self.config)
+        prob = _RangeAdapter(self.lifter, cm, cond.scale)
+        core = self._core or SolverCore(self.lifter.get_A0(), checked_constraints(
+            self.provider, self.lifter, {"anchors": meas.anchors}), self.config)
         timings = {"condition": (time.perf_counter() - t0) * 1e3}
         init_c = cond.to_conditioned(np.asarray(init, dtype=float)) if init is not None else None
         res = core.run(prob, init_c, t_start)
@@ -142,18 +170,21 @@ class RangeOnlyEstimator:
         if res.status == "solver_error" or res.theta is None:
             return Estimate(status="solver_error", reason=res.reason, method=res.method,
                             timings=timings)
-        s4 = cond.scale**4  # original cost = s^4 x conditioned cost
+        # original cost = s^4 x conditioned cost (unweighted eq 26); weighted: invariant
+        s4 = cond.scale**4 if prob.weights is None else 1.0
         position = cond.to_original(res.theta)
         est = Estimate(status=res.status, certified=res.certified, method=res.method,
                        position=position, svr=res.svr, rdg=res.rdg, cost=res.cost * s4,
-                       dual_cost=res.dual_cost * s4, reason=res.reason, timings=timings)
+                       dual_cost=res.dual_cost * s4, reason=res.reason, timings=timings,
+                       radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
         if res.H is not None:
             est.covariance = self._covariance(res, prob, cond, len(meas))
         return est
 
     def _covariance(self, res, prob, cond, n) -> Optional[np.ndarray]:
-        """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1), scaled by sigma^2 = f/(N-3)
-        because eq 26 is unweighted, and mapped back through theta = s theta' + a_bar."""
+        """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1); with range sigmas the cost is the
+        weighted eq 26 and this is the covariance itself, without them it is scaled by the
+        residual variance sigma^2 = f/(N-3) of the unweighted eq 26, and mapped back through theta = s theta' + a_bar."""
         th = np.asarray(res.theta, dtype=float).reshape(-1)
         L = np.zeros((self.lifter.dim, 3))
         sl = self.lifter.var_slices()
@@ -171,5 +202,7 @@ class RangeOnlyEstimator:
             cov_c = fim_covariance(res.H, L)
         except ValueError:
             return None
+        if prob.weights is not None:  # weighted eq 26: H is the Fisher information itself
+            return cov_c * cond.scale**2
         sigma2 = res.cost / max(n - 3, 1)
         return cov_c * sigma2 * cond.scale**2 if sigma2 > 0 else cov_c * cond.scale**2

@@ -26,12 +26,14 @@ import numpy as np
 
 from autotight_ros import small_linalg
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.constraint_check import checked_constraints
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
 from autotight_ros.geometry.so3 import hat
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
+from autotight_ros.sdp import radius
 from autotight_ros.types import Estimate, InvalidMeasurement, Pose, WahbaMeasurements
 
 DEFAULT_MIN_LANDMARKS = 4
@@ -227,6 +229,14 @@ class _WahbaAdapter:
     def theta_from_x(self, x) -> Pose:
         return self.lifter.theta_from_x(x)
 
+    def radius_units(self, lifted_radius: float, x) -> tuple[float, float]:
+        """Lifted radius R -> (metres, degrees) (docs/certificate-radius.md, "Wahba"): |dC|_F <= R
+        bounds the angle through |dC|_F = 2 sqrt(2) sin(theta/2); the camera position
+        p = s C^T u + m_bar (u = t'' - p_bar) moves by <= s (|du| + |dC| |u|) <= s R sqrt(1+|u|^2)."""
+        u = np.asarray(x, dtype=float)[9:12] - self.cond.p_bar
+        pos = self.cond.scale * lifted_radius * math.sqrt(1.0 + float(u @ u))
+        return pos, radius.rotation_radius_deg(lifted_radius)
+
     def x_norm_sq_bound(self, cost_upper: float) -> float:
         """|x*|^2 = |C|_F^2 + |t*|^2 + 1 <= 4 + (sqrt(f_hat / lambda_min(sum W)) + |t_C|max)^2,
         since for fixed C the cost is >= (t - t_C)^T (sum W) (t - t_C) and
@@ -266,7 +276,7 @@ class WahbaEstimator:
         return self.config.min_measurements or DEFAULT_MIN_LANDMARKS
 
     def _build_core(self, parameters) -> SolverCore:
-        As = self.provider.constraints(self.lifter, parameters)
+        As = checked_constraints(self.provider, self.lifter, parameters)
         return SolverCore(self.lifter.get_A0(), As, self.config)
 
     def estimate(self, meas: WahbaMeasurements, init: Optional[Pose] = None,
@@ -321,7 +331,8 @@ class WahbaEstimator:
         pose = cond.to_original(res.theta)
         est = Estimate(status=res.status, certified=res.certified, method=res.method, pose=pose,
                        position=pose.position, svr=res.svr, rdg=res.rdg, cost=res.cost,
-                       dual_cost=res.dual_cost, reason=res.reason, timings=timings)
+                       dual_cost=res.dual_cost, reason=res.reason, timings=timings,
+                       radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
         t0 = time.perf_counter()
         observable = False
         if res.H is not None:

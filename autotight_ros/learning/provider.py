@@ -13,6 +13,7 @@ from typing import Optional
 
 import scipy.sparse as sp
 
+from autotight_ros.estimators.constraint_check import check_constraint_set
 from autotight_ros.estimators.constraints import ConstraintProvider, register_provider
 from autotight_ros.learning.templates import TemplateError, TemplateSet, load_templates, prune
 from autotight_ros.paths import templates_dir
@@ -45,8 +46,9 @@ class TemplateConstraints(ConstraintProvider):
 
     name = "templates"
 
-    def __init__(self, template_set: TemplateSet, subset: str = "all"):
+    def __init__(self, template_set: TemplateSet, subset: str = "all", source: str = ""):
         self.template_set = template_set
+        self.source = source or f"templates {template_set.name!r}"
         self.subset = subset
         template_set.selected(subset)  # validates the subset name
         self.depends_on_parameters = template_set.depends_on_parameters
@@ -54,14 +56,17 @@ class TemplateConstraints(ConstraintProvider):
 
     @classmethod
     def from_file(cls, path, subset: str = "all") -> "TemplateConstraints":
-        return cls(load_templates(path), subset)
+        return cls(load_templates(path), subset, source=str(path))
 
     def constraints(self, lifter, parameters: Optional[dict] = None) -> list[sp.csr_matrix]:
         key = tuple(lifter.var_dims.items())
         if not self.depends_on_parameters and key in self._cache:
             return list(self._cache[key])
-        mats = prune(list(lifter.get_A_primary()) +
-                     self.template_set.apply(lifter, parameters, self.subset, prune=False))
+        applied = self.template_set.apply(lifter, parameters, self.subset, prune=False)
+        # issue 10: every template must vanish on fresh feasible samples, else the file is refused
+        check_constraint_set(lifter, applied, self.source,
+                             labels=[f"template {k}" for k in range(len(applied))])
+        mats = prune(list(lifter.get_A_primary()) + applied)
         if not self.depends_on_parameters:
             self._cache[key] = mats
         return list(mats)

@@ -39,6 +39,7 @@ from scipy.linalg import lapack
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
 from autotight_ros import small_linalg
+from autotight_ros.sdp import radius
 from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch, RotationFrame
 from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
@@ -67,6 +68,9 @@ class Certificate:
     reason: str = ""
     solve_ms: float = float("nan")
     second_eig: float = float("nan")  # second-smallest eigenvalue of H (conditioned problem)
+    radius: float = float("inf")  # |x* - x_hat| bound for every global optimum x* (lifted units,
+    #                               sdp/radius.py, docs/certificate-radius.md)
+    inconsistent: bool = False  # lower bound above the feasible cost: the constraints are wrong
 
 
 @dataclass
@@ -82,6 +86,7 @@ class _Trial:
     lower_n: float
     rdg: float
     method: str
+    inconsistent: bool = False
 
 
 class _LazyBound:
@@ -118,9 +123,11 @@ class Certifier:
         m, n = len(mats), self.constraints.n
         self._mats_flat = np.ascontiguousarray(mats.reshape(m, n * n))
         self._mats_rows = np.ascontiguousarray(mats.reshape(m * n, n))
-        self._h_target = 1.0 / self.constraints.norms[0]  # <A0/|A0|, x x^T> of a feasible x
+        self._h_target = 1.0 / self.constraints.norms[0]
+        self.h_index = int(np.argmax(np.abs(mats[0].diagonal())))  # A0 = e_h e_h^T  # <A0/|A0|, x x^T> of a feasible x
         self._lstsq_rcond = np.finfo(float).eps * max(m, n)  # numpy lstsq's default cut-off
         self._svec_mats = None
+        self._inconsistent_trial = None
         b = np.zeros(m)
         b[0] = self._h_target
         # Wahba-like sets: family data precomputed at a canonical x0 (multiplier_search.py)
@@ -159,6 +166,7 @@ class Certifier:
                                reason=f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})",
                                solve_ms=(time.perf_counter() - t0) * 1e3)
         bound = _LazyBound(x_norm_sq_bound)
+        self._inconsistent_trial = None
         best = None
         if multipliers is not None:
             y0 = self._conditioned_multipliers(multipliers, q_scale)
@@ -178,7 +186,11 @@ class Certifier:
                 cand = self._evaluate(Qn, x, cost_n, y_sdp, bound, "eps_sdp")
                 if cand.certified or cand.rdg < best.rdg:
                     best = cand
+        if self._inconsistent_trial is not None:  # any bound above a feasible cost: never certify
+            best = self._inconsistent_trial
         cert = self._certificate(best, q_scale, cost_n)
+        cert.radius = self.lifted_radius(best.Hn, x, cost_n, float(best.y[0] / cons.norms[0]),
+                                         best.y, bound)
         cert.solve_ms = (time.perf_counter() - t0) * 1e3
         return cert
 
@@ -300,9 +312,48 @@ class Certifier:
         else:
             lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
         gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
-        certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max)
-        return _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
-                      y, Hn, lower_n, gap_rdg, method)
+        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
+        certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max and not inconsistent)
+        trial = _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
+                       y, Hn, lower_n, gap_rdg, method, inconsistent)
+        if inconsistent and getattr(self, "_inconsistent_trial", None) is None:
+            self._inconsistent_trial = trial
+        return trial
+
+    def _roundoff(self, cost_n, y, x) -> float:
+        """Largest amount by which a sound lower bound may exceed the cost of the feasible x
+        through float round-off and the candidate's own tiny infeasibility (conditioned units):
+        x^T H x = cost + rho + sum_k y_k viol_k >= lambda_min |x|^2 (docs/certificate-radius.md)."""
+        n, m = self.constraints.n, len(self.constraints.mats)
+        viol = (self._mats_rows @ x).reshape(m, n) @ x
+        viol[0] -= self._h_target
+        scale = 1.0 + float(np.sum(np.abs(y)))
+        return (float(np.abs(y) @ np.abs(viol))
+                + radius.DELTA_FACTOR * radius.EPS * scale * (1.0 + float(x @ x) + abs(cost_n)))
+
+    def lifted_radius(self, Hn, x, cost_n, rho_n, y, bound) -> float:
+        """sdp/radius.py's bound for the conditioned certificate matrix Hn (||Qn||_F = 1)."""
+        w, V = small_linalg.eigh(Hn)
+        return radius.lifted_radius(w, V, x, cost_n, rho_n, self.h_index, bound(),
+                                    1.0 + float(np.sum(np.abs(y))))
+
+    def radius_of(self, Q, x_hat, rho: float, lam, bound) -> tuple[float, bool]:
+        """(lifted radius, inconsistent) for multipliers (rho, lam) in the caller's units (e.g.
+        from an SDP solve): H = Q + rho A0 + sum lam_i A_i is rebuilt here exactly as certify
+        does, so the same proof applies (docs/certificate-radius.md, "SDP path")."""
+        Q = as_dense(Q)
+        q_scale = q_scale_of(Q)
+        Qn = Q / q_scale
+        x = np.asarray(x_hat, dtype=float).reshape(-1)
+        y = self._conditioned_multipliers((rho, lam), q_scale)
+        Hn = self._certificate_matrix(Qn, y)
+        cost_n = float(x @ Qn @ x)
+        rho_n = float(y[0] / self.constraints.norms[0])
+        lazy = _LazyBound(bound)
+        w = small_linalg.eigvalsh(Hn)
+        lower_n = -rho_n if w[0] >= 0 else lower_bound_from_min_eig(w[0], rho_n, lazy(), Hn)
+        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
+        return self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy), inconsistent
 
     def _certificate(self, tr: "_Trial", q_scale: float, cost_n: float) -> Certificate:
         thr = self.thresholds
@@ -310,9 +361,12 @@ class Certifier:
         reason = "" if tr.certified else (
             f"not certified: rdg {tr.rdg:.2e} (max {thr.rdg_max:g}), eps {tr.eps:.2e}, "
             f"lambda_min(H) {tr.min_eig:.2e}")
+        if tr.inconsistent:
+            reason = (f"constraints are wrong: certified lower bound {tr.lower_n * q_scale:.6g} "
+                      f"is above the feasible cost {cost_n * q_scale:.6g} beyond round-off")
         return Certificate(tr.certified, tr.eps, tr.min_eig, rho, lam, tr.Hn * q_scale,
                            tr.lower_n * q_scale, tr.rdg, tr.method, cost_n * q_scale, reason,
-                           second_eig=tr.second_eig)
+                           second_eig=tr.second_eig, inconsistent=tr.inconsistent)
 
     def _eps_sdp(self, Qn, x, MX) -> Optional[np.ndarray]:
         """min eps s.t. -eps <= H x <= eps, H >= 0 over (rho, lam) (paper 000 VII-C)."""

@@ -57,6 +57,9 @@ class TightnessThresholds:
     #                             certificate's own round-off (|H x| ~ 1e-9) must fit under it
     eps_max: float = 1e-3       # paper 000 VII-C: |H(rho, lam) x_hat|_inf <= eps (conditioned Q)
     feasibility_tol: float = 1e-6  # |x^T A_i x| of a candidate (it must be feasible to be certified)
+    radius_pos_max_m: float = 0.10  # certify only if every global optimum provably lies within
+    #                                 this distance of the estimate (docs/certificate-radius.md)
+    radius_rot_max_deg: float = 2.0  # ... and within this rotation angle (Wahba only)
     unique_eig_min: float = 1e-6  # local_certify reports SVR = inf when a certified H (||Q||_F = 1)
     #                               has its second-smallest eigenvalue above this: corank 1, so the
     #                               SDP solution x_hat x_hat^T is unique (rank one); else SVR NaN
@@ -64,6 +67,7 @@ class TightnessThresholds:
     def __post_init__(self) -> None:
         if not self.svr_min > 1:
             raise ValueError("TightnessThresholds.svr_min must be > 1")
-        for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol", "unique_eig_min"):
+        for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol", "unique_eig_min",
+                     "radius_pos_max_m", "radius_rot_max_deg"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TightnessThresholds.{name} must be > 0")
