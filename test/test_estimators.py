@@ -141,9 +141,18 @@ def test_stereo_ransac_front_end_removes_outliers():
 
 
 # --------------------------------------------------------------------------------- range-only
+def _range_weights(meas):
+    """Weights of the weighted eq 26 (range sigmas given): 1 / (4 sigma^2 (d^2 + sigma^2))."""
+    if meas.sigmas is None:
+        return None
+    v = np.asarray(meas.sigmas, dtype=float) ** 2
+    return 1.0 / (4.0 * v * (meas.ranges**2 + v))
+
+
 def _best_of_many_starts(meas, rng, n=30):
     starts = rng.uniform(-5, 15, size=(n, 3))
-    best = min((gauss_newton_range(meas, init=s) for s in starts), key=lambda r: r.cost)
+    w = _range_weights(meas)
+    best = min((gauss_newton_range(meas, init=s, weights=w) for s in starts), key=lambda r: r.cost)
     return best
 
 
@@ -161,7 +170,8 @@ def test_range_only_z_tight_and_certified_matches_global(strategy):
             assert e.svr >= 1e6  # tight with the substitution constraints alone
         if e.certified:
             n_cert += 1
-            assert range_cost(ms[0], e.position) <= best.cost * (1 + 1e-3) + 1e-9
+            w = _range_weights(ms[0])
+            assert range_cost(ms[0], e.position, w) <= best.cost * (1 + 1e-3) + 1e-9
             assert np.linalg.norm(e.position - best.position) < 1e-3
         assert e.covariance is not None and e.covariance.shape == (3, 3)
     assert n_cert == 10

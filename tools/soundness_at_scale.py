@@ -1,33 +1,33 @@
 #!/usr/bin/env python3
-"""Certificate soundness at scale: no certified estimate may cost more than the global optimum.
+"""Certificate soundness at scale with the shipped templates and the adversarial families (issue 10).
 
-For each random problem (matrix-weighted Wahba, paper 001 Problem 18; range-only, paper 000 eq 26)
-three estimators are run from the case's (often deliberately bad) initial guess:
+Every problem of ``autotight_ros.sim.adversarial`` (near-coplanar anchors with mirrored starts,
+three ranges, planted local minima, near-collinear / near-coplanar landmarks, general problems)
+goes through every strategy, from the family's (often deliberately bad) start:
 
-- ``local``: Gauss-Newton from the bad start + certificate, no SDP fallback (tests the
-  certificate of paper 000 eq 9 on genuine local minima);
+- ``local``: ``local_certify`` without SDP fallback (the certificate on genuine local minima);
 - ``fallback``: the node default (``local_certify`` with SDP fallback);
-- ``sdp``: solve the relaxation, round, certify by SVR/RDG.
+- ``sdp``: solve the relaxation, extract, certify (SVR, RDG, radius).
 
-The reference optimum ``f_ref`` is the lowest cost found by anything: every estimator's candidate
-and Gauss-Newton from many starts (ground truth, closed form, random rotations / positions). The
-costs are re-evaluated here from the returned pose with the problem's own cost function, not read
-from the estimator. ``f_ref`` is an upper bound on the true optimum, so a certified cost above
-``f_ref`` by more than the tolerance is certainly a false certificate. The tolerance is the one the
-certificate itself promises: ``rdg_max * |f_ref| + 1e-9 (1 + |f_ref|)`` (RDG definition,
-paper 000 IV-C, plus float round-off).
+The global optimum comes from ``autotight_ros.validation.global_optimum``, which shares no code
+with the estimators (grid + multi-start ``scipy.optimize.least_squares`` on the raw residuals,
+costs re-written from their definitions). A certified decision is **false** when its cost is above
+the oracle's optimum by more than ``rdg_max |f*| + ABS_TOL (1 + |f*|)`` or when any oracle minimum
+whose cost is not above the certified one (same tolerance) lies outside the published radius
+(``radius_pos_m`` + ``RADIUS_SLACK_M``, ``radius_rot_deg`` + ``RADIUS_SLACK_DEG``).
 
-Usage: ``tools/soundness_at_scale.py --n 10000 --out soundness.json [--workers 2] [--seed 0]``.
+Usage: ``tools/soundness_at_scale.py --n 10000 --out soundness.json [--workers 2] [--seed 0]
+[--readme README.md]`` (``make soundness``).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import multiprocessing as mp
+import re
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
@@ -36,230 +36,114 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator  # noqa: E402
-from autotight_ros.geometry.so3 import exp_so3, random_rotation, rotation_angle_between  # noqa: E402
-from autotight_ros.geometry.stereo import project, triangulate  # noqa: E402
-from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration  # noqa: E402
-from autotight_ros.local.wahba_gn import gauss_newton_se3, svd_closed_form  # noqa: E402
-from autotight_ros.problems import range_only, wahba  # noqa: E402
 from autotight_ros.sdp.settings import TightnessThresholds  # noqa: E402
-from autotight_ros.types import (InvalidMeasurement, Pose, RangeMeasurements,  # noqa: E402
-                                 WahbaMeasurements)
+from autotight_ros.sim import adversarial  # noqa: E402
+from autotight_ros.validation import global_optimum as oracle  # noqa: E402
 
-N_RANDOM_STARTS = 8
-#: absolute part of the comparison tolerance, relative to 1 + |f| (float round-off of the costs)
+#: absolute part of the cost tolerance, relative to 1 + |f*| (float round-off of the costs)
 ABS_TOL = 1e-9
+#: the oracle's minima are converged to ~1e-8; radius comparisons allow this much
+RADIUS_SLACK_M = 1e-6
+RADIUS_SLACK_DEG = 1e-4
+STRATEGIES = ("local", "fallback", "sdp")
+README_BEGIN, README_END = "<!-- soundness:begin -->", "<!-- soundness:end -->"
 
 
-@dataclass
-class Case:
-    problem: str                   # "wahba" | "range"
-    kind: str                      # how the instance and its start were made
-    meas: object
-    init: object                   # bad initial guess given to the estimators (None: default)
-    starts: list = field(default_factory=list)   # extra local starts for the reference optimum
-    lifting: str = "z"
+def _config(name: str, **kw) -> EstimatorConfig:
+    if name == "local":
+        return EstimatorConfig(sdp_fallback=False, **kw)
+    if name == "sdp":
+        return EstimatorConfig(strategy="sdp", **kw)
+    return EstimatorConfig(**kw)
 
 
-# ----------------------------------------------------------------------------- Wahba cases
-def _stereo_measurements(rng, pose: Pose, p_cam: np.ndarray, noise: float) -> Optional[WahbaMeasurements]:
-    """Pixels of camera points (eq 38) + noise, triangulated (eqs 39-44); None if any is invalid."""
-    camera = wahba.PAPER_TABLE_II_CAMERA
-    pixels = project(camera, p_cam) + noise * rng.normal(size=(len(p_cam), 4)) * np.array(
-        [camera.sigma_u, camera.sigma_v, camera.sigma_u, camera.sigma_v])
-    tri = triangulate(camera, pixels)
-    if not np.all(tri.valid):
-        return None
-    landmarks = (p_cam + pose.t) @ pose.C
-    return WahbaMeasurements(landmarks=landmarks, points=tri.points,
-                             weights=np.linalg.inv(tri.covariances), ids=np.arange(len(p_cam)))
-
-
-def _random_pose(rng) -> Pose:
-    return Pose.from_world(random_rotation(rng), rng.uniform(-2, 2, size=3))
-
-
-def _turned(pose: Pose, axis: np.ndarray, angle: float = np.pi) -> Pose:
-    R = exp_so3(angle * axis / np.linalg.norm(axis))
-    return Pose(C=R @ pose.C, t=R @ pose.t)
-
-
-def wahba_case(rng, index: int) -> Case:
-    kinds = ("local_minimum", "random_init", "mirrored_init", "default_init", "coplanar",
-             "anisotropic")
-    kind = kinds[index % len(kinds)]
-    if kind == "local_minimum":
-        meas, bad = wahba.local_minimum_instance(int(rng.integers(1 << 30)))
-        return Case("wahba", kind, meas, bad)
-    gt = _random_pose(rng)
-    n = int(rng.integers(4, 21))
-    for _ in range(20):
-        if kind == "anisotropic":
-            _, meas = wahba.simulate_aligned(rng, noise_std=float(rng.uniform(0.01, 0.3)),
-                                             anisotropicity=float(rng.uniform(1, 50)),
-                                             n_landmarks=n, pose=gt)
-            break
-        p_cam = np.array([0.0, 0.0, rng.uniform(1.5, 6.0)]) + rng.uniform(-0.5, 0.5, size=(n, 3)) \
-            * rng.uniform(0.5, 3.0)
-        if kind == "coplanar":   # landmarks on (or within 1 mm of) a tilted plane
-            normal = rng.normal(size=3)
-            normal /= np.linalg.norm(normal)
-            p_cam -= np.outer((p_cam - p_cam.mean(0)) @ normal, normal)
-            p_cam += rng.uniform(0, 1e-3) * rng.normal(size=p_cam.shape)
-        if np.any(p_cam[:, 2] < 0.5):
-            continue
-        meas = _stereo_measurements(rng, gt, p_cam, float(rng.uniform(0.1, 5.0)))
-        if meas is not None:
-            break
-    else:
-        raise RuntimeError("could not draw a valid stereo instance")
-    init = {"random_init": lambda: _random_pose(rng),
-            "mirrored_init": lambda: _turned(gt, rng.normal(size=3)),
-            "default_init": lambda: None,
-            "coplanar": lambda: _turned(gt, rng.normal(size=3), float(rng.uniform(0, np.pi))),
-            "anisotropic": lambda: _random_pose(rng)}[kind]()
-    return Case("wahba", kind, meas, init, starts=[gt])
-
-
-def wahba_reference(meas: WahbaMeasurements, case: Case, rng) -> tuple[float, Pose]:
-    """Lowest cost of Gauss-Newton from ground truth, closed form, bad init and random rotations."""
-    starts = [p for p in case.starts if p is not None] + [svd_closed_form(meas)]
-    if case.init is not None:
-        starts.append(case.init)
-    for _ in range(N_RANDOM_STARTS):
-        C = random_rotation(rng)
-        # translation that aligns the centroids under C: t = C mbar - pbar (residual zero mean)
-        t = C @ meas.landmarks.mean(0) - meas.points.mean(0)
-        starts.append(Pose(C=C, t=t))
-    best = (np.inf, None)
-    for s in starts:
-        res = gauss_newton_se3(meas, init=s, max_iter=200)
-        f = wahba.cost(meas, res.pose)
-        if f < best[0]:
-            best = (f, res.pose)
-    return best
-
-
-# ----------------------------------------------------------------------------- range cases
-def range_case(rng, index: int) -> Case:
-    kinds = ("local_minimum", "random_init", "mirrored_init", "default_init", "few_anchors")
-    kind = kinds[index % len(kinds)]
-    lifting = "y" if (index // len(kinds)) % 2 else "z"
-    if kind == "local_minimum":
-        meas, bad = range_only.local_minimum_instance(int(rng.integers(1 << 30)))
-        return Case("range", kind, meas, bad, lifting=lifting)
-    n = 4 if kind == "few_anchors" else int(rng.integers(4, 13))
-    box = float(rng.uniform(2, 30))
-    anchors = rng.uniform(0, box, size=(n, 3))
-    if kind == "mirrored_init":   # near-coplanar anchors, start mirrored through their plane
-        anchors[:, 2] = rng.uniform(-0.05, 0.05, size=n) * box
-    theta = rng.uniform(0.2 * box, 0.8 * box, size=3)
-    noise = float(rng.choice([0.0, 0.01, 0.1, 0.5])) * box / 10
-    ranges = np.abs(np.linalg.norm(anchors - theta, axis=1) + noise * rng.normal(size=n))
-    meas = RangeMeasurements(anchors=anchors, ranges=ranges, ids=np.arange(n))
-    mirror = theta.copy()
-    mirror[2] = 2 * anchors[:, 2].mean() - theta[2]
-    init = {"random_init": lambda: rng.uniform(-box, 2 * box, size=3),
-            "mirrored_init": lambda: mirror,
-            "default_init": lambda: None,
-            "few_anchors": lambda: rng.uniform(-box, 2 * box, size=3)}[kind]()
-    return Case("range", kind, meas, init, starts=[theta, mirror], lifting=lifting)
-
-
-def range_reference(meas: RangeMeasurements, case: Case, rng) -> tuple[float, np.ndarray]:
-    a = meas.anchors
-    lo, hi = a.min(0), a.max(0)
-    span = np.maximum(hi - lo, 1.0)
-    starts = list(case.starts) + [linear_trilateration(meas)]
-    if case.init is not None:
-        starts.append(case.init)
-    starts += [rng.uniform(lo - span, hi + span) for _ in range(N_RANDOM_STARTS)]
-    best = (np.inf, None)
-    for s in starts:
-        try:
-            res = gauss_newton_range(meas, init=np.asarray(s, dtype=float))
-        except (InvalidMeasurement, np.linalg.LinAlgError):
-            continue
-        f = range_only.range_cost(meas, res.position)
-        if f < best[0]:
-            best = (f, res.position)
-    return best
-
-
-# ----------------------------------------------------------------------------- checking
 class Checker:
-    """The three estimators of each problem family, built once per process."""
+    """Estimators of every strategy with the shipped templates, built once per process."""
 
     def __init__(self, thresholds: Optional[TightnessThresholds] = None):
-        """``thresholds``: the certificate thresholds under test (default: the shipped ones)."""
         self.thresholds = thresholds or TightnessThresholds()
-        thr = dict(thresholds=self.thresholds)
-        self.wahba = {
-            "local": WahbaEstimator(EstimatorConfig(sdp_fallback=False, **thr)),
-            "fallback": WahbaEstimator(EstimatorConfig(**thr)),
-            "sdp": WahbaEstimator(EstimatorConfig(strategy="sdp", **thr)),
-        }
-        self.range = {}
-        for lifting in ("z", "y"):
-            base = dict(constraints="primary", range_lifting=lifting, **thr)
-            self.range[lifting] = {
-                "local": RangeOnlyEstimator(EstimatorConfig(sdp_fallback=False, **base)),
-                "fallback": RangeOnlyEstimator(EstimatorConfig(**base)),
-                "sdp": RangeOnlyEstimator(EstimatorConfig(strategy="sdp", **base)),
-            }
+        self._cache: dict = {}
+
+    def estimator(self, problem: str, strategy: str, lifting: str = "z", min_meas=None):
+        key = (problem, strategy, lifting, min_meas)
+        if key not in self._cache:
+            cfg = _config(strategy, thresholds=self.thresholds, constraints="templates",
+                          range_lifting=lifting, min_measurements=min_meas)
+            self._cache[key] = (WahbaEstimator if problem == "wahba" else RangeOnlyEstimator)(cfg)
+        return self._cache[key]
 
     def tolerance(self, f: float) -> float:
-        return _tolerance(f, self.thresholds.rdg_max)
+        return self.thresholds.rdg_max * abs(f) + ABS_TOL * (1.0 + abs(f))
 
-    def check(self, case: Case, rng) -> dict:
-        estimators = self.wahba if case.problem == "wahba" else self.range[case.lifting]
-        outcomes, candidates = {}, {}
-        for name, est in estimators.items():
-            init = case.init if name != "sdp" else None
-            e = est.estimate(case.meas, init=init)
-            if case.problem == "wahba":
-                f = wahba.cost(case.meas, e.pose) if e.pose is not None else np.nan
-                theta = e.pose
-            else:
-                f = range_only.range_cost(case.meas, e.position) if e.position is not None else np.nan
-                theta = e.position
-            outcomes[name] = dict(status=e.status, certified=bool(e.certified), cost=float(f),
-                                  reason=e.reason[:200])
-            if np.isfinite(f):
-                candidates[name] = (f, theta)
-        ref_f, ref_theta = (wahba_reference if case.problem == "wahba" else range_reference)(
-            case.meas, case, rng)
-        ref_source = "local_starts"
-        for name, (f, theta) in candidates.items():
-            if f < ref_f:
-                ref_f, ref_theta, ref_source = f, theta, name
-        for name, o in outcomes.items():
-            o["excess"] = o["cost"] - ref_f if np.isfinite(o["cost"]) else np.nan
-            o["false"] = bool(o["certified"] and o["excess"] > self.tolerance(ref_f))
-            o["far"] = bool(o["certified"] and name in candidates
-                            and _distance(case.problem, candidates[name][1], ref_theta) > 1e-2)
-        return dict(problem=case.problem, kind=case.kind, lifting=case.lifting, f_ref=float(ref_f),
-                    ref_source=ref_source, outcomes=outcomes)
+    def check(self, inst: adversarial.Instance, lifting: str = "z") -> dict:
+        if inst.problem == "wahba":
+            m = inst.meas
+            starts = [] if inst.truth is None else [(inst.truth.C, inst.truth.t)]
+            minima = oracle.wahba_minima(m.landmarks, m.points, m.weights, starts)
+        else:
+            m = inst.meas
+            starts = [] if inst.truth is None else [inst.truth]
+            minima = oracle.range_minima(m.anchors, m.ranges, m.sigmas, starts)
+        outcomes = {}
+        for strategy in STRATEGIES:
+            est = self.estimator(inst.problem, strategy, lifting, inst.min_measurements)
+            e = est.estimate(inst.meas, init=inst.init if strategy != "sdp" else None)
+            outcomes[strategy] = self._judge(inst, e, minima)
+        best = minima[0]
+        return dict(problem=inst.problem, family=inst.family, lifting=lifting,
+                    non_degenerate=inst.non_degenerate, f_opt=float(best.cost),
+                    n_minima=len(minima), outcomes=outcomes)
+
+    def _judge(self, inst, e, minima) -> dict:
+        o = dict(status=e.status, certified=bool(e.certified), reason=e.reason[:160],
+                 radius_pos_m=float(e.radius_pos_m), radius_rot_deg=float(e.radius_rot_deg),
+                 cost=float("nan"), excess=float("nan"), outside=False, false=False)
+        if e.position is None:
+            return o
+        w = None
+        if inst.problem == "wahba":
+            m = inst.meas
+            f = oracle.wahba_cost(m.landmarks, m.points, 0.5 * (m.weights + np.swapaxes(m.weights, 1, 2)),
+                                  e.pose.C, e.pose.t)
+        else:
+            m = inst.meas
+            w = oracle.range_weights(m.ranges, m.sigmas)
+            f = oracle.range_cost(m.anchors, m.ranges, e.position, w)
+        f_opt = minima[0].cost
+        o["cost"], o["excess"] = float(f), float(f - f_opt)
+        if not e.certified:
+            return o
+        tol = self.tolerance(f_opt)
+        outside = False
+        for q in minima:
+            if q.cost > f + tol:
+                continue
+            far = np.linalg.norm(q.position - e.position) > e.radius_pos_m + RADIUS_SLACK_M
+            if q.C is not None:
+                ang = np.degrees(_angle(q.C, e.pose.C))
+                far = far or ang > e.radius_rot_deg + RADIUS_SLACK_DEG
+            outside = outside or bool(far)
+        o["outside"] = outside
+        o["false"] = bool(f - f_opt > tol or outside)
+        return o
 
 
-def _tolerance(f: float, rdg_max: float = TightnessThresholds().rdg_max) -> float:
-    """How far above f_ref a certified cost may lie: the RDG promise plus float round-off."""
-    return rdg_max * abs(f) + ABS_TOL * (1.0 + abs(f))
-
-
-def _distance(problem: str, a, b) -> float:
-    if problem == "wahba":
-        return max(rotation_angle_between(a.C, b.C), float(np.linalg.norm(a.position - b.position)))
-    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+def _angle(A, B) -> float:
+    c = (np.trace(A @ B.T) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
 _CHECKER: Optional[Checker] = None
 
 
-def make_case(seed: int, index: int) -> tuple[Case, np.random.Generator]:
-    """Problem ``index`` of a run seeded ``seed``: even indices Wahba, odd range-only."""
+def make_instance(seed: int, index: int) -> tuple[adversarial.Instance, str]:
+    """Problem ``index`` of a run seeded ``seed``: even indices Wahba, odd range-only (lifting z
+    and y alternate)."""
     rng = np.random.default_rng([seed, index])
-    case = wahba_case(rng, index // 2) if index % 2 == 0 else range_case(rng, index // 2)
-    return case, rng
+    if index % 2 == 0:
+        return adversarial.wahba_instance(rng, index // 2), "z"
+    k = index // 2
+    return adversarial.range_instance(rng, k), ("y" if (k // 16) % 2 else "z")
 
 
 def run_one(args: tuple[int, int], checker: Optional[Checker] = None) -> dict:
@@ -269,65 +153,78 @@ def run_one(args: tuple[int, int], checker: Optional[Checker] = None) -> dict:
             _CHECKER = Checker()
         checker = _CHECKER
     seed, index = args
-    case, rng = make_case(seed, index)
-    out = checker.check(case, rng)
+    inst, lifting = make_instance(seed, index)
+    out = checker.check(inst, lifting)
     out["index"] = index
     return out
 
 
-# ----------------------------------------------------------------------------- summary
-def summarize(results: list[dict], rdg_max: float = TightnessThresholds().rdg_max) -> dict:
-    """Counts (certified, rejected, errors, false) per problem family and estimator."""
-    summary: dict = {}
-    worst: dict = {}
+def summarize(results: list[dict]) -> dict:
+    """certified / rejected / errors / false per (problem, family group, strategy)."""
+    table: dict = {}
     for r in results:
+        fam = re.sub(r"_n\d+mm$", "", r["family"])
         for name, o in r["outcomes"].items():
-            key = f"{r['problem']}/{name}"
-            c = summary.setdefault(key, Counter())
-            c["checked"] += 1
-            if o["certified"]:
-                c["certified"] += 1
-                frac = o["excess"] / _tolerance(r["f_ref"], rdg_max)
-                worst[key] = max(worst.get(key, -np.inf), frac)
-            elif o["status"] in ("not_certified",):
-                c["rejected"] += 1
-                if np.isfinite(o["excess"]) and o["excess"] <= _tolerance(r["f_ref"], rdg_max):
-                    c["rejected_although_optimal"] += 1
-            else:
-                c[o["status"]] += 1
-            c["false_certificates"] += int(o["false"])
-            c["certified_far_from_reference"] += int(o["far"])
-    kinds = Counter(f"{r['problem']}/{r['kind']}" for r in results)
-    ref_sources = Counter(f"{r['problem']}/{r['ref_source']}" for r in results)
-    total_false = sum(c["false_certificates"] for c in summary.values())
+            c = table.setdefault(f"{r['problem']}/{fam}/{name}", Counter())
+            c["decisions"] += 1
+            c["certified" if o["certified"] else ("rejected" if o["status"] == "not_certified"
+                                                   else o["status"])] += 1
+            c["false"] += int(o["false"])
+    nd = [r for r in results if r["non_degenerate"]]
+    nd_cert = sum(r["outcomes"]["fallback"]["certified"] for r in nd)
     return {
         "n_problems": len(results),
-        "n_wahba": sum(r["problem"] == "wahba" for r in results),
-        "n_range": sum(r["problem"] == "range" for r in results),
-        "kinds": dict(sorted(kinds.items())),
-        "reference_found_by": dict(sorted(ref_sources.items())),
-        "counts": {k: dict(v) for k, v in sorted(summary.items())},
-        "max_excess_of_certified_over_tolerance": {k: float(v) for k, v in sorted(worst.items())},
-        "false_certificates": int(total_false),
-        "tolerance": f"rdg_max * |f_ref| + {ABS_TOL:g} * (1 + |f_ref|), rdg_max = {rdg_max:g}",
+        "n_decisions": sum(len(r["outcomes"]) for r in results),
+        "false_certificates": int(sum(c["false"] for c in table.values())),
+        "non_degenerate_problems": len(nd),
+        "non_degenerate_certified_fallback": int(nd_cert),
+        "non_degenerate_rate": (nd_cert / len(nd)) if nd else float("nan"),
+        "counts": {k: dict(v) for k, v in sorted(table.items())},
     }
+
+
+def markdown_table(summary: dict) -> str:
+    rows = ["| problem / family / strategy | decisions | certified | rejected | errors | false |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for k, c in summary["counts"].items():
+        err = c["decisions"] - c.get("certified", 0) - c.get("rejected", 0)
+        rows.append(f"| {k} | {c['decisions']} | {c.get('certified', 0)} | {c.get('rejected', 0)} "
+                    f"| {err} | {c.get('false', 0)} |")
+    rows.append("")
+    rows.append(f"{summary['n_problems']} problems, {summary['n_decisions']} decisions, "
+                f"**{summary['false_certificates']} false certificates**; non-degenerate problems "
+                f"certified by the default strategy: {summary['non_degenerate_certified_fallback']}"
+                f" / {summary['non_degenerate_problems']} "
+                f"({100 * summary['non_degenerate_rate']:.1f} %). Wall time {summary.get('wall_s')} s "
+                f"with {summary.get('workers')} workers (`{summary.get('command')}`).")
+    return "\n".join(rows)
+
+
+def write_readme(path: Path, summary: dict) -> None:
+    """Replace the text between the soundness markers of the README by the table."""
+    text = path.read_text()
+    block = f"{README_BEGIN}\n{markdown_table(summary)}\n{README_END}"
+    if README_BEGIN in text and README_END in text:
+        text = re.sub(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), lambda _: block,
+                      text, flags=re.S)
+    else:
+        text = text.rstrip() + "\n\n## Soundness at scale\n\n" + block + "\n"
+    path.write_text(text)
 
 
 def run(n: int, seed: int = 0, workers: int = 1, progress: bool = False,
         checker: Optional[Checker] = None) -> tuple[dict, list[dict]]:
-    """Check problems 0..n-1 (``checker`` only for ``workers == 1``); (summary, per-problem)."""
     jobs = [(seed, i) for i in range(n)]
     t0 = time.perf_counter()
     if checker is not None:
         results = _collect((run_one(j, checker) for j in jobs), n, progress)
     elif workers > 1:
         with mp.get_context("fork").Pool(workers) as pool:
-            it = pool.imap_unordered(run_one, jobs, chunksize=16)
-            results = _collect(it, n, progress)
+            results = _collect(pool.imap_unordered(run_one, jobs, chunksize=16), n, progress)
     else:
         results = _collect(map(run_one, jobs), n, progress)
     results.sort(key=lambda r: r["index"])
-    summary = summarize(results, (checker.thresholds if checker else TightnessThresholds()).rdg_max)
+    summary = summarize(results)
     summary.update(seed=seed, workers=workers, wall_s=round(time.perf_counter() - t0, 1))
     return summary, results
 
@@ -350,19 +247,23 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--details", type=Path, default=None,
                     help="optional JSON-lines file with every problem's outcomes")
     ap.add_argument("--failures", type=int, default=50,
-                    help="how many false or far certificates to list in the JSON")
+                    help="how many false certificates to list in the JSON")
+    ap.add_argument("--readme", type=Path, default=None,
+                    help="write the table into this README between the soundness markers")
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error("--n must be >= 1")
     summary, results = run(args.n, args.seed, args.workers, progress=True)
-    flagged = [r for r in results if any(o["false"] or o["far"] for o in r["outcomes"].values())]
-    summary["flagged_examples"] = flagged[: args.failures]
+    summary["command"] = "tools/soundness_at_scale.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    summary["false_examples"] = [r for r in results
+                                 if any(o["false"] for o in r["outcomes"].values())][: args.failures]
     if args.details is not None:
         args.details.write_text("".join(json.dumps(r, default=float) + "\n" for r in results))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=2, default=float))
-    print(json.dumps({k: summary[k] for k in ("n_problems", "false_certificates", "counts",
-                                               "wall_s")}, indent=1))
+    if args.readme is not None:
+        write_readme(args.readme, summary)
+    print(markdown_table(summary))
     return 0 if summary["false_certificates"] == 0 else 1
 
 

@@ -17,6 +17,7 @@ from typing import Optional
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.constraint_check import checked_constraints
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import SolverCore, run_guarded
@@ -179,7 +180,32 @@ class RangeOnlyEstimator:
                        radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
         if res.H is not None:
             est.covariance = self._covariance(res, prob, cond, len(meas))
+        if est.certified:
+            self._check_unique(est, res, prob, cond, len(meas))
         return est
+
+    def _check_unique(self, est, res, prob, cond, n) -> None:
+        """Not certified (reason names the ambiguity, covariance widened to cover both fixes)
+        when fewer than 4 ranges or a mirror twin fits as well (estimators/ambiguity.py)."""
+        thr = self.config.thresholds
+        theta_c = np.asarray(res.theta, dtype=float).reshape(3)
+        found = ambiguity.range_mirror(prob, theta_c, res.cost, n, prob.weights is not None,
+                                       cond.scale, thr)
+        why = ""
+        if found is not None:
+            twin = cond.to_original(found[0])
+            why = (f"mirror ambiguity: positions {np.round(est.position, 3).tolist()} and "
+                   f"{np.round(twin, 3).tolist()} (mirror through the anchors' plane) fit the "
+                   f"ranges within delta chi2 {found[1]:.3g} <= {thr.ambiguity_chi2:g}")
+            d = twin - est.position
+            est.covariance = (est.covariance if est.covariance is not None
+                              else np.zeros((3, 3))) + 0.25 * np.outer(d, d)
+        if n < DEFAULT_MIN_ANCHORS:
+            why = (f"only {n} ranges: a unique 3-D fix needs at least {DEFAULT_MIN_ANCHORS}"
+                   + (f"; {why}" if why else ""))
+        if why:
+            est.status, est.certified = "not_certified", False
+            est.reason = f"{est.reason}; {why}" if est.reason else why
 
     def _covariance(self, res, prob, cond, n) -> Optional[np.ndarray]:
         """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1); with range sigmas the cost is the

@@ -26,6 +26,7 @@ import numpy as np
 
 from autotight_ros import small_linalg
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.constraint_check import checked_constraints
 from autotight_ros.estimators.constraints import ConstraintProvider, make_provider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
@@ -58,6 +59,15 @@ def _position_scaling(s: float) -> np.ndarray:
     return d[:, None] * d
 _COPLANAR_NOTE = ("landmarks are coplanar: tightness is not guaranteed (paper 001 theorem 4 "
                   "needs non-coplanar landmarks)")
+
+
+#: second / first singular value of the centred landmarks below this: (near-)collinear (wording)
+NEAR_COLLINEAR_RATIO = 1e-2
+
+
+def _near_collinear(ck: "_Checked") -> bool:
+    sv = np.linalg.svd(ck.mc, compute_uv=False)
+    return bool(sv[0] > 0 and sv[1] < NEAR_COLLINEAR_RATIO * sv[0])
 
 
 class _Checked:
@@ -339,6 +349,15 @@ class WahbaEstimator:
             est.covariance, why, observable = self._information(res.H, cond, pose)
             if why:
                 est.reason = (est.reason + "; " if est.reason else "") + why
+        if est.certified and observable:
+            rot_std = ambiguity.rotation_not_determined(est.covariance, self.config.thresholds)
+            if rot_std is not None:
+                est.status, est.certified = "not_certified", False
+                line = ("landmarks (near-)collinear: rotation about their line is not determined"
+                        if _near_collinear(checked) else "rotation not determined by the data")
+                est.reason = (est.reason + "; " if est.reason else "") + (
+                    f"{line} (rotation std {rot_std:.3g} deg > "
+                    f"{self.config.thresholds.max_rotation_std_deg:g} deg)")
         if est.certified and not observable:
             est.status, est.certified = "not_certified", False
             est.reason = (est.reason + "; " if est.reason else "") + (

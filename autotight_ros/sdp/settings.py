@@ -60,6 +60,12 @@ class TightnessThresholds:
     radius_pos_max_m: float = 0.10  # certify only if every global optimum provably lies within
     #                                 this distance of the estimate (docs/certificate-radius.md)
     radius_rot_max_deg: float = 2.0  # ... and within this rotation angle (Wahba only)
+    ambiguity_chi2: float = 9.0  # range-only: a mirror twin farther than radius_pos_max_m that fits
+    #                             within this chi-square of the optimum (3 sigma) makes the fix
+    #                             ambiguous: not certified (estimators/ambiguity.py)
+    max_rotation_std_deg: float = 30.0  # Wahba: a certified pose needs its 1-sigma rotation std
+    #                             (covariance, paper 001 Lemma 1) below this; measured: general
+    #                             stereo poses <= 14 deg, 1 mm-collinear landmarks >= 100 deg
     unique_eig_min: float = 1e-6  # local_certify reports SVR = inf when a certified H (||Q||_F = 1)
     #                               has its second-smallest eigenvalue above this: corank 1, so the
     #                               SDP solution x_hat x_hat^T is unique (rank one); else SVR NaN
@@ -68,6 +74,7 @@ class TightnessThresholds:
         if not self.svr_min > 1:
             raise ValueError("TightnessThresholds.svr_min must be > 1")
         for name in ("rdg_max", "rdg_floor_rel", "eps_max", "feasibility_tol", "unique_eig_min",
-                     "radius_pos_max_m", "radius_rot_max_deg"):
+                     "radius_pos_max_m", "radius_rot_max_deg", "ambiguity_chi2",
+                     "max_rotation_std_deg"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TightnessThresholds.{name} must be > 0")

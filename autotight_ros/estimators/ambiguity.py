@@ -1,0 +1,63 @@
+"""Is the certified optimum *the* pose? Ambiguity tests run after a certificate (issue 10, item 3).
+
+A certificate proves that the estimate is the global optimum of the cost, unique within the
+published radius (docs/certificate-radius.md). It does not say that the data determine the pose:
+another pose may fit *almost* as well. Two named tests (thresholds in
+``sdp.settings.TightnessThresholds``):
+
+- range-only mirror (:func:`range_mirror`): the estimate reflected through the anchors' best-fit
+  plane is polished by the local solver; if that pose lies farther than ``radius_pos_max_m`` and
+  fits the ranges within ``ambiguity_chi2`` (chi-square units of the weighted eq 26, or of the
+  unweighted cost divided by its residual variance f / (N - 3)), the fix is ambiguous. Exactly
+  coplanar anchors and three ranges always have such an exact twin.
+- Wahba rotation (:func:`rotation_not_determined`): the largest 1-sigma rotation std of the
+  covariance (paper 001 Lemma 1) above ``max_rotation_std_deg`` (collinear landmarks: rotation
+  about their line).
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+
+def mirror_through_plane(points: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Reflection of p through the best-fit (least-squares) plane of ``points`` (N, 3)."""
+    c = points.mean(axis=0)
+    normal = np.linalg.svd(points - c)[2][-1]
+    return p - 2.0 * float((p - c) @ normal) * normal
+
+
+def range_mirror(prob, theta_c: np.ndarray, cost_c: float, n: int, weighted: bool,
+                 scale: float, thresholds) -> Optional[tuple[np.ndarray, float]]:
+    """(mirror position in conditioned units, delta chi-square) when the mirror twin of the
+    conditioned estimate ``theta_c`` is ambiguous (module docstring), else None.
+    ``prob``: the range ProblemAdapter (local_solve, lift, Q, meas)."""
+    anchors = np.asarray(prob.meas.anchors, dtype=float)
+    start = mirror_through_plane(anchors, np.asarray(theta_c, dtype=float).reshape(3))
+    twin = np.asarray(prob.local_solve(start), dtype=float).reshape(3)
+    if not np.all(np.isfinite(twin)):
+        return None
+    if float(np.linalg.norm(twin - theta_c)) * scale <= thresholds.radius_pos_max_m:
+        return None
+    x = prob.lift(twin)
+    delta = float(x @ prob.Q @ x) - float(cost_c)
+    if not weighted:  # unweighted eq 26: chi-square units through the residual variance
+        sigma2 = cost_c / (n - 3) if n > 3 else 0.0
+        if not sigma2 > 0:  # no residual to compare with: ambiguous only if it fits exactly too
+            exact = delta <= 1e-9 * (1.0 + float(np.linalg.norm(prob.Q)))
+            return (twin, 0.0) if exact else None
+        delta = delta / sigma2
+    return (twin, delta) if delta <= thresholds.ambiguity_chi2 else None
+
+
+def rotation_not_determined(covariance: Optional[np.ndarray], thresholds) -> Optional[float]:
+    """Largest rotation std [deg] of a 6x6 pose covariance when above the threshold, else None
+    (no covariance: inf)."""
+    if covariance is None:
+        return float("inf")
+    rot = np.asarray(covariance, dtype=float)[3:, 3:]
+    ev = np.linalg.eigvalsh(0.5 * (rot + rot.T))
+    std = math.degrees(math.sqrt(max(float(ev[-1]), 0.0)))
+    return std if not std <= thresholds.max_rotation_std_deg else None

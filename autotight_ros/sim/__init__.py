@@ -1,0 +1,1 @@
+"""Simulated and adversarial problem instances."""

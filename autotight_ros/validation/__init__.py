@@ -1,0 +1,1 @@
+"""Independent checks of the estimators (share no code with estimators/, sdp/, local/)."""
