@@ -129,7 +129,7 @@ class SolverCore:
         x = prob.lift(theta)
         # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
         return self.certifier.certify(prob.Q, x, lambda: prob.x_norm_sq_bound(float(x @ prob.Q @ x)),
-                                      use_sdp=use_sdp)
+                                      use_sdp=use_sdp, x_is_lift=True)
 
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
         out = CoreResult(method="local_certify")
@@ -143,7 +143,9 @@ class SolverCore:
         out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
             theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
         if cert.inconsistent:
-            out.status, out.reason = "solver_error", f"{CONSTRAINTS_WRONG}: {cert.reason}"
+            out.status = "solver_error"
+            out.reason = cert.reason if cert.reason.startswith(CONSTRAINTS_WRONG) else (
+                f"{CONSTRAINTS_WRONG}: {cert.reason}")
             return out
         x = prob.lift(theta)
         out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(
@@ -201,7 +203,7 @@ class SolverCore:
             # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers;
             # any valid multipliers prove both the bound and a radius, so the better one is kept
             cert = self.certifier.certify(prob.Q, x, bound, use_sdp=False,
-                                          multipliers=(res.rho, res.lam))
+                                          multipliers=(res.rho, res.lam), x_is_lift=True)
             inconsistent = inconsistent or cert.inconsistent
             if cert.certified:
                 out.dual_cost, out.rdg, out.H = cert.dual_cost, cert.rdg, cert.H
@@ -211,8 +213,9 @@ class SolverCore:
         out.timings["extract"] = (time.perf_counter() - t0) * 1e3
         if inconsistent:
             out.certified, out.status = False, "solver_error"
-            out.reason = (f"{CONSTRAINTS_WRONG}: SDP lower bound {lower:.6g} is above the "
-                          f"feasible cost {f:.6g} beyond round-off")
+            out.reason = (f"{CONSTRAINTS_WRONG}: the SDP's lower bound {lower:.6g} is above the "
+                          f"feasible cost {f:.6g} beyond round-off, or a constraint is violated "
+                          "by the lift of a valid pose")
             return out
         if out.certified and why:
             out.certified = False

@@ -180,7 +180,7 @@ class RangeOnlyEstimator:
                        radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
         if res.H is not None:
             est.covariance = self._covariance(res, prob, cond, len(meas))
-        if est.certified:
+        if est.ok:
             self._check_unique(est, res, prob, cond, len(meas))
         return est
 
@@ -205,7 +205,7 @@ class RangeOnlyEstimator:
                    + (f"; {why}" if why else ""))
         if why:
             est.status, est.certified = "not_certified", False
-            est.reason = f"{est.reason}; {why}" if est.reason else why
+            est.reason = f"{why}; {est.reason}" if est.reason else why
 
     def _covariance(self, res, prob, cond, n) -> Optional[np.ndarray]:
         """(L^T H L)^-1 with L = dx/dtheta (paper 001 Lemma 1); with range sigmas the cost is the

@@ -65,9 +65,12 @@ _COPLANAR_NOTE = ("landmarks are coplanar: tightness is not guaranteed (paper 00
 NEAR_COLLINEAR_RATIO = 1e-2
 
 
+_COLLINEAR_NOTE = ("landmarks (near-)collinear: rotation about their line is ambiguous "
+                   "(a certificate additionally needs a small rotation std)")
+
+
 def _near_collinear(ck: "_Checked") -> bool:
-    sv = np.linalg.svd(ck.mc, compute_uv=False)
-    return bool(sv[0] > 0 and sv[1] < NEAR_COLLINEAR_RATIO * sv[0])
+    return ck.note == _COLLINEAR_NOTE
 
 
 class _Checked:
@@ -105,6 +108,8 @@ class _Checked:
             raise InvalidMeasurement("landmarks are collinear (rank of centred landmarks < 2): "
                                      "rotation about their line is not observable")
         self.note = _COPLANAR_NOTE if self.rank == 2 else ""
+        if sv[-1] > 0 and sv[-2] < NEAR_COLLINEAR_RATIO * sv[-1]:
+            self.note = _COLLINEAR_NOTE
         self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
         s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
         self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0

@@ -133,18 +133,24 @@ class Certifier:
         # Wahba-like sets: family data precomputed at a canonical x0 (multiplier_search.py)
         self._frame = RotationFrame.detect(mats, b, self._lstsq_rcond)
 
+    def input_index(self, k: int) -> str:
+        """Caller's name of conditioned constraint k (0 = A0, else index into As)."""
+        return "A0" if k == 0 else str(int(self.constraints.kept[k - 1]))
+
     @property
     def has_redundancy(self) -> bool:
         """More multipliers than equations in H x = 0: the multipliers are not unique."""
         return len(self.constraints.mats) > self.constraints.n
 
     def certify(self, Q, x_hat, x_norm_sq_bound=None, use_sdp: bool = True,
-                multipliers: Optional[tuple] = None) -> Certificate:
+                multipliers: Optional[tuple] = None, x_is_lift: bool = False) -> Certificate:
         """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
         returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
         solve with the same constraint set) are first corrected by the smallest change that makes
         H x_hat = 0 hold in the least-squares sense (``projected`` method); then the min-norm
-        solution is tried, then (with redundant constraints) the barrier-Newton family search."""
+        solution is tried, then (with redundant constraints) the barrier-Newton family search.
+        ``x_is_lift``: x_hat is the lift of a valid state, so a violated constraint means the
+        constraint set is wrong (``inconsistent``), not merely that the candidate is infeasible."""
         t0 = time.perf_counter()
         cons, thr = self.constraints, self.thresholds
         Q = as_dense(Q)
@@ -161,10 +167,15 @@ class Certifier:
         viol[0] -= self._h_target
         max_viol = float(np.max(np.abs(viol)))
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
+            reason = f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})"
+            wrong = bool(x_is_lift and math.isfinite(max_viol))
+            if wrong:  # the lift of a valid state violates a constraint: the set is wrong
+                reason = (f"constraints are wrong: constraint {self.input_index(int(np.argmax(np.abs(viol))))}"
+                          f" is violated by the lift of a valid state ({max_viol:.2e})")
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
                                float("nan"), float("inf"), "none", cost_n * q_scale,
-                               reason=f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})",
-                               solve_ms=(time.perf_counter() - t0) * 1e3)
+                               reason=reason, solve_ms=(time.perf_counter() - t0) * 1e3,
+                               inconsistent=wrong)
         bound = _LazyBound(x_norm_sq_bound)
         self._inconsistent_trial = None
         best = None
@@ -345,6 +356,11 @@ class Certifier:
         q_scale = q_scale_of(Q)
         Qn = Q / q_scale
         x = np.asarray(x_hat, dtype=float).reshape(-1)
+        n, m = self.constraints.n, len(self.constraints.mats)
+        viol = (self._mats_rows @ x).reshape(m, n) @ x
+        viol[0] -= self._h_target
+        if not float(np.max(np.abs(viol))) <= self.thresholds.feasibility_tol:
+            return float("inf"), True   # x_hat is a lift: a violated constraint is wrong
         y = self._conditioned_multipliers((rho, lam), q_scale)
         Hn = self._certificate_matrix(Qn, y)
         cost_n = float(x @ Qn @ x)
