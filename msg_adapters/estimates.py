@@ -106,6 +106,9 @@ def diagnostic_status_from_estimate(estimate: Estimate, name: str, hardware_id: 
         "rdg": estimate.rdg, "cost": estimate.cost, "dual_cost": estimate.dual_cost,
         "n_measurements": int(estimate.n_measurements), "n_rejected": int(estimate.n_rejected),
         "method": estimate.method, "solve_ms": float(solve_ms), "reason": estimate.reason,
+        # issue 10: every global optimum lies within these of the pose (certificate-radius.md)
+        "radius_pos_m": float(estimate.radius_pos_m),
+        "radius_rot_deg": float(estimate.radius_rot_deg),
     }
     for stage, ms in (estimate.timings or {}).items():
         if stage != "total":

@@ -173,8 +173,10 @@ def test_range_only_z_tight_and_certified_matches_global(strategy):
             w = _range_weights(ms[0])
             assert range_cost(ms[0], e.position, w) <= best.cost * (1 + 1e-3) + 1e-9
             assert np.linalg.norm(e.position - best.position) < 1e-3
+        else:  # 4 anchors may leave a second fix within the noise (issue 10: named, not certified)
+            assert "mirror ambiguity" in e.reason, e.reason
         assert e.covariance is not None and e.covariance.shape == (3, 3)
-    assert n_cert == 10
+    assert n_cert >= 9
 
 
 def test_range_only_y_built_and_solved():

@@ -42,8 +42,8 @@ def _never_certify_locally(monkeypatch):
     """local_certify: the least-squares certificate refuses, so the SDP fallback must run."""
     real = Certifier.certify
 
-    def refuse(self, Q, x_hat, bound=None, use_sdp=True, multipliers=None):
-        cert = real(self, Q, x_hat, bound, use_sdp, multipliers)
+    def refuse(self, Q, x_hat, bound=None, use_sdp=True, multipliers=None, **kw):
+        cert = real(self, Q, x_hat, bound, use_sdp, multipliers, **kw)
         if multipliers is None:
             cert.certified, cert.reason = False, "refused by the test"
         return cert

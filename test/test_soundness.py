@@ -1,15 +1,17 @@
-"""Certificate soundness on a few hundred random problems (the 10,000-problem run is
-``tools/soundness_at_scale.py``): no certified Wahba or range-only estimate may cost more than the
-best solution found by anything (SDP, fallback, Gauss-Newton from many starts) beyond the
-certificate's own tolerance, also when the local solver starts in a deliberately bad place."""
+"""Certificate soundness on a few hundred adversarial problems (the 10,000-problem run is
+``make soundness``): no certified estimate may cost more than the independent oracle's optimum
+(``validation.global_optimum``, no code shared with the estimators) beyond the certificate's
+tolerance, and no oracle minimum at least as good may lie outside the published radius; this
+also checks the radius empirically. Every family and strategy of the tool runs."""
 import importlib.util
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 TOOL = Path(__file__).resolve().parent.parent / "tools" / "soundness_at_scale.py"
-N_PROBLEMS = 240   # 120 Wahba + 120 range-only, every case kind several times
+N_PROBLEMS = 192   # 96 Wahba (16 per family) + 96 range-only (6 per family)
 
 
 def _load_tool():
@@ -33,36 +35,45 @@ def summary(tool):
 
 def test_no_false_certificates(summary):
     assert summary["n_problems"] == N_PROBLEMS
+    assert summary["n_decisions"] == 3 * N_PROBLEMS
     assert summary["false_certificates"] == 0, summary["counts"]
-    for key, counts in summary["counts"].items():
-        assert counts.get("false_certificates", 0) == 0, key
+
+
+def test_non_degenerate_problems_are_certified(summary):
+    assert summary["non_degenerate_problems"] > 20
+    assert summary["non_degenerate_rate"] >= 0.95
 
 
 def test_the_run_exercises_both_outcomes(summary):
-    """The check is only meaningful if genuine local minima were met and rejected, and global
-    optima certified: every problem family has certified and (for the local path) rejected runs."""
-    counts = summary["counts"]
-    for problem in ("wahba", "range"):
-        assert counts[f"{problem}/local"].get("certified", 0) > 0
-        rejected = counts[f"{problem}/local"].get("rejected", 0)
-        optimal = counts[f"{problem}/local"].get("rejected_although_optimal", 0)
-        assert rejected - optimal > 0, f"{problem}: no local minimum was reached"
-        assert counts[f"{problem}/fallback"].get("certified", 0) > 0
-    assert summary["kinds"]["wahba/local_minimum"] > 0 and summary["kinds"]["range/local_minimum"] > 0
+    """Meaningful only if local minima were met and rejected and optima certified."""
+    c = summary["counts"]
+    assert c["wahba/planted_local_minimum/local"].get("rejected", 0) > 0
+    assert c["wahba/planted_local_minimum/fallback"].get("certified", 0) > 0
+    assert c["range/near_coplanar_h0mm/fallback"].get("certified", 0) == 0
+    assert c["range/three_ranges/fallback"].get("certified", 0) == 0
+    assert c["range/general/fallback"].get("certified", 0) > 0
 
 
 def test_checker_detects_a_broken_certifier(tool, monkeypatch):
-    """Fault injection: a certifier that reports a zero duality gap certifies local minima; the
-    checker must count those as false certificates (so a zero above is not vacuous)."""
+    """Fault injection: a certifier reporting a zero gap and a zero radius certifies local
+    minima; the checker must count those as false (so a zero above is not vacuous)."""
     import autotight_ros.sdp.certificate as certificate
 
     monkeypatch.setattr(certificate, "rdg", lambda *args, **kwargs: 0.0)
+    monkeypatch.setattr(certificate.radius, "lifted_radius", lambda *args, **kwargs: 0.0)
     checker = tool.Checker()
     false = 0
-    for index in (0, 2, 12, 24, 1, 11, 21):   # Wahba and range local-minimum cases first
-        case, rng = tool.make_case(7, index)
-        if case.kind != "local_minimum":
-            continue
-        result = checker.check(case, rng)
-        false += result["outcomes"]["local"]["false"]
+    for index in range(10, 60, 12):          # Wahba planted local minima (family 5)
+        inst, lifting = tool.make_instance(7, index)
+        assert inst.family == "planted_local_minimum"
+        false += checker.check(inst, lifting)["outcomes"]["local"]["false"]
     assert false > 0
+
+
+def test_readme_table_between_markers(tool, tmp_path, summary):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\n{tool.README_BEGIN}\nold\n{tool.README_END}\n\nrest\n")
+    tool.write_readme(readme, dict(summary, wall_s=1.0, workers=1, command="t"))
+    text = readme.read_text()
+    assert "old" not in text and "rest" in text and "false certificates" in text
+    assert text.count(tool.README_BEGIN) == 1

@@ -52,10 +52,13 @@ class PoseRecord:
     sdp_svr: float = math.nan                # SVR / RDG of the SDP relaxation (local-start study)
     sdp_rdg: float = math.nan
     local_classes: dict = field(default_factory=dict)   # class -> count over the K starts
+    radius_pos_m: float = math.nan           # certificate radius (docs/certificate-radius.md)
+    radius_rot_deg: float = math.nan
 
     def row(self) -> dict:
         d = asdict(self)
         d.pop("local_classes")
+        radii = {k: d.pop(k) for k in ("radius_pos_m", "radius_rot_deg")}  # added columns: last
         for key, n in (("position", 3), ("quat_xyzw", 4), ("gt_position", 3), ("gt_quat_xyzw", 4)):
             vals = d.pop(key)
             names = ("x", "y", "z") if n == 3 else ("qx", "qy", "qz", "qw")
@@ -64,6 +67,7 @@ class PoseRecord:
                     vals[k] if vals is not None else math.nan
         for c in CLASSES:
             d[f"local_{c}"] = self.local_classes.get(c, 0)
+        d.update(radii)
         return d
 
 

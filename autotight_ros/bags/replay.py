@@ -339,7 +339,9 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                        certified=bool(values.get("certified", False)), method=str(values.get("method", "")),
                        svr=_f(values.get("svr")), rdg=_f(values.get("rdg")), cost=_f(values.get("cost")),
                        dual_cost=_f(values.get("dual_cost")), n_measurements=int(values.get("n_measurements", 0) or 0),
-                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")))
+                       solve_ms=_f(values.get("solve_ms")), reason=str(values.get("reason", "")),
+                       radius_pos_m=_f(values.get("radius_pos_m")),
+                       radius_rot_deg=_f(values.get("radius_rot_deg")))
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:

@@ -51,7 +51,19 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
               at_least=1),
         Param("max_solve_ms", 0.0, "time budget of one solve [ms]; 0: no limit", at_least=0.0),
         Param("qos_depth", qos_depth, "depth of the input and output queues (keep last)", at_least=1),
+        Param("stamp_reset_s", 10.0, "an input stamped more than this before the newest one "
+              "handled restarts the stamp ordering (clock reset, new bag) instead of being "
+              "rejected; smaller backwards steps are rejected", greater_than=0.0),
+        Param("max_stamp_ahead_s", 60.0, "an input stamped more than this after the node clock "
+              "is rejected alone and does not enter the stamp ordering (checked only while the "
+              "node clock runs, i.e. not under use_sim_time before /clock)", greater_than=0.0),
     ]
+
+
+def steady_clock():
+    """Clock for the nodes' internal timers: they must run under use_sim_time without /clock."""
+    from rclpy.clock import Clock, ClockType
+    return Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class LocalizerNode(Node):
@@ -86,6 +98,8 @@ class LocalizerNode(Node):
                 self.point_map = load_point_map_yaml(Path(map_file).expanduser())
             except AdapterError as err:
                 raise ParameterError(f"parameter 'map_file': {err}") from err
+            if len(self.point_map) == 0:
+                raise ParameterError(f"parameter 'map_file': {map_file} has no points")
             self.get_logger().info(f"map: {len(self.point_map)} points from {map_file}")
         else:
             self.create_subscription(PointCloud2, self.params["map_topic"],
@@ -98,6 +112,10 @@ class LocalizerNode(Node):
         except AdapterError as err:
             self.counters["rejected_maps"] += 1
             self.reject(f"map cloud rejected: {err}", msg.header.stamp)
+            return
+        if len(point_map) == 0:
+            self.counters["rejected_maps"] += 1
+            self.reject("map cloud rejected: it has no points", msg.header.stamp)
             return
         self.point_map = point_map
         self.get_logger().info(f"map: {len(point_map)} points from topic "
@@ -121,13 +139,33 @@ class LocalizerNode(Node):
 
     # -- stamps ---------------------------------------------------------------------------------
     def stamp_went_backwards(self, stamp: Time) -> Optional[str]:
-        """Reason text when ``stamp`` is older than the newest stamp accepted so far, else None."""
+        """Reason text when ``stamp`` must be rejected, else None. Rules (issue 10): a stamp
+        more than ``max_stamp_ahead_s`` after the running node clock is rejected alone; one older
+        than the newest accepted stamp by more than ``stamp_reset_s`` restarts the ordering
+        (counted as ``stamp_resets``) and is accepted; a smaller backwards step is rejected."""
         ns = stamp_to_ns(stamp)
+        now_ns = self.get_clock().now().nanoseconds
+        ahead_ns = int(self.params["max_stamp_ahead_s"] * 1e9)
+        if now_ns > 0 and ns - now_ns > ahead_ns:
+            self.counters["stamps_ahead"] += 1
+            return (f"stamp {ns * 1e-9:.3f} s is {(ns - now_ns) * 1e-9:.3g} s ahead of the node "
+                    f"clock (max_stamp_ahead_s {self.params['max_stamp_ahead_s']:g})")
         if self._last_stamp_ns is not None and ns < self._last_stamp_ns:
+            if self._last_stamp_ns - ns > int(self.params["stamp_reset_s"] * 1e9):
+                self.counters["stamp_resets"] += 1
+                self.get_logger().warning(
+                    f"stamp jumped back by {(self._last_stamp_ns - ns) * 1e-9:.3f} s "
+                    f"(> stamp_reset_s): stamp ordering restarted")
+                self._last_stamp_ns = None
+                self.on_stamp_reset()
+                return None
             self.counters["stamps_backwards"] += 1
             return (f"stamp went backwards by {(self._last_stamp_ns - ns) * 1e-9:.6f} s "
                     f"(older than the newest input handled)")
         return None
+
+    def on_stamp_reset(self) -> None:
+        """Subclass hook: the stamp ordering restarted (drop state that spans stamps)."""
 
     def accept_stamp(self, stamp: Time) -> None:
         ns = stamp_to_ns(stamp)

@@ -22,7 +22,7 @@ from msg_adapters.stamps import ns_to_stamp
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_range_localizer
-from .localizer_base import LocalizerNode, common_params
+from .localizer_base import LocalizerNode, common_params, steady_clock
 from .params import Param, ParameterError, positive
 from .qos import sensor_input_qos
 from .range_window import RangeBatch, RangeWindow
@@ -32,6 +32,7 @@ RANGE_PARAMS = common_params(map_topic="anchors", min_measurements=4, qos_depth=
     positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0"),
     positive("window_s", 0.1, "longest stamp span of one window of ranges [s]"),
     Param("close_on_all_anchors", True, "close a window as soon as every map anchor reported"),
+    Param("max_window_ranges", 64, "a window closes when it holds this many ranges", at_least=1),
 ]
 
 
@@ -43,12 +44,14 @@ class RangeLocalizerNode(LocalizerNode):
         self._estimator = None
         self._setup_error = ""
         self._window: Optional[RangeWindow] = None
+        self._anchor_ids: set = set()
         self._last_arrival = time.monotonic()
         super().__init__(node_name, RANGE_PARAMS, **node_kwargs)
 
     def setup(self) -> None:
         p = self.params
-        self._window = RangeWindow(p["window_s"], close_on_all_anchors=p["close_on_all_anchors"])
+        self._window = RangeWindow(p["window_s"], close_on_all_anchors=p["close_on_all_anchors"],
+                                   max_ranges=p["max_window_ranges"])
         try:  # builds the estimator now: a bad constraint set / templates file refuses the start
             self._estimator = make_range_localizer(self.params).estimator
         except EstimatorSetupError as err:
@@ -57,12 +60,14 @@ class RangeLocalizerNode(LocalizerNode):
             self.on_map_changed()
         self.create_subscription(Range, "ranges", self.guarded_with_info("ranges", self._on_range),
                                  sensor_input_qos(p["qos_depth"]))
-        self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale))
+        self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale),
+                          clock=steady_clock())  # runs under use_sim_time without /clock
         self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s")
 
     def on_map_changed(self) -> None:
         self._localizer, self._setup_error = None, ""
         self._window.set_anchors(self.point_map.ids)
+        self._anchor_ids = {int(a) for a in self.point_map.ids}
         try:
             self._localizer = make_range_localizer(self.params, self.point_map, self._estimator)
         except EstimatorSetupError as err:
@@ -83,8 +88,18 @@ class RangeLocalizerNode(LocalizerNode):
         except AdapterError as err:
             self.reject(f"range rejected: {err}", stamp)
             return
+        if self.point_map is not None and reading.anchor_id not in self._anchor_ids:
+            # dropped before windowing (it would close windows early / grow them), counted
+            self.counters["dropped_unknown_anchor"] += 1
+            return
         self.accept_stamp(stamp)
         for batch in self._window.add(reading):
+            self.process_batch(batch)
+
+    def on_stamp_reset(self) -> None:
+        """Clock reset: the open window spans the old time base; solve it now."""
+        batch = self._window.flush()
+        if batch is not None:
             self.process_batch(batch)
 
     def _flush_stale(self) -> None:

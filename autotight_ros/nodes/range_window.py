@@ -5,7 +5,8 @@ Rules (in stamp order, stamps in integer nanoseconds):
    whose anchor already reported in the open window, closes the window; the reading opens the next.
 2. With ``close_on_all_anchors``, the window also closes as soon as every anchor of the map has
    reported once (the usual case for a UWB tag that polls all anchors in turn).
-3. :meth:`RangeWindow.flush` closes the open window (the node calls it when no range arrived for
+3. A window holding ``max_ranges`` readings closes (bounded size and solve time).
+4. :meth:`RangeWindow.flush` closes the open window (the node calls it when no range arrived for
    ``window_s`` of wall time, so the last batch of a stream is not held back).
 A batch carries the stamp of its newest reading. Plain Python, no ROS.
 """
@@ -36,9 +37,12 @@ class RangeWindow:
     """Collects RangeReadings and emits RangeBatches by the rules of the module docstring."""
 
     def __init__(self, window_s: float, anchors: Optional[Iterable[int]] = None,
-                 close_on_all_anchors: bool = True) -> None:
+                 close_on_all_anchors: bool = True, max_ranges: int = 64) -> None:
         if not window_s > 0:
             raise ValueError("window_s must be > 0")
+        if not max_ranges >= 1:
+            raise ValueError("max_ranges must be >= 1")
+        self.max_ranges = int(max_ranges)
         self.window_ns = int(round(window_s * 1e9))
         self.close_on_all_anchors = close_on_all_anchors
         self.anchors = None if anchors is None else {int(a) for a in anchors}
@@ -57,8 +61,9 @@ class RangeWindow:
                            or any(r.anchor_id == reading.anchor_id for r in self._open)):
             closed.append(self._close())
         self._open.append(reading)
-        if self.close_on_all_anchors and self.anchors and \
-                self.anchors <= {r.anchor_id for r in self._open}:
+        if (self.close_on_all_anchors and self.anchors and
+                self.anchors <= {r.anchor_id for r in self._open}) or \
+                len(self._open) >= self.max_ranges:
             closed.append(self._close())
         return closed
 

@@ -26,7 +26,7 @@ from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_stereo_localizer
-from .localizer_base import LocalizerNode, common_params
+from .localizer_base import LocalizerNode, common_params, steady_clock
 from .params import Param, ParameterError, positive
 from .qos import latched_map_qos, sensor_input_qos
 
@@ -48,6 +48,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
     Param("ransac", False, "RANSAC front end (cv2.solvePnPRansac on the left pixels) selects "
           "inliers before the certified solve; off for data with known association"),
     positive("ransac_reprojection_px", 3.0, "RANSAC inlier threshold on the left image [px]"),
+    Param("max_keypoints", 5000, "keypoint clouds with more points are rejected (bounded "
+          "time and memory per message)", at_least=1),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
              "message is parked)"),
@@ -94,7 +96,8 @@ class StereoLocalizerNode(LocalizerNode):
                                  self.guarded_with_info("keypoints", self._on_keypoints),
                                  sensor_input_qos(p["qos_depth"]))
         self._process_timer = self.create_timer(
-            p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending))
+            p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending),
+            clock=steady_clock())  # runs under use_sim_time without /clock
         self._process_timer.cancel()  # armed only while a message is parked (no idle wake-ups)
         source = f"CameraInfo on {left}/{right}" if left else "parameters"
         self.get_logger().info(f"ready: strategy {p['strategy']}, intrinsics from {source}")
@@ -179,6 +182,11 @@ class StereoLocalizerNode(LocalizerNode):
         backwards = self.stamp_went_backwards(stamp)
         if backwards:
             return self.reject(backwards, stamp)
+        n_points = int(msg.width) * int(msg.height)
+        if n_points > self.params["max_keypoints"]:
+            self.counters["rejected_too_many_keypoints"] += 1
+            return self.reject(f"keypoint cloud has {n_points} points > max_keypoints "
+                               f"{self.params['max_keypoints']}", stamp)
         try:
             ids, pixels = keypoints_from_cloud(msg)
         except AdapterError as err:
