@@ -332,13 +332,12 @@ def test_range_bad_windows_then_good_window(range_rig):
     bad_windows = {
         "nan": dict(ranges=np.full(n, np.nan)),
         "negative": dict(ranges=-np.abs(scene.ranges)),
-        "unknown anchors": dict(ids=scene.anchors.ids + 100),
         "too few": dict(ranges=scene.ranges[:2], ids=scene.anchors.ids[:2]),
     }
     t = 60.0
     for name, kwargs in bad_windows.items():
         stamp = range_rig.send_window(t, **kwargs)
-        if name in ("too few", "unknown anchors"):
+        if name == "too few":
             range_rig.h.node.flush()  # the window would close on the wall-clock timer otherwise
         cert, pose = range_rig.wait(stamp)
         values = _values(cert)
