@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 N_ROT_GRID = 512
-N_REFINE = 6
+N_REFINE = 4
 GRID = 16
 #: two minima closer than this (metres / radians) are the same
 SAME = 1e-4
@@ -70,19 +70,29 @@ def wahba_minima(landmarks, points, weights, starts=(), seed: int = 0) -> list[M
     for C, t in starts:
         inits.append((Rotation.from_matrix(np.asarray(C, float)).as_rotvec(), np.asarray(t, float)))
 
+    Lt = np.ascontiguousarray(np.swapaxes(L, 1, 2))       # residual_k = L_k^T e_k
+
     def res(z):
-        C = Rotation.from_rotvec(z[:3]).as_matrix()
-        e = p - m @ C.T + z[3:]
-        return np.einsum("nji,nj->ni", L, e).reshape(-1)
+        e = p - m @ _rodrigues(z[:3]).T + z[3:]
+        return np.einsum("nij,nj->ni", Lt, e).reshape(-1)
 
     found: list[Minimum] = []
     for rv, t in inits:
-        sol = least_squares(res, np.concatenate([rv, t]), method="lm", xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15, max_nfev=2000)
-        C = Rotation.from_rotvec(sol.x[:3]).as_matrix()
+        sol = least_squares(res, np.concatenate([rv, t]), method="lm", xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12, max_nfev=600)
+        C = _rodrigues(sol.x[:3])
         t = sol.x[3:]
         _add(found, Minimum(wahba_cost(m, p, W, C, t), C.T @ t, C))
     return sorted(found, key=lambda q: q.cost)
+
+
+def _rodrigues(v) -> np.ndarray:
+    """Rotation matrix exp(v^) (Rodrigues' formula; written here, not imported)."""
+    th = float(np.sqrt(v @ v))
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    if th < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / (th * th)) * K @ K
 
 
 # ----------------------------------------------------------------------------- range-only
@@ -121,8 +131,8 @@ def range_minima(anchors, ranges, sigmas=None, starts=()) -> list[Minimum]:
 
     found: list[Minimum] = []
     for x0 in inits:
-        sol = least_squares(res, x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            max_nfev=2000)
+        sol = least_squares(res, x0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                            max_nfev=600)
         _add(found, Minimum(range_cost(a, d, sol.x, w), sol.x.copy()))
     return sorted(found, key=lambda q: q.cost)
 
