@@ -41,11 +41,17 @@ class RangeReading:
 
 def anchor_id_from_frame(frame_id: str) -> int:
     """Anchor id named by a frame id (trailing integer); RangeFormatError when there is none."""
-    match = _TRAILING_INT.search(frame_id.strip())
+    text = frame_id.strip()
+    match = _TRAILING_INT.search(text)
     if match is None:
         raise RangeFormatError(
             f"range header.frame_id '{frame_id}' does not end in an anchor id (e.g. 'anchor_3')")
-    return int(match.group(1))
+    if text[:match.start(1)].endswith("-"):  # 'anchor_-10' must not silently name anchor 10
+        raise RangeFormatError(f"range header.frame_id '{frame_id}': negative anchor id")
+    value = int(match.group(1))
+    if value >= 2**63:
+        raise RangeFormatError(f"range header.frame_id '{frame_id}': anchor id >= 2^63")
+    return value
 
 
 def range_reading_from_msg(msg: Range) -> RangeReading:

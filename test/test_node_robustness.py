@@ -110,3 +110,23 @@ def test_empty_map_file_refuses_start(tmp_path):
     save_point_map_yaml(PointMap(ids=np.zeros(0), points=np.zeros((0, 3))), path, key="anchors")
     with pytest.raises(ParameterError, match="no points"):
         NodeHarness(RangeLocalizerNode, parameter_overrides=[Parameter("map_file", value=str(path))])
+
+
+@pytest.mark.parametrize("frame", ["anchor_-10", "anchor_99999999999999999999"])
+def test_odd_anchor_names_are_input_errors(frame):
+    from msg_adapters.errors import AdapterError
+    from msg_adapters.ranges import anchor_id_from_frame
+    with pytest.raises(AdapterError, match="anchor id"):
+        anchor_id_from_frame(frame)
+    assert anchor_id_from_frame("uwb/anchor_10") == 10
+
+
+def test_huge_pixels_drop_only_that_keypoint():
+    from autotight_ros.estimators.stereo import StereoLocalizer
+    from node_harness import CAMERA
+    scene = stereo_scene(seed=3)
+    px = scene.pixels.copy()
+    px[0] = 1e12
+    e = StereoLocalizer(CAMERA, scene.landmarks).localize(scene.ids, px)
+    assert e.certified and e.n_measurements == len(scene.ids) - 1 and e.n_rejected == 1
+    assert "dropped: 1 x" in e.reason
