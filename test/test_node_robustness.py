@@ -130,3 +130,16 @@ def test_huge_pixels_drop_only_that_keypoint():
     e = StereoLocalizer(CAMERA, scene.landmarks).localize(scene.ids, px)
     assert e.certified and e.n_measurements == len(scene.ids) - 1 and e.n_rejected == 1
     assert "dropped: 1 x" in e.reason
+
+
+def test_drop_reasons_are_aggregated_and_bounded():
+    from autotight_ros.estimators.stereo import StereoLocalizer
+    from node_harness import CAMERA
+    scene = stereo_scene(seed=3)
+    rng = np.random.default_rng(0)
+    n_bad = 20000
+    bad = np.tile(scene.pixels[:1], (n_bad, 1))
+    bad[:, 2] = bad[:, 0] + rng.uniform(0.1, 50.0, size=n_bad)     # all distinct negative disparities
+    ids = np.concatenate([scene.ids, 10_000 + np.arange(n_bad)])
+    e = StereoLocalizer(CAMERA, scene.landmarks).localize(ids, np.vstack([scene.pixels, bad]))
+    assert e.certified and len(e.reason) < 1000, len(e.reason)

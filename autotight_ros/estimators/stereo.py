@@ -19,8 +19,17 @@ from autotight_ros.types import (Estimate, InvalidMeasurement, PointMap, StereoC
                                  WahbaMeasurements)
 
 
+#: drop reasons listed in a diagnostic (most frequent first); the rest are summed (bounded size)
+MAX_REASON_KINDS = 5
+
+
 def _reason_summary(counter: Counter) -> str:
-    return ", ".join(f"{n} x {why}" for why, n in sorted(counter.items()))
+    kinds = sorted(counter.items(), key=lambda kv: (-kv[1], kv[0]))
+    text = ", ".join(f"{n} x {why}" for why, n in kinds[:MAX_REASON_KINDS])
+    rest = kinds[MAX_REASON_KINDS:]
+    if rest:
+        text += f", {sum(n for _, n in rest)} x other ({len(rest)} kinds)"
+    return text
 
 
 def information_matrices(covariances) -> tuple[np.ndarray, np.ndarray]:
