@@ -531,7 +531,7 @@ def test_absurd_range_is_not_certified_as_the_true_position(range_node, huge, k)
 
 @settings(max_examples=10, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(back=st.floats(1e-6, 100.0))
+@given(back=st.floats(1e-6, 9.99))   # beyond stamp_reset_s (10 s) the ordering restarts instead
 def test_range_stamp_going_backwards_is_rejected(range_node, back):
     range_node.assert_next_good_certified()
     msg = msg_from_range_reading(int(RSCENE.anchors.ids[0]), float(RSCENE.ranges[0]),
