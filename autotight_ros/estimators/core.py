@@ -11,6 +11,10 @@ the sound lower bound of ``sdp.result.certified_lower_bound``).
   lower bound. Certified iff ``SVR >= svr_min`` and ``RDG <= rdg_max``. If the SDP's own multipliers
   do not give a tight enough bound (solver accuracy), the polished candidate is also certified by
   the least-squares certificate (which is sound on its own).
+
+Both strategies then require the certificate radius (docs/certificate-radius.md) to be below
+``radius_pos_max_m`` / ``radius_rot_max_deg`` (:func:`radius_verdict`), and report "constraints
+are wrong" (``solver_error``) when the lower bound exceeds the feasible cost beyond round-off.
 """
 from __future__ import annotations
 

@@ -23,6 +23,12 @@ is a valid lower bound on the QCQP optimum, and the candidate (which must be fea
 cost ``q_hat = x_hat^T Q x_hat``) is certified only if ``(q_hat - bound) / max(|q_hat|, floor) <=
 rdg_max`` and ``|H x_hat|_inf <= eps_max`` (both on the problem scaled to ``||Q||_F = 1``).
 A local minimum has a gap of the order of its excess cost and is therefore never certified.
+
+Issue 10: every certificate also carries ``radius``, a proven bound on the distance from x_hat to
+every global optimum (sdp/radius.py, docs/certificate-radius.md); the estimators certify only when
+it is small (a low-cost local minimum can pass the gap test, never the radius). A lower bound
+above the feasible cost beyond round-off, or a constraint violated by the lift of a valid state
+(``x_is_lift``), sets ``inconsistent``: the constraint set is wrong, never certified.
 """
 from __future__ import annotations
 
