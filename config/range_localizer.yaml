@@ -18,3 +18,6 @@ range_localizer:
     min_measurements: 4
     max_solve_ms: 0.0
     qos_depth: 50
+    max_window_ranges: 64        # a window also closes when it holds this many ranges
+    stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
+    max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone

@@ -29,3 +29,6 @@ stereo_localizer:
     ransac: false                # RANSAC inlier selection before the certified solve
     ransac_reprojection_px: 3.0  # px, left image
     process_period_s: 0.001      # s, solve delay of keypoints parked during a solve
+    max_keypoints: 5000          # larger keypoint clouds are rejected with a reason
+    stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
+    max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
-from autotight_ros.estimators.constraints import ConstraintProvider
+from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import SolverCore
 from autotight_ros.problems.wahba import WahbaLifter
-from autotight_ros.linalg import sym_csr
+from autotight_ros.linalg.sym_sparse import sym_csr
 from autotight_ros.sim import adversarial
 from autotight_ros.types import RangeMeasurements
 from autotight_ros.validation import global_optimum as oracle
@@ -93,7 +93,7 @@ def test_wrong_constraint_refused_at_load():
 
 
 def test_wrong_template_file_refused_with_file_name(tmp_path):
-    from autotight_ros.learning.provider import TemplateConstraints, default_template_path
+    from autotight_ros.constraints.template_provider import TemplateConstraints, default_template_path
     data = json.loads(default_template_path("wahba").read_text())
     data["counts"]["n_templates"] += 1
     data["templates"].append({"variables": {"t": 3, "h": 1}, "group": 0, "source": "learned",

@@ -1,30 +1,18 @@
 """Certificate soundness on a few hundred adversarial problems (the 10,000-problem run is
-``make soundness``): no certified estimate may cost more than the independent oracle's optimum
+``make soundness``, ``autotight_ros.validation.soundness``): no certified estimate may cost more than the independent oracle's optimum
 (``validation.global_optimum``, no code shared with the estimators) beyond the certificate's
 tolerance, and no oracle minimum at least as good may lie outside the published radius; this
 also checks the radius empirically. Every family and strategy of the tool runs."""
-import importlib.util
-import sys
-from pathlib import Path
-
-import numpy as np
 import pytest
 
-TOOL = Path(__file__).resolve().parent.parent / "tools" / "soundness_at_scale.py"
+from autotight_ros.validation import soundness
+
 N_PROBLEMS = 192   # 96 Wahba (16 per family) + 96 range-only (6 per family)
-
-
-def _load_tool():
-    spec = importlib.util.spec_from_file_location("soundness_at_scale", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module   # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
 def tool():
-    return _load_tool()
+    return soundness
 
 
 @pytest.fixture(scope="module")

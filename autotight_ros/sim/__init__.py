@@ -1,1 +1,1 @@
-"""Simulated and adversarial problem instances."""
+"""Instance generators: random problems and planted local minima (above problems and local)."""

@@ -7,7 +7,7 @@ stereo noise: the families that must still be certified) and the minimum measure
 Range-only (paper 000 eq 26): ``general`` (3-D anchor spread), ``near_coplanar`` (anchors within
 +-h/2 of one ceiling height, h in 0 / 5 mm / 1 cm / 10 cm, range noise 0 / 1 mm / 1 cm, start
 mirrored through the anchor plane), ``three_ranges`` (3 anchors, ``min_measurements=3``: two exact
-solutions) and ``planted_local_minimum`` (``problems.range_only.local_minimum_instance``).
+solutions) and ``planted_local_minimum`` (``sim.local_minima.range_local_minimum_instance``).
 Wahba (paper 001 Problem 18, stereo noise of table II): ``general`` (6-20 landmarks),
 ``mirrored_init`` (start rotated by pi), ``near_collinear`` (12 landmarks within 1 mm of a line),
 ``near_coplanar`` (within 1 mm of a plane) and ``planted_local_minimum``.
@@ -21,7 +21,8 @@ import numpy as np
 
 from autotight_ros.geometry.so3 import exp_so3, random_rotation
 from autotight_ros.geometry.stereo import project, triangulate
-from autotight_ros.problems import range_only, wahba
+from autotight_ros.problems import wahba
+from autotight_ros.sim.local_minima import range_local_minimum_instance, wahba_local_minimum_instance
 from autotight_ros.types import Pose, RangeMeasurements, WahbaMeasurements
 
 HEIGHT_SPREADS_M = (0.0, 0.005, 0.01, 0.10)
@@ -77,7 +78,7 @@ def range_three(rng) -> Instance:
 
 
 def range_planted(rng) -> Instance:
-    meas, bad = range_only.local_minimum_instance(int(rng.integers(1 << 30)))
+    meas, bad = range_local_minimum_instance(int(rng.integers(1 << 30)))
     return Instance("range", "planted_local_minimum", meas, bad)
 
 
@@ -141,7 +142,7 @@ def wahba_instance(rng, index: int) -> Instance:
     family = ("general", "general", "mirrored_init", "near_collinear", "near_coplanar",
               "planted_local_minimum")[index % 6]
     if family == "planted_local_minimum":
-        meas, bad = wahba.local_minimum_instance(int(rng.integers(1 << 30)))
+        meas, bad = wahba_local_minimum_instance(int(rng.integers(1 << 30)))
         return Instance("wahba", family, meas, bad)
     gt, meas = _wahba_draw(rng, family)
     init = {"general": None, "mirrored_init": _turned(gt, rng.normal(size=3)),

@@ -1,1 +1,2 @@
-"""Independent checks of the estimators (share no code with estimators/, sdp/, local/)."""
+"""Checkers that share nothing with the estimators they check: certificate soundness at scale,
+dataset evaluations (above estimators)."""
