@@ -1,10 +1,11 @@
 """Benchmark suite of issue 6: ``python -m benchmarks.run --out DIR [--quick]``.
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
-``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``machine``) and ``DIR/latest.md``.
-A peer that cannot run here is recorded as ``{"missing": reason}``. Exit status 1 when the suite
-itself broke (a case raised, an available solver failed on every instance, an error is not
-finite, or one of our own entries -- ``ours_*``, learning, node benchmark -- is missing), else 0.
+``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``detector_latency_ms``, ``machine``)
+and ``DIR/latest.md``. A peer that cannot run here is recorded as ``{"missing": reason}``. Exit
+status 1 when the suite itself broke (a case raised, an available solver failed on every instance,
+an error is not finite, or one of our own entries -- ``ours_*``, learning, node benchmark -- is
+missing), else 0.
 """
 from __future__ import annotations
 
@@ -21,12 +22,13 @@ from typing import Callable
 from . import machine
 from .cases import is_missing, missing
 from .config import SuiteConfig
+from .detector_cases import detector_latency
 from .learning_cases import learning_seconds
 from .report import markdown
 from .solver_cases import range_latency, wahba_latency, wahba_scaling
 
 RESULT_KEYS = ("wahba_latency_ms", "wahba_scaling_ms", "ro_latency_ms", "learning_s",
-               "node_throughput_hz", "node_latency_ms", "machine")
+               "node_throughput_hz", "node_latency_ms", "detector_latency_ms", "machine")
 
 
 def _node_case(cfg: SuiteConfig, log) -> dict:
@@ -58,7 +60,7 @@ def _solver_entries(results: dict):
 
 
 #: results of our own code: any of them missing means the suite is broken
-OWN_SECTIONS = ("learning_s", "node_throughput_hz", "node_latency_ms")
+OWN_SECTIONS = ("learning_s", "node_throughput_hz", "node_latency_ms", "detector_latency_ms")
 
 
 def broken_entries(results: dict) -> list[str]:
@@ -99,6 +101,8 @@ def run_suite(cfg: SuiteConfig, out_dir: Path, log: Callable[[str], None] = prin
     if is_missing(node):
         node = {"node_throughput_hz": node, "node_latency_ms": node}
     results.update(node)
+    results["detector_latency_ms"] = _guard("detector", lambda: detector_latency(cfg, log),
+                                            problems, log)
     settings = cfg.settings()
     settings["wall_s"] = round(time.perf_counter() - started, 1)
     results["machine"] = machine.describe(settings)

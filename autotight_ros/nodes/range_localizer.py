@@ -1,6 +1,8 @@
 """``range_localizer``: certified UWB tag position per window of ranges (range-only, paper 000 eq 26).
 
-Subscribes ``ranges`` (``sensor_msgs/Range``, anchor id at the end of ``header.frame_id``) and the
+Subscribes ``ranges`` (``sensor_msgs/Range``; anchor named by ``header.frame_id``: the map entry's
+``frame_id``, ``anchor_id_pattern``, or the trailing integer; others are counted
+``unknown_anchor_frames`` and dropped with a WARN certificate) and the
 anchor map (``map_file`` or the ``map_topic`` cloud); groups ranges into windows (see
 ``range_window.py``: by ``window_s`` of stamp time, a repeated anchor, or once every anchor
 reported) and publishes one ``pose`` (position, identity orientation, unknown rotation variance) and
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
@@ -17,11 +20,13 @@ from sensor_msgs.msg import Range
 
 from autotight_ros.types import Estimate, Status
 from msg_adapters.errors import AdapterError
-from msg_adapters.ranges import range_reading_from_msg
+from msg_adapters.maps import anchor_frames, load_yaml_file
+from msg_adapters.ranges import AnchorResolver, range_reading_from_msg
 from msg_adapters.stamps import ns_to_stamp
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_range_localizer
+from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params, steady_clock
 from .params import Param, ParameterError, positive
 from .qos import sensor_input_qos
@@ -29,15 +34,22 @@ from .range_window import RangeBatch, RangeWindow
 
 NODE_NAME = "range_localizer"
 RANGE_PARAMS = common_params(map_topic="anchors", min_measurements=4, qos_depth=50) + [
-    positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0"),
+    positive("range_sigma", 0.1, "range noise std [m], used when Range.variance is 0",
+             dynamic=True),
     positive("window_s", 0.1, "longest stamp span of one window of ranges [s]"),
     Param("close_on_all_anchors", True, "close a window as soon as every map anchor reported"),
     Param("max_window_ranges", 64, "a window closes when it holds this many ranges", at_least=1),
-]
+    Param("anchor_id_pattern", "", "regex on Range.header.frame_id whose first group is the "
+          "anchor id (after the map's per-anchor frame_id names); empty: trailing integer"),
+] + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 
 
 class RangeLocalizerNode(LocalizerNode):
-    """UWB ranges + anchor map -> certified position (never raises from a callback)."""
+    """UWB ranges + anchor map -> certified position (never raises from a callback).
+    The published position is that of ``tag_frame`` (and of ``base_frame``, which must then be
+    the frame of the tag antenna: range-only gives no orientation to carry a lever arm)."""
+
+    SENSOR_FRAME_PARAM = "tag_frame"
 
     def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
         self._localizer = None
@@ -52,6 +64,17 @@ class RangeLocalizerNode(LocalizerNode):
         p = self.params
         self._window = RangeWindow(p["window_s"], close_on_all_anchors=p["close_on_all_anchors"],
                                    max_ranges=p["max_window_ranges"])
+        frames = {}
+        if p["map_file"]:
+            try:
+                frames = anchor_frames(load_yaml_file(Path(p["map_file"]).expanduser()),
+                                       p["map_file"])
+            except AdapterError as err:
+                raise ParameterError(f"parameter 'map_file': {err}") from err
+        try:
+            self._resolver = AnchorResolver(frames, p["anchor_id_pattern"])
+        except AdapterError as err:
+            raise ParameterError(f"parameter 'anchor_id_pattern': {err}") from err
         try:  # builds the estimator now: a bad constraint set / templates file refuses the start
             self._estimator = make_range_localizer(self.params).estimator
         except EstimatorSetupError as err:
@@ -65,6 +88,16 @@ class RangeLocalizerNode(LocalizerNode):
         self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale),
                           clock=steady_clock())  # runs under use_sim_time without /clock
         self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s")
+
+    def on_params_changed(self, names) -> None:
+        """New thresholds: rebuild the estimator (range_sigma is read per batch)."""
+        try:
+            self._estimator = make_range_localizer(self.params).estimator
+        except EstimatorSetupError as err:
+            self._setup_error = str(err)
+            return
+        if self.point_map is not None:
+            self.on_map_changed()
 
     def on_map_changed(self) -> None:
         self._localizer, self._setup_error = None, ""
@@ -86,8 +119,9 @@ class RangeLocalizerNode(LocalizerNode):
             self.reject(backwards, stamp)
             return
         try:
-            reading = range_reading_from_msg(msg)
+            reading = range_reading_from_msg(msg, self._resolver)
         except AdapterError as err:
+            self.counters["unknown_anchor_frames"] += 1
             self.reject(f"range rejected: {err}", stamp)
             return
         if self.point_map is not None and reading.anchor_id not in self._anchor_ids:
@@ -127,6 +161,7 @@ class RangeLocalizerNode(LocalizerNode):
                                stamp, len(batch))
         sigma = self.params["range_sigma"]
         variances = np.where(batch.variances > 0, batch.variances, sigma ** 2)
+        self.last_input_ids = batch.anchor_ids
         estimate = self._localizer.localize(batch.anchor_ids, batch.ranges,
                                             stamp=batch.stamp_ns * 1e-9,
                                             sigmas=np.sqrt(variances))
@@ -135,7 +170,8 @@ class RangeLocalizerNode(LocalizerNode):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``range_localizer`` (``ros2 run autotight_ros range_localizer``)."""
-    return run_node(RangeLocalizerNode, NODE_NAME, args)
+    return run_node(RangeLocalizerNode, NODE_NAME, args, RANGE_PARAMS,
+                    "Certified UWB tag position per window of ranges (range-only, paper 000).")
 
 
 if __name__ == "__main__":
