@@ -140,9 +140,9 @@ def test_stereo_ransac_front_end_removes_outliers():
     assert pose_errors(robust.pose, gt)[1] < pose_errors(plain.pose, gt)[1]
 
 
-def test_stereo_ransac_with_too_few_inliers_says_all_points_were_kept(monkeypatch):
-    """RANSAC's selection is used only with >= 4 inliers; otherwise every point is kept and the
-    estimate's reason says so (no silent fallback)."""
+def test_stereo_ransac_with_too_few_inliers_is_not_estimated(monkeypatch):
+    """Issue 11: with fewer than 4 RANSAC inliers there is no pose (invalid_input, WARN), never a
+    silent fallback to all points."""
     import autotight_ros.estimators.stereo as stereo
 
     rng = np.random.default_rng(6)
@@ -157,9 +157,10 @@ def test_stereo_ransac_with_too_few_inliers_says_all_points_were_kept(monkeypatc
         return mask
 
     monkeypatch.setattr(stereo, "ransac_inliers", three_inliers)
-    est = StereoLocalizer(cam, lm_map, EstimatorConfig(ransac=True)).localize(np.arange(10), pixels)
-    assert "RANSAC found 3 inliers (< 4): all 10 points kept" in est.reason
-    assert est.n_measurements == 10 and est.n_rejected == 0 and est.certified
+    est = StereoLocalizer(cam, lm_map, EstimatorConfig(ransac=True, ransac_method="epnp")).localize(
+        np.arange(10), pixels)
+    assert "kept 3 inliers of 10" in est.reason
+    assert est.status == "invalid_input" and est.pose is None and not est.certified
 
 
 # --------------------------------------------------------------------------------- range-only
