@@ -361,7 +361,9 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                        trusted=bool(values.get("trusted", False)), chi2=_f(values.get("chi2")),
                        chi2_bound=_f(values.get("chi2_bound")),
                        n_outliers=int(values.get("n_outliers", 0) or 0),
-                       outlier_ids=str(values.get("outlier_ids", "")))
+                       outlier_ids=str(values.get("outlier_ids", "")),
+                       radius_pos_m=_f(values.get("radius_pos_m")),
+                       radius_rot_deg=_f(values.get("radius_rot_deg")))
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:

@@ -26,6 +26,8 @@ import numpy as np
 
 from autotight_ros.linalg import lapack
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators import ambiguity
+from autotight_ros.constraints.check import checked_constraints
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
@@ -34,6 +36,7 @@ from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
+from autotight_ros.sdp import radius
 from autotight_ros.types import Estimate, InvalidMeasurement, Method, Pose, Status, WahbaMeasurements
 
 DEFAULT_MIN_LANDMARKS = 4
@@ -58,6 +61,18 @@ def _position_scaling(s: float) -> np.ndarray:
     return d[:, None] * d
 _COPLANAR_NOTE = ("landmarks are coplanar: tightness is not guaranteed (paper 001 theorem 4 "
                   "needs non-coplanar landmarks)")
+
+
+#: second / first singular value of the centred landmarks below this: (near-)collinear (wording)
+NEAR_COLLINEAR_RATIO = 1e-2
+
+
+_COLLINEAR_NOTE = ("landmarks (near-)collinear: rotation about their line is ambiguous "
+                   "(a certificate additionally needs a small rotation std)")
+
+
+def _near_collinear(ck: "_Checked") -> bool:
+    return ck.note == _COLLINEAR_NOTE
 
 
 class _Checked:
@@ -95,6 +110,8 @@ class _Checked:
             raise InvalidMeasurement("landmarks are collinear (rank of centred landmarks < 2): "
                                      "rotation about their line is not observable")
         self.note = _COPLANAR_NOTE if self.rank == 2 else ""
+        if sv[-1] > 0 and sv[-2] < NEAR_COLLINEAR_RATIO * sv[-1]:
+            self.note = _COLLINEAR_NOTE
         self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
         s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
         self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0
@@ -229,6 +246,14 @@ class _WahbaAdapter:
     def theta_from_x(self, x) -> Pose:
         return self.lifter.theta_from_x(x)
 
+    def radius_units(self, lifted_radius: float, x) -> tuple[float, float]:
+        """Lifted radius R -> (metres, degrees) (docs/certificate-radius.md, "Wahba"): |dC|_F <= R
+        bounds the angle through |dC|_F = 2 sqrt(2) sin(theta/2); the camera position
+        p = s C^T u + m_bar (u = t'' - p_bar) moves by <= s (|du| + |dC| |u|) <= s R sqrt(1+|u|^2)."""
+        u = np.asarray(x, dtype=float)[9:12] - self.cond.p_bar
+        pos = self.cond.scale * lifted_radius * math.sqrt(1.0 + float(u @ u))
+        return pos, radius.rotation_radius_deg(lifted_radius)
+
     def x_norm_sq_bound(self, cost_upper: float) -> float:
         """|x*|^2 = |C|_F^2 + |t*|^2 + 1 <= 4 + (sqrt(f_hat / lambda_min(sum W)) + |t_C|max)^2,
         since for fixed C the cost is >= (t - t_C)^T (sum W) (t - t_C) and
@@ -268,7 +293,7 @@ class WahbaEstimator:
         return self.config.min_measurements or DEFAULT_MIN_LANDMARKS
 
     def _build_core(self, parameters) -> SolverCore:
-        As = self.provider.constraints(self.lifter, parameters)
+        As = checked_constraints(self.provider, self.lifter, parameters)
         return SolverCore(self.lifter.get_A0(), As, self.config, frame=RotationFrame.detect)
 
     def estimate(self, meas: WahbaMeasurements, init: Optional[Pose] = None,
@@ -323,13 +348,23 @@ class WahbaEstimator:
         pose = cond.to_original(res.theta)
         est = Estimate(status=res.status, certified=res.certified, method=res.method, pose=pose,
                        position=pose.position, svr=res.svr, rdg=res.rdg, cost=res.cost,
-                       dual_cost=res.dual_cost, reason=res.reason, timings=timings)
+                       dual_cost=res.dual_cost, reason=res.reason, timings=timings,
+                       radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
         t0 = time.perf_counter()
         observable = False
         if res.H is not None:
             est.covariance, why, observable = self._information(res.H, cond, pose)
             if why:
                 est.reason = (est.reason + "; " if est.reason else "") + why
+        if est.certified and observable:
+            rot_std = ambiguity.rotation_not_determined(est.covariance, self.config.thresholds)
+            if rot_std is not None:
+                est.status, est.certified = Status.NOT_CERTIFIED, False
+                line = ("landmarks (near-)collinear: rotation about their line is not determined"
+                        if _near_collinear(checked) else "rotation not determined by the data")
+                est.reason = (est.reason + "; " if est.reason else "") + (
+                    f"{line} (rotation std {rot_std:.3g} deg > "
+                    f"{self.config.thresholds.max_rotation_std_deg:g} deg)")
         if est.certified and not observable:
             est.status, est.certified = Status.NOT_CERTIFIED, False
             est.reason = (est.reason + "; " if est.reason else "") + (
