@@ -204,6 +204,8 @@ class Estimate:
     chi2_dof: int = 0
     consistent: Optional[bool] = None
     outlier_ids: list = field(default_factory=list)   # landmarks the robust front end rejected
+    radius_pos_m: float = float("inf")    # every global optimum lies within this distance [m]
+    radius_rot_deg: float = float("inf")  # and this rotation angle [deg] (NaN: no rotation)
 
     @property
     def ok(self) -> bool:

@@ -33,6 +33,9 @@
     ransac_method: points3       # points3 (3-point + chi2 gate) | epnp (OpenCV)
     ransac_reprojection_px: 3.0  # px, left image
     process_period_s: 0.001      # s, solve delay of keypoints parked during a solve
+    max_keypoints: 5000          # larger keypoint clouds are rejected with a reason
+    stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
+    max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone
     # Frames (REP-103/105): the pose published is base_frame's (camera_frame's when empty).
     camera_frame: camera_left_optical
     base_frame: ""

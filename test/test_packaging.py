@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parent.parent
 ROSDEP_KEY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
               "cv2": "python3-opencv", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm",
               "tf2_ros": "tf2_ros_py"}
-PIP_ONLY = {"cvxpy", "clarabel", "rosbags", "mcap", "gtsam", "numba"}
+PIP_ONLY = {"cvxpy", "clarabel", "rosbags", "mcap", "gtsam", "dask", "distributed", "numba"}
 OWN = {"autotight_ros", "msg_adapters"}
 
 
@@ -56,7 +56,7 @@ def test_pip_install_gives_working_console_scripts(tmp_path):
         pytest.skip("this setuptools cannot build wheels (pin wheel from requirements.txt)")
     assert done.returncode == 0, done.stderr
     for exe in ("stereo_localizer", "range_localizer", "stereo_tag_detector", "autotight-learn",
-                "autotight-bag", "autotight-replay"):
+                "autotight-bag", "autotight-replay", "autotight-eval", "autotight-study"):
         assert (prefix / "bin" / exe).is_file(), exe
     share = prefix / "share" / "autotight_ros"
     assert (share / "config" / "stereo_localizer.yaml").is_file()

@@ -59,10 +59,13 @@ class PoseRecord:
     n_outliers: int = 0                      # landmarks rejected by the RANSAC front end
     outlier_ids: str = ""
     position_mahalanobis2: float = math.nan  # e^T Sigma_pos^-1 e of the position error (published cov)
+    radius_pos_m: float = math.nan           # certificate radius (docs/certificate-radius.md)
+    radius_rot_deg: float = math.nan
 
     def row(self) -> dict:
         d = asdict(self)
         d.pop("local_classes")
+        radii = {k: d.pop(k) for k in ("radius_pos_m", "radius_rot_deg")}  # added columns: last
         for key, n in (("position", 3), ("quat_xyzw", 4), ("gt_position", 3), ("gt_quat_xyzw", 4)):
             vals = d.pop(key)
             names = ("x", "y", "z") if n == 3 else ("qx", "qy", "qz", "qw")
@@ -71,6 +74,7 @@ class PoseRecord:
                     vals[k] if vals is not None else math.nan
         for c in CLASSES:
             d[f"local_{c}"] = self.local_classes.get(c, 0)
+        d.update(radii)
         return d
 
 

@@ -25,6 +25,7 @@ import functools
 import json
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from autotight_ros.atomic_io import write_text_atomic
 from autotight_ros.types import PointMap
 
 from autotight_ros.errors import AutotightError
@@ -47,6 +49,12 @@ REQUIRED_TOPICS = {
     "stereo": (T.KEYPOINTS, T.LANDMARK_MAP, T.CAMERA_INFO_LEFT, T.CAMERA_INFO_RIGHT),
     "range": (T.RANGES, T.ANCHOR_MAP),
 }
+
+
+# Process-wide state touched by a replay: the discovery env var around rclpy.init, and pyplot.
+# Concurrent replays in threads of one process (a multi-threaded Dask worker) take these locks.
+_ENV_LOCK = threading.Lock()
+_PLOT_LOCK = threading.Lock()
 
 
 class ReplayError(AutotightError, RuntimeError):
@@ -214,16 +222,19 @@ class NodeHarness:
         # Isolation: with discovery OFF the context talks only to itself, so another process on the
         # same ROS_DOMAIN_ID (a parallel replay or test) cannot inject or steal messages.
         # AUTOTIGHT_REPLAY_DISCOVERY=LOCALHOST lets e.g. `ros2 topic echo` watch a replay instead.
-        saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("AUTOTIGHT_REPLAY_DISCOVERY", "OFF")
-        self.context = rclpy.Context()
-        try:
-            rclpy.init(context=self.context)
-        finally:
-            if saved is None:
-                os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-            else:
-                os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+        # rcl_init reads the variable once, into this context's options; the lock keeps another
+        # thread's save/restore from interleaving with ours.
+        with _ENV_LOCK:
+            saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("AUTOTIGHT_REPLAY_DISCOVERY", "OFF")
+            self.context = rclpy.Context()
+            try:
+                rclpy.init(context=self.context)
+            finally:
+                if saved is None:
+                    os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+                else:
+                    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
         self.kind = node_kind
         remaps = ["--ros-args", "-r", f"pose:={T.OUT_POSE}", "-r", f"certificate:={T.OUT_CERTIFICATE}",
                   "-r", f"keypoints:={T.KEYPOINTS}", "-r", f"ranges:={T.RANGES}"]
@@ -350,7 +361,9 @@ def _records(harness: NodeHarness, rec: Recording, inputs: list[InputMessage], a
                        trusted=bool(values.get("trusted", False)), chi2=_f(values.get("chi2")),
                        chi2_bound=_f(values.get("chi2_bound")),
                        n_outliers=int(values.get("n_outliers", 0) or 0),
-                       outlier_ids=str(values.get("outlier_ids", "")))
+                       outlier_ids=str(values.get("outlier_ids", "")),
+                       radius_pos_m=_f(values.get("radius_pos_m")),
+                       radius_rot_deg=_f(values.get("radius_rot_deg")))
         pose = poses.get(stamp)
         R_est = None
         if pose is not None:
@@ -486,8 +499,9 @@ def replay(bag, out_dir, opts: ReplayOptions, local_study: Optional[Callable] = 
     if opts.write_plots:
         from .plots import write_all
 
-        write_all(records, out_dir, opts.node == "stereo", f"{rec.name} ({opts.node})")
-    (out_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2, sort_keys=True))
+        with _PLOT_LOCK:
+            write_all(records, out_dir, opts.node == "stereo", f"{rec.name} ({opts.node})")
+    write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2, sort_keys=True))
     return summary
 
 

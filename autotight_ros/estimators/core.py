@@ -11,6 +11,10 @@ the sound lower bound of ``sdp.result.certified_lower_bound``).
   lower bound. Certified iff ``SVR >= svr_min`` and ``RDG <= rdg_max``. If the SDP's own multipliers
   do not give a tight enough bound (solver accuracy), the polished candidate is also certified by
   the least-squares certificate (which is sound on its own).
+
+Both strategies then require the certificate radius (docs/certificate-radius.md) to be below
+``radius_pos_max_m`` / ``radius_rot_max_deg`` (:func:`radius_verdict`), and report "constraints
+are wrong" (``solver_error``) when the lower bound exceeds the feasible cost beyond round-off.
 """
 from __future__ import annotations
 
@@ -73,6 +77,9 @@ class ProblemAdapter(Protocol):
     def x_norm_sq_bound(self, cost_upper: float) -> float:
         """``B >= |x*|^2`` of any global minimiser with cost at most ``cost_upper``."""
 
+    def radius_units(self, lifted_radius: float, x) -> tuple[float, float]:
+        """(metres, degrees) of a lifted certificate radius (docs/certificate-radius.md)."""
+
 
 @dataclass
 class CoreResult:
@@ -88,6 +95,28 @@ class CoreResult:
     status: Status = Status.NOT_CERTIFIED
     timings: dict = field(default_factory=dict)
     fast_certificate: bool = False
+    radius_pos_m: float = float("inf")    # any global optimum lies within this of the estimate
+    radius_rot_deg: float = float("inf")  # (docs/certificate-radius.md); inf: nothing proved
+
+
+CONSTRAINTS_WRONG = "constraints are wrong"
+
+
+def radius_verdict(prob, lifted_radius: float, x, thresholds) -> tuple[float, float, str]:
+    """(radius_pos_m, radius_rot_deg, why-not) of a lifted radius through the problem's
+    conditioning; why-not is empty when both are within the named thresholds
+    (``TightnessThresholds.radius_pos_max_m`` / ``radius_rot_max_deg``)."""
+    pos, rot = prob.radius_units(lifted_radius, x)
+    over = []
+    if not pos <= thresholds.radius_pos_max_m:
+        over.append(f"position radius {pos:.3g} m > {thresholds.radius_pos_max_m:g} m")
+    if not (rot <= thresholds.radius_rot_max_deg or np.isnan(rot)):
+        over.append(f"rotation radius {rot:.3g} deg > {thresholds.radius_rot_max_deg:g} deg")
+    why = ""
+    if over:
+        why = ("global optimum not unique within the thresholds (" + ", ".join(over) +
+               "): another pose may fit the data equally well")
+    return pos, rot, why
 
 
 class SolverCore:
@@ -118,7 +147,7 @@ class SolverCore:
         x = prob.lift(theta)
         # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
         return self.certifier.certify(prob.Q, x, lambda: prob.x_norm_sq_bound(float(x @ prob.Q @ x)),
-                                      use_sdp=use_sdp)
+                                      use_sdp=use_sdp, x_is_lift=True)
 
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
         out = CoreResult(method=Method.LOCAL_CERTIFY)
@@ -131,6 +160,16 @@ class SolverCore:
         out.timings["certify"] = (time.perf_counter() - t0) * 1e3
         out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
             theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
+        if cert.inconsistent:
+            out.status = Status.SOLVER_ERROR
+            out.reason = cert.reason if cert.reason.startswith(CONSTRAINTS_WRONG) else (
+                f"{CONSTRAINTS_WRONG}: {cert.reason}")
+            return out
+        x = prob.lift(theta)
+        out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(
+            prob, cert.radius, x, self.config.thresholds)
+        if cert.certified and why:
+            cert.certified, cert.reason = False, why
         if cert.certified:
             out.certified, out.status, out.fast_certificate = True, Status.CERTIFIED, True
             out.method = Method.local(cert.method)
@@ -174,17 +213,33 @@ class SolverCore:
         out.theta, out.svr, out.cost, out.dual_cost, out.rdg, out.H = theta, res.svr, f, lower, gap, res.H
         thr = self.config.thresholds
         rank_one = res.svr >= thr.svr_min
-        if rank_one and gap > thr.rdg_max:
-            # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers
+        # the radius proof with the SDP's own dual H; a bound above the feasible cost beyond
+        # round-off means the constraints are wrong
+        lifted, inconsistent = self.certifier.radius_of(prob.Q, x, res.rho, res.lam, bound)
+        why = radius_verdict(prob, lifted, x, thr)[2]
+        if rank_one and (gap > thr.rdg_max or why) and not inconsistent:
+            # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers;
+            # any valid multipliers prove both the bound and a radius, so the better one is kept
             cert = self.certifier.certify(prob.Q, x, bound, use_sdp=False,
-                                          multipliers=(res.rho, res.lam))
+                                          multipliers=(res.rho, res.lam), x_is_lift=True)
+            inconsistent = inconsistent or cert.inconsistent
             if cert.certified:
                 out.dual_cost, out.rdg, out.H = cert.dual_cost, cert.rdg, cert.H
-                gap = cert.rdg
+                gap, lifted = cert.rdg, min(lifted, cert.radius)
         out.certified = bool(rank_one and gap <= thr.rdg_max)
+        out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(prob, lifted, x, thr)
         out.timings["extract"] = (time.perf_counter() - t0) * 1e3
+        if inconsistent:
+            out.certified, out.status = False, Status.SOLVER_ERROR
+            out.reason = (f"{CONSTRAINTS_WRONG}: the SDP's lower bound {lower:.6g} is above the "
+                          f"feasible cost {f:.6g} beyond round-off, or a constraint is violated "
+                          "by the lift of a valid pose")
+            return out
+        if out.certified and why:
+            out.certified = False
+            out.reason = why
         out.status = Status.CERTIFIED if out.certified else Status.NOT_CERTIFIED
-        if not out.certified:
+        if not out.certified and not out.reason:
             out.reason = (f"SDP not tight: SVR {res.svr:.3g} (min {thr.svr_min:g}), "
                           f"RDG {gap:.3g} (max {thr.rdg_max:g})")
         return out
