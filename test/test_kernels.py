@@ -168,3 +168,68 @@ def test_estimate_many_equals_one_estimate_per_pose():
     assert batch[-1].status == "invalid_input"
     with pytest.raises(ValueError):
         est.estimate_many(meas, inits=[None])
+
+
+def test_radius_and_mirror_kernels_match_the_numpy_functions():
+    """kernels/radius.py against sdp.radius.lifted_radius and ambiguity.mirror_through_plane,
+    on certificate matrices of real candidates and on the cases where nothing can be proved."""
+    from autotight_ros.estimators.ambiguity import mirror_through_plane
+    from autotight_ros.kernels import radius as kr
+    from autotight_ros.linalg import lapack
+    from autotight_ros.sdp.radius import lifted_radius
+    est = WahbaEstimator(EstimatorConfig())
+    cert = est._core.certifier
+    cases = []
+    for meas in _instances(2):
+        ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
+        x = ad.lift(ad.local_solve(None))
+        Qn = ad.Q / q_scale_of(ad.Q)
+        MX = (cert._mats_rows @ x).reshape(-1, len(x))  # row k = M_k x, as certify builds it
+        y, _ = cert._min_norm_multipliers(MX, -Qn @ x)
+        H = cert._certificate_matrix(Qn, y)
+        cost = float(x @ Qn @ x)
+        rho = float(y[0] / cert.constraints.norms[0])
+        scale = 1.0 + float(np.abs(y).sum())
+        for B in (float(x @ x), 1e3, float("inf"), 0.0, float("nan")):
+            cases.append((H, x, cost, rho, cert.h_index, B, scale))
+    rng = np.random.default_rng(3)
+    for shift in (1.0, -0.01, -5.0):  # positive definite, slightly and clearly indefinite
+        A = rng.standard_normal((13, 13))
+        H = A @ A.T / 13 + shift * np.eye(13)
+        x = rng.standard_normal(13)
+        cases.append((H, x, 0.3, -0.2, 12, 40.0, 2.0))
+        cases.append((H, x, 0.3, -0.2, 12, 40.0, 1e14))  # round-off swamps l_2: inf
+    for H, x, cost, rho, h, B, scale in cases[::5]:  # the inconsistency allowance of certify
+        y = rng.standard_normal(len(cert.constraints.mats))
+        n, m = len(x), len(y)
+        viol = (cert._mats_rows @ x).reshape(m, n) @ x
+        viol[0] -= cert._h_target
+        ref = float(np.abs(y) @ np.abs(viol)) + 256.0 * np.finfo(float).eps * (
+            1.0 + np.abs(y).sum()) * (1.0 + x @ x + abs(cost))
+        assert kr.roundoff(cert._mats_rows, x, cert._h_target, y, cost) == pytest.approx(ref, rel=1e-12)
+    for _ in range(5):
+        A = rng.standard_normal((6, 6))
+        cov = A @ A.T
+        assert kr.max_rotation_variance(cov) == pytest.approx(np.linalg.eigvalsh(cov[3:, 3:])[-1],
+                                                              rel=1e-12)
+    cov[4, 4] = np.inf
+    assert np.isnan(kr.max_rotation_variance(cov))
+    finite = 0
+    for H, x, cost, rho, h, B, scale in cases:
+        w, V = lapack.eigh(H)
+        ref = lifted_radius(w, V, x, cost, rho, h, B, scale)
+        got = kr.eigh_radius(H, x, cost, rho, h, B, scale)
+        if np.isfinite(ref):
+            finite += 1
+            assert got == pytest.approx(ref, rel=1e-9)
+        else:
+            assert got == ref == float("inf")
+    assert 0 < finite < len(cases)
+    bad = cases[0][0].copy()
+    bad[0, 1] = np.nan
+    assert kr.eigh_radius(bad, cases[0][1], 0.1, 0.0, 0, 1.0, 1.0) == float("inf")
+    for n in (3, 4, 8, 30):
+        pts = rng.standard_normal((n, 3)) * [5.0, 4.0, 0.3 if n > 3 else 1.0]
+        p = rng.standard_normal(3)
+        assert np.allclose(kr.mirror_through_plane(pts, p), mirror_through_plane(pts, p),
+                           atol=1e-12)

@@ -21,6 +21,11 @@ from typing import Optional
 
 import numpy as np
 
+from autotight_ros.kernels import COMPILED
+
+if COMPILED:
+    from autotight_ros.kernels import radius as _kr
+
 
 def mirror_through_plane(points: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Reflection of p through the best-fit (least-squares) plane of ``points`` (N, 3)."""
@@ -35,7 +40,9 @@ def range_mirror(prob, theta_c: np.ndarray, cost_c: float, n: int, weighted: boo
     conditioned estimate ``theta_c`` is ambiguous (module docstring), else None.
     ``prob``: the range ProblemAdapter (local_solve, lift, Q, meas)."""
     anchors = np.asarray(prob.meas.anchors, dtype=float)
-    start = mirror_through_plane(anchors, np.asarray(theta_c, dtype=float).reshape(3))
+    theta = np.asarray(theta_c, dtype=float).reshape(3)
+    start = (_kr.mirror_through_plane(np.ascontiguousarray(anchors), np.ascontiguousarray(theta))
+             if COMPILED else mirror_through_plane(anchors, theta))
     twin = np.asarray(prob.local_solve(start), dtype=float).reshape(3)
     if not np.all(np.isfinite(twin)):
         return None
@@ -57,7 +64,11 @@ def rotation_not_determined(covariance: Optional[np.ndarray], thresholds) -> Opt
     (no covariance: inf)."""
     if covariance is None:
         return float("inf")
-    rot = np.asarray(covariance, dtype=float)[3:, 3:]
-    ev = np.linalg.eigvalsh(0.5 * (rot + rot.T))
-    std = math.degrees(math.sqrt(max(float(ev[-1]), 0.0)))
+    cov = np.asarray(covariance, dtype=float)
+    if COMPILED:
+        top = float(_kr.max_rotation_variance(np.ascontiguousarray(cov)))
+    else:
+        rot = cov[3:, 3:]
+        top = float(np.linalg.eigvalsh(0.5 * (rot + rot.T))[-1])
+    std = math.degrees(math.sqrt(max(top, 0.0)))
     return std if not std <= thresholds.max_rotation_std_deg else None

@@ -56,6 +56,7 @@ from autotight_ros.linalg.svec import svec
 
 if COMPILED:
     from autotight_ros.kernels import certificate as _kc
+    from autotight_ros.kernels import radius as _kr
 
 
 #: the QR fast path of the min-norm multipliers needs its kept triangle this well conditioned
@@ -405,6 +406,10 @@ class Certifier:
         """Largest amount by which a sound lower bound may exceed the cost of the feasible x
         through float round-off and the candidate's own tiny infeasibility (conditioned units):
         x^T H x = cost + rho + sum_k y_k viol_k >= lambda_min |x|^2 (docs/certificate-radius.md)."""
+        if COMPILED:
+            return float(_kr.roundoff(self._mats_rows, np.ascontiguousarray(x, dtype=float),
+                                      float(self._h_target), np.ascontiguousarray(y, dtype=float),
+                                      float(cost_n)))
         n, m = self.constraints.n, len(self.constraints.mats)
         viol = (self._mats_rows @ x).reshape(m, n) @ x
         viol[0] -= self._h_target
@@ -413,10 +418,16 @@ class Certifier:
                 + radius.DELTA_FACTOR * radius.EPS * scale * (1.0 + float(x @ x) + abs(cost_n)))
 
     def lifted_radius(self, Hn, x, cost_n, rho_n, y, bound) -> float:
-        """sdp/radius.py's bound for the conditioned certificate matrix Hn (||Qn||_F = 1)."""
+        """sdp/radius.py's bound for the conditioned certificate matrix Hn (||Qn||_F = 1);
+        under the numba backend the same formula in one compiled call (kernels/radius.py)."""
+        B, scale_h = bound(), 1.0 + float(np.sum(np.abs(y)))
+        if COMPILED:
+            return float(_kr.eigh_radius(np.ascontiguousarray(Hn, dtype=float),
+                                         np.ascontiguousarray(x, dtype=float), float(cost_n),
+                                         float(rho_n), self.h_index,
+                                         float("inf") if B is None else float(B), scale_h))
         w, V = lapack.eigh(Hn)
-        return radius.lifted_radius(w, V, x, cost_n, rho_n, self.h_index, bound(),
-                                    1.0 + float(np.sum(np.abs(y))))
+        return radius.lifted_radius(w, V, x, cost_n, rho_n, self.h_index, B, scale_h)
 
     def radius_of(self, Q, x_hat, rho: float, lam, bound) -> tuple[float, bool]:
         """(lifted radius, inconsistent) for multipliers (rho, lam) in the caller's units (e.g.

@@ -1,0 +1,117 @@
+"""Compiled arithmetic of the certificate radius (``sdp.radius.lifted_radius``, derivation in
+docs/certificate-radius.md) and of the range-only mirror start (``estimators.ambiguity``).
+
+Arrays in, numbers out: the same formulas as the numpy functions they replace, written as one
+compiled call so that a certified pose pays one dispatch instead of ~20 numpy calls. The
+thresholds (certify or not, ambiguous or not) stay in the Python callers, shared by both backends;
+test/test_kernels.py checks these kernels against the numpy functions.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autotight_ros.kernels.backend import njit
+from autotight_ros.sdp.radius import DELTA_FACTOR, EPS
+
+
+@njit
+def eigh_radius(H, x, cost, rho, h_index, B, scale_h):
+    """``sdp.radius.lifted_radius`` of the eigen-decomposition of the symmetric H (dsyevd, lower
+    triangle, as ``linalg.lapack.eigh``); ``B = inf`` when no bound on |x*|^2 is known.
+    inf when nothing can be proved (also for a non-finite H)."""
+    n = H.shape[0]
+    inf = np.inf
+    if n < 2 or not (math.isfinite(cost) and math.isfinite(rho)):
+        return inf
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(H[i, j]):
+                return inf
+    w, V = np.linalg.eigh(H)
+    for i in range(n):
+        if not math.isfinite(w[i]):
+            return inf
+    delta = DELTA_FACTOR * EPS * max(scale_h, 1.0)
+    if not B > 0 or math.isnan(B):
+        return inf
+    gap = max(cost + rho, 0.0) + DELTA_FACTOR * EPS * (abs(cost) + abs(rho))
+    l1, l2 = w[0], w[1] - delta
+    if not l2 > 0:
+        return inf
+    negative = max(0.0, -l1) + delta
+    if not math.isfinite(B):
+        return inf
+    r = math.sqrt((gap + negative * B) / l2)
+    v1 = np.ascontiguousarray(V[:, 0])
+    p = 0.0
+    for i in range(n):
+        p += v1[i] * x[i]
+    ww = 0.0
+    for i in range(n):
+        d = x[i] - p * v1[i]
+        ww += d * d
+    vh = abs(v1[h_index])
+    if not vh > 1e-12:
+        return inf
+    return (r + math.sqrt(ww)) / vh
+
+
+@njit
+def mirror_through_plane(points, p):
+    """Reflection of p through the least-squares plane of ``points`` (N, 3): normal = last right
+    singular vector of the centred points (``estimators.ambiguity.mirror_through_plane``)."""
+    m = points.shape[0]
+    c = np.zeros(3)
+    for i in range(m):
+        for j in range(3):
+            c[j] += points[i, j]
+    c /= m
+    P = np.empty((m, 3))
+    for i in range(m):
+        for j in range(3):
+            P[i, j] = points[i, j] - c[j]
+    normal = np.linalg.svd(P)[2][-1]
+    s = 0.0
+    for j in range(3):
+        s += (p[j] - c[j]) * normal[j]
+    return p - 2.0 * s * normal
+
+
+@njit
+def roundoff(mats_rows, x, h_target, y, cost_n):
+    """``sdp.certificate.Certifier._roundoff``: sum_k |y_k| |x^T M_k x - b_k| plus the float
+    round-off allowance ``DELTA_FACTOR eps (1 + sum|y|) (1 + |x|^2 + |cost|)``."""
+    n = x.shape[0]
+    m = mats_rows.shape[0] // n
+    v = mats_rows @ x                     # row block k: M_k x
+    total = 0.0
+    for k in range(m):
+        s = 0.0
+        for i in range(n):
+            s += v[k * n + i] * x[i]
+        if k == 0:
+            s -= h_target
+        total += abs(y[k]) * abs(s)
+    scale = 1.0
+    for k in range(y.shape[0]):
+        scale += abs(y[k])
+    xx = 0.0
+    for i in range(n):
+        xx += x[i] * x[i]
+    return total + DELTA_FACTOR * EPS * scale * (1.0 + xx + abs(cost_n))
+
+
+@njit
+def max_rotation_variance(covariance):
+    """Largest eigenvalue of the symmetrised rotation block ``[3:, 3:]`` of a 6x6 pose covariance
+    (``estimators.ambiguity.rotation_not_determined``); nan when that block is not finite."""
+    rot = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            a = 0.5 * (covariance[3 + i, 3 + j] + covariance[3 + j, 3 + i])
+            if not math.isfinite(a):
+                return np.nan
+            rot[i, j] = a
+    return np.linalg.eigvalsh(rot)[2]
