@@ -176,7 +176,8 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
     from autotight_ros.estimators.ambiguity import mirror_through_plane
     from autotight_ros.kernels import radius as kr
     from autotight_ros.linalg import lapack
-    from autotight_ros.sdp.radius import lifted_radius
+    from autotight_ros.sdp.radius import DELTA_FACTOR, EPS, lifted_radius
+    TOL = DELTA_FACTOR * EPS
     est = WahbaEstimator(EstimatorConfig())
     cert = est._core.certifier
     cases = []
@@ -204,9 +205,10 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
         n, m = len(x), len(y)
         viol = (cert._mats_rows @ x).reshape(m, n) @ x
         viol[0] -= cert._h_target
-        ref = float(np.abs(y) @ np.abs(viol)) + 256.0 * np.finfo(float).eps * (
+        ref = float(np.abs(y) @ np.abs(viol)) + TOL * (
             1.0 + np.abs(y).sum()) * (1.0 + x @ x + abs(cost))
-        assert kr.roundoff(cert._mats_rows, x, cert._h_target, y, cost) == pytest.approx(ref, rel=1e-12)
+        got = kr.roundoff(cert._mats_rows, x, cert._h_target, y, cost, TOL)
+        assert got == pytest.approx(ref, rel=1e-12)
     for _ in range(5):
         A = rng.standard_normal((6, 6))
         cov = A @ A.T
@@ -218,7 +220,7 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
     for H, x, cost, rho, h, B, scale in cases:
         w, V = lapack.eigh(H)
         ref = lifted_radius(w, V, x, cost, rho, h, B, scale)
-        got = kr.eigh_radius(H, x, cost, rho, h, B, scale)
+        got = kr.eigh_radius(H, x, cost, rho, h, B, scale, TOL)
         if np.isfinite(ref):
             finite += 1
             assert got == pytest.approx(ref, rel=1e-9)
@@ -227,7 +229,7 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
     assert 0 < finite < len(cases)
     bad = cases[0][0].copy()
     bad[0, 1] = np.nan
-    assert kr.eigh_radius(bad, cases[0][1], 0.1, 0.0, 0, 1.0, 1.0) == float("inf")
+    assert kr.eigh_radius(bad, cases[0][1], 0.1, 0.0, 0, 1.0, 1.0, TOL) == float("inf")
     for n in (3, 4, 8, 30):
         pts = rng.standard_normal((n, 3)) * [5.0, 4.0, 0.3 if n > 3 else 1.0]
         p = rng.standard_normal(3)

@@ -49,6 +49,9 @@ def test_checker_detects_a_broken_certifier(tool, monkeypatch):
 
     monkeypatch.setattr(certificate, "rdg", lambda *args, **kwargs: 0.0)
     monkeypatch.setattr(certificate.radius, "lifted_radius", lambda *args, **kwargs: 0.0)
+    # the numba backend computes the radius in one kernel call (kernels/radius.py): patch the
+    # certifier's own entry point as well, so the fault reaches both backends
+    monkeypatch.setattr(certificate.Certifier, "lifted_radius", lambda *args, **kwargs: 0.0)
     checker = tool.Checker()
     false = 0
     for index in range(10, 60, 12):          # Wahba planted local minima (family 5)

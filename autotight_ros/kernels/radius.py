@@ -13,13 +13,13 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
-from autotight_ros.sdp.radius import DELTA_FACTOR, EPS
 
 
 @njit
-def eigh_radius(H, x, cost, rho, h_index, B, scale_h):
+def eigh_radius(H, x, cost, rho, h_index, B, scale_h, tol):
     """``sdp.radius.lifted_radius`` of the eigen-decomposition of the symmetric H (dsyevd, lower
-    triangle, as ``linalg.lapack.eigh``); ``B = inf`` when no bound on |x*|^2 is known.
+    triangle, as ``linalg.lapack.eigh``); ``B = inf`` when no bound on |x*|^2 is known;
+    ``tol = sdp.radius.DELTA_FACTOR * EPS`` (passed in: kernels sit below sdp).
     inf when nothing can be proved (also for a non-finite H)."""
     n = H.shape[0]
     inf = np.inf
@@ -33,10 +33,10 @@ def eigh_radius(H, x, cost, rho, h_index, B, scale_h):
     for i in range(n):
         if not math.isfinite(w[i]):
             return inf
-    delta = DELTA_FACTOR * EPS * max(scale_h, 1.0)
+    delta = tol * max(scale_h, 1.0)
     if not B > 0 or math.isnan(B):
         return inf
-    gap = max(cost + rho, 0.0) + DELTA_FACTOR * EPS * (abs(cost) + abs(rho))
+    gap = max(cost + rho, 0.0) + tol * (abs(cost) + abs(rho))
     l1, l2 = w[0], w[1] - delta
     if not l2 > 0:
         return inf
@@ -80,9 +80,9 @@ def mirror_through_plane(points, p):
 
 
 @njit
-def roundoff(mats_rows, x, h_target, y, cost_n):
+def roundoff(mats_rows, x, h_target, y, cost_n, tol):
     """``sdp.certificate.Certifier._roundoff``: sum_k |y_k| |x^T M_k x - b_k| plus the float
-    round-off allowance ``DELTA_FACTOR eps (1 + sum|y|) (1 + |x|^2 + |cost|)``."""
+    round-off allowance ``tol (1 + sum|y|) (1 + |x|^2 + |cost|)``, tol = DELTA_FACTOR eps."""
     n = x.shape[0]
     m = mats_rows.shape[0] // n
     v = mats_rows @ x                     # row block k: M_k x
@@ -100,7 +100,7 @@ def roundoff(mats_rows, x, h_target, y, cost_n):
     xx = 0.0
     for i in range(n):
         xx += x[i] * x[i]
-    return total + DELTA_FACTOR * EPS * scale * (1.0 + xx + abs(cost_n))
+    return total + tol * scale * (1.0 + xx + abs(cost_n))
 
 
 @njit

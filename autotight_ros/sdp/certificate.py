@@ -409,7 +409,7 @@ class Certifier:
         if COMPILED:
             return float(_kr.roundoff(self._mats_rows, np.ascontiguousarray(x, dtype=float),
                                       float(self._h_target), np.ascontiguousarray(y, dtype=float),
-                                      float(cost_n)))
+                                      float(cost_n), radius.DELTA_FACTOR * radius.EPS))
         n, m = self.constraints.n, len(self.constraints.mats)
         viol = (self._mats_rows @ x).reshape(m, n) @ x
         viol[0] -= self._h_target
@@ -425,7 +425,8 @@ class Certifier:
             return float(_kr.eigh_radius(np.ascontiguousarray(Hn, dtype=float),
                                          np.ascontiguousarray(x, dtype=float), float(cost_n),
                                          float(rho_n), self.h_index,
-                                         float("inf") if B is None else float(B), scale_h))
+                                         float("inf") if B is None else float(B), scale_h,
+                                         radius.DELTA_FACTOR * radius.EPS))
         w, V = lapack.eigh(Hn)
         return radius.lifted_radius(w, V, x, cost_n, rho_n, self.h_index, B, scale_h)
 
