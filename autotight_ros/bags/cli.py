@@ -36,6 +36,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="convert the files as published (no datasets/starloc_corrections.py table)")
     sl.add_argument("--csv-ground-truth", action="store_true",
                     help="ground truth from the csv cam_* columns instead of rig pose x constant transform")
+    sl.add_argument("--no-time-offset", action="store_true",
+                    help="ground truth at the detection time stamps (no estimated time offset, datasets/gt_time.py)")
     sl.add_argument("--no-noise-calibration", action="store_true",
                     help="pixel noise from the ground-truth pixels instead of the calibration fixed point")
     sn = csub.add_parser("starrynight", help="the starrynight dataset3.mat")
@@ -76,6 +78,7 @@ def build_recording(args) -> Recording:
                                calibrated_ranges=not args.raw_ranges, start_s=args.start_s,
                                duration_s=args.duration_s, corrections=not args.no_corrections,
                                ground_truth="csv" if args.csv_ground_truth else "rig",
+                               time_offset=None if args.no_time_offset else "auto",
                                calibrate_noise=not args.no_noise_calibration)
     from .convert_starrynight import convert_starrynight
 

@@ -10,6 +10,9 @@ Ground truth (issue 11, :func:`convert_starloc` defaults): the corrections table
 are the rig pose x one constant rig-to-camera transform estimated robustly per run
 (``datasets/rig_camera.py``; ``info["n_glitch_rows"]`` counts csv rows whose ``cam_*`` disagree);
 csv rows with non-finite values are dropped and counted (``n_dropped_nonfinite_rows``).
+Time (issue 11): the ground truth of each frame is the pose at ``t + dt`` with ``dt`` estimated
+from the run (``datasets/gt_time.py``; the audit finds the mocap 35-95 ms off the images);
+``info["gt_time_offset"]`` records dt and the method; ``time_offset=None`` disables it.
 Pixel noise (issue 11): estimated by the calibration fixed point
 (``calibration/stereo_noise.py``, started at ``CALIBRATION_START_SIGMA_PX``) from post-fit
 residuals, never from the ground-truth pixels; ``info["detections"]`` marks real detections
@@ -57,7 +60,8 @@ def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id
     ranges = []
     info = {"dataset": "STAR-loc", "run": run.name, "setup": run.setup,
             "landmark_version": run.landmark_version, "time_offset_s": t0 - START_TIME_S,
-            "corrections": list(run.corrections), "ground_truth": run.ground_truth}
+            "corrections": list(run.corrections), "ground_truth": run.ground_truth,
+            "gt_time_offset": dict(run.gt_time_offset) or {"offset_s": 0.0, "method": "none (disabled)"}}
     camera = run.camera
     if use_stereo:
         info.update(detections=True, n_glitch_rows=run.n_glitch_rows,
@@ -91,9 +95,10 @@ def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id
 
 
 def convert_starloc(root, run_name: str, corrections: bool = True, ground_truth: str = "rig",
-                    **kw) -> Recording:
-    """Recording of a STAR-loc run: corrections table applied and ground truth = rig pose x the
-    robust constant rig-to-camera transform by default (issue 11; see module docstring)."""
+                    time_offset="auto", **kw) -> Recording:
+    """Recording of a STAR-loc run: corrections table applied, ground truth = rig pose x the
+    robust constant rig-to-camera transform at the estimated time offset by default (issue 11;
+    module docstring). ``time_offset``: "auto", a shift [s], or None (no shift)."""
     return recording_from_starloc(load_run(root, run_name, corrections=corrections,
-                                           ground_truth=ground_truth), **kw)
+                                           ground_truth=ground_truth, time_offset=time_offset), **kw)
 

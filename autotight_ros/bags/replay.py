@@ -481,6 +481,8 @@ def replay(bag, out_dir, opts: ReplayOptions, local_study: Optional[Callable] = 
              "max_landmarks": opts.max_landmarks, "wall_s": round(time.monotonic() - started, 2)}
     if anchors is not None:
         extra["anchors"] = anchors.ids.tolist()
+    if "gt_time_offset" in rec.info:     # issue 11: ground truth scored at t + dt (datasets/gt_time.py)
+        extra["gt_time_offset"] = rec.info["gt_time_offset"]
     summary = summarize(records, len(inputs), opts.node, extra)
     write_poses_csv(records, out_dir / "poses.csv")
     if opts.write_plots:

@@ -9,12 +9,11 @@ From the detections and the ground-truth camera poses alone:
   its spread; two moved landmarks are *swapped* when each is seen within ``SWAP_TOL_FRACTION`` of
   its offset from the other's map position.
 - ground-truth rows inconsistent with the rig trajectory (STAR-loc: ``rig_camera.py``).
-- best time offset: the shift of the ground-truth trajectory (linear / slerp interpolation) that
+- best time offset: the shift of the ground-truth trajectory (``gt_time.py`` interpolation) that
   minimises the median reprojection residual, on a grid of ``TIME_STEP_S`` over ``+-TIME_RANGE_S``.
 """
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import numpy as np
@@ -74,28 +73,11 @@ def landmark_report(camera: StereoCamera, landmarks: PointMap, ids, pixels, C, p
 
 def best_time_offset(camera: StereoCamera, landmarks: PointMap, times, ids, pixels, C, p,
                      exclude=(), time_range_s: float = TIME_RANGE_S, step_s: float = TIME_STEP_S) -> dict:
-    """Shift dt of the ground truth (pose at t + dt) minimising the median left-image residual."""
-    from scipy.spatial.transform import Rotation, Slerp
+    """Shift dt of the ground truth (pose at t + dt) minimising the median left-image residual
+    (``gt_time.estimate_time_offset``, the same estimate the STAR-loc converter applies)."""
+    from .gt_time import estimate_time_offset
 
-    times = np.asarray(times, float)
-    ids = np.asarray(ids).reshape(-1)
-    frame_t, first = np.unique(times, return_index=True)
-    if len(frame_t) < 3:
-        return {"best_offset_s": math.nan, "median_residual_px": math.nan, "at_zero_px": math.nan}
-    slerp = Slerp(frame_t, Rotation.from_matrix(np.asarray(C, float)[first]))
-    pts, known = landmarks.lookup(ids)
-    keep = known & ~np.isin(ids, np.asarray(list(exclude), dtype=ids.dtype))
-    shifts = np.arange(-time_range_s, time_range_s + 0.5 * step_s, step_s)
-    meds = []
-    for dt in shifts:
-        tq = np.clip(times[keep] + dt, frame_t[0], frame_t[-1])
-        Cq = slerp(tq).as_matrix()
-        pq = np.stack([np.interp(tq, frame_t, np.asarray(p, float)[first][:, k]) for k in range(3)], 1)
-        pred = project(camera, np.einsum("kij,kj->ki", Cq, pts[keep] - pq))
-        meds.append(float(np.nanmedian(np.linalg.norm(np.asarray(pixels, float)[keep, :2] - pred[:, :2], axis=1))))
-    k = int(np.argmin(meds))
-    zero = int(np.argmin(np.abs(shifts)))
-    return {"best_offset_s": float(shifts[k]), "median_residual_px": meds[k], "at_zero_px": meds[zero]}
+    return estimate_time_offset(camera, landmarks, times, ids, pixels, C, p, exclude, time_range_s, step_s)
 
 
 def audit_starloc_run(root, run: str) -> dict:

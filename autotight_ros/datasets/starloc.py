@@ -115,6 +115,7 @@ class StarlocRun:
     corrections: list = field(default_factory=list)          # applied (starloc_corrections.py)
     ground_truth: str = "csv"                                # "csv" (cam_*) or "rig" (rig x X)
     n_glitch_rows: int = 0                                   # rows whose cam_* disagrees with rig x X
+    gt_time_offset: dict = field(default_factory=dict)       # ground truth taken at t + dt (gt_time.py)
 
     def anchors(self) -> PointMap:
         """Anchor map keyed by radio id (the ids that appear in ``uwb.to_id``)."""
@@ -312,7 +313,7 @@ def associate_anchors(uwb: UwbRanges, markers: PointMap, tol: float = ANCHOR_MAT
 
 
 def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None,
-             corrections: bool = False, ground_truth: str = "csv") -> StarlocRun:
+             corrections: bool = False, ground_truth: str = "csv", time_offset=None) -> StarlocRun:
     """Read run ``run`` of the STAR-loc directory ``root`` (stereo and/or UWB as present).
 
     ``pixel_sigma`` (u, v) [px] sets the camera noise; default: estimated from the run's
@@ -320,6 +321,8 @@ def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None,
     ``starloc_corrections.py``. ``ground_truth="rig"``: camera poses = rig pose x the constant
     rig-to-camera transform estimated robustly from the run (``rig_camera.py``) instead of the
     csv ``cam_*`` columns; the rows that disagree are counted in ``n_glitch_rows``.
+    ``time_offset``: None (ground truth at the detection time), a shift dt [s] or ``"auto"`` (dt
+    estimated from the run, ``gt_time.py``): the stereo ground truth becomes the pose at t + dt.
     """
     if ground_truth not in ("csv", "rig"):
         raise StarlocError(f"ground_truth must be 'csv' or 'rig', got {ground_truth!r}")
@@ -354,7 +357,32 @@ def load_run(root, run: str, pixel_sigma: Optional[tuple[float, float]] = None,
         X = estimate_rig_camera(stereo.rig_R, stereo.rig_position, stereo.cam_C, stereo.cam_position)
         stereo.cam_C, stereo.cam_position = camera_poses_from_rig(stereo.rig_R, stereo.rig_position, X)
         out.ground_truth, out.n_glitch_rows = "rig", X.n_glitch
+    if time_offset is not None and stereo is not None and len(stereo):
+        _shift_ground_truth(out, time_offset)
     su, sv = pixel_sigma if pixel_sigma is not None else out.pixel_sigma()
     out.camera = StereoCamera(fu=calib["fu"], fv=calib["fv"], cu=calib["cu"], cv=calib["cv"],
                               baseline=calib["b"], sigma_u=su, sigma_v=sv)
     return out
+
+
+def _shift_ground_truth(run: StarlocRun, time_offset) -> None:
+    """Stereo ground truth at t + dt (``gt_time.py``); dt given or, for ``"auto"``, estimated."""
+    from . import gt_time
+
+    det = run.stereo
+    if time_offset == "auto":
+        est = gt_time.estimate_time_offset(run.camera, run.landmarks, det.time_s, det.tag_ids, det.pixels,
+                                           det.cam_C, det.cam_position)
+        dt, method = est["best_offset_s"], gt_time.METHOD
+        if not np.isfinite(dt):
+            run.gt_time_offset = {"offset_s": 0.0, "method": "not estimable (fewer than 3 frames)"}
+            return
+    else:
+        try:
+            dt, method, est = float(time_offset), "given", {}
+        except (TypeError, ValueError):
+            raise StarlocError(f"time_offset must be None, a number of seconds or 'auto', got {time_offset!r}") from None
+    q = gt_time.pose_at_times(det.time_s, np.swapaxes(det.cam_C, 1, 2), det.cam_position, det.time_s + dt)
+    det.cam_C, det.cam_position = np.swapaxes(q.R, 1, 2), q.p
+    run.gt_time_offset = {"offset_s": dt, "method": method, "n_unshifted_rows": q.n_unshifted,
+                          **{k: v for k, v in est.items() if k != "best_offset_s"}}
