@@ -202,3 +202,34 @@ def test_calibrate_cli_writes_params_the_replay_loads(tmp_path):
     assert main([str(bag), "--node", "range", "--out", str(tmp_path / "r.yaml")]) == 0
     assert load_params_file(tmp_path / "r.yaml", "range")["range_sigma"] == pytest.approx(0.05, rel=0.3)
     assert main([str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "x.yaml")]) == 1
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.8])
+def test_variance_components_remove_the_fit_bias_of_the_correlation(rho):
+    """Few landmarks per frame: per-pixel post-fit scales bias rho (the fit absorbs image-plane
+    error more than disparity error); the variance-component step (redundancy per component)
+    recovers sigma and rho of simulated noise."""
+    from dataclasses import replace
+
+    from autotight_ros.calibration.stereo_noise import calibrate_stereo, noise_from_residuals, post_fit_residuals
+    from autotight_ros.estimators.config import EstimatorConfig
+
+    rng = np.random.default_rng(7)
+    pts = np.column_stack([rng.uniform(-3, 3, 40), rng.uniform(-1, 1, 40), rng.uniform(3, 9, 40)])
+    lm = PointMap(np.arange(40), pts)
+    su, sv = 1.5, 1.2
+    frames = []
+    for _ in range(120):
+        C = exp_so3(rng.normal(size=3) * 0.05)
+        p = rng.normal(size=3) * 0.2
+        u = rng.multivariate_normal([0, 0], [[su**2, rho * su**2], [rho * su**2, su**2]], size=40)
+        noise = np.column_stack([u[:, 0], rng.normal(0, sv, 40), u[:, 1], rng.normal(0, sv, 40)])
+        sel = rng.choice(40, 6, replace=False)
+        frames.append((sel, (project(CAM, (pts - p) @ C.T) + noise)[sel]))
+    cam = replace(CAM, sigma_u=su, sigma_v=sv, pixel_correlation=rho)
+    res, n = post_fit_residuals(cam, lm, frames, EstimatorConfig(ransac=True))
+    biased = noise_from_residuals(res, n)[2]
+    est = calibrate_stereo(replace(CAM, sigma_u=3.0, sigma_v=3.0), lm, frames)
+    assert est.pixel_correlation == pytest.approx(rho, abs=0.08)
+    assert abs(est.pixel_correlation - rho) < abs(biased - rho)
+    assert est.sigma_u == pytest.approx(su, rel=0.12) and est.sigma_v == pytest.approx(sv, rel=0.12)

@@ -13,8 +13,10 @@ on, certified poses only); the post-fit pixel residuals ``r = measured - project
 The model is updated and the frames solved again until sigma changes by less than ``tol``
 (relative) and rho by less than ``tol`` (absolute), at most ``shape_iterations`` times.
 Per-pixel residuals do not see how much of the noise the 6 pose parameters absorbed (the
-leverage differs between disparity and image directions), so the overall scale is then fixed by
-the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
+leverage differs between disparity and image directions), so the shape (sigma_u, sigma_v, rho) is
+then refined by variance-component estimation with the redundancy of each component
+(``variance_components.py``, at most ``vce_iterations`` steps, until every ratio is within ``tol``
+of 1), and the overall scale finally fixed by the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
 certified frames (J_k the whitened cost, ``estimators/consistency.py``), sigma <- sigma sqrt(f),
 repeated until |f - 1| < ``tol``. Ground truth is never used.
 """
@@ -91,6 +93,38 @@ def post_fit_residuals(camera: StereoCamera, landmarks: PointMap, frames, config
     return (np.vstack(out) if out else np.zeros((0, 4))), n
 
 
+def variance_component_step(camera: StereoCamera, landmarks: PointMap, frames, config: EstimatorConfig
+                            ) -> tuple[StereoCamera, np.ndarray, int]:
+    """One variance-component step (``variance_components.py``) over the certified frames:
+    (updated camera, ratios of the three components, number of frames used)."""
+    from .variance_components import camera_parameters, components_from_camera, frame_sums
+
+    theta = components_from_camera(camera)
+    loc = StereoLocalizer(camera, landmarks, config)
+    q, r, n = np.zeros(3), np.zeros(3), 0
+    for ids, pixels in frames:
+        est = loc.localize(ids, pixels)
+        if not est.certified or est.pose is None:
+            continue
+        ids = np.asarray(ids).reshape(-1)
+        pixels = np.asarray(pixels, dtype=float)
+        pts, known = landmarks.lookup(ids)
+        keep = (known & ~np.isin(ids, np.asarray(est.outlier_ids, dtype=ids.dtype))
+                & np.all(np.isfinite(pixels), axis=1) & (pixels[:, 0] - pixels[:, 2] > 0))
+        if keep.sum() < 3:
+            continue
+        qi, ri = frame_sums(camera, theta, pixels[keep], pts[keep] @ est.pose.C.T - est.pose.t, pts[keep],
+                            est.pose.C)
+        q, r, n = q + qi, r + ri, n + 1
+    if n == 0 or not np.all(r > 0):
+        return camera, np.full(3, math.nan), n
+    ratios = q / r
+    su, sv, rho = camera_parameters(theta * ratios)
+    rho = float(np.clip(rho, -MAX_RHO, MAX_RHO))
+    return replace(camera, sigma_u=max(su, MIN_SIGMA_PX), sigma_v=max(sv, MIN_SIGMA_PX), pixel_correlation=rho), \
+        ratios, n
+
+
 def variance_factor(camera: StereoCamera, landmarks: PointMap, frames, config: EstimatorConfig
                     ) -> tuple[float, int]:
     """(robust variance factor f, number of certified frames) of the noise model ``camera``."""
@@ -108,7 +142,7 @@ def variance_factor(camera: StereoCamera, landmarks: PointMap, frames, config: E
 def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable, *,
                      config: Optional[EstimatorConfig] = None, max_iterations: int = 8,
                      tol: float = 0.02, max_frames: int = 300, min_landmarks: int = 5,
-                     shape_iterations: int = 4) -> StereoNoise:
+                     shape_iterations: int = 4, vce_iterations: int = 10) -> StereoNoise:
     """Fixed-point estimate of the stereo pixel noise (module docstring); ``frames`` yields
     ``(ids, pixels)``; at most ``max_frames`` frames (evenly spaced) with >= ``min_landmarks``."""
     frames = [(np.asarray(i), np.asarray(p, dtype=float)) for i, p in frames
@@ -133,6 +167,17 @@ def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable
         cam = replace(cam, sigma_u=su, sigma_v=sv, pixel_correlation=rho)
         noise = StereoNoise(su, sv, rho, it, n, len(res), done, noise.history)
         if done:
+            break
+    for _ in range(vce_iterations):
+        new, ratios, n = variance_component_step(cam, landmarks, frames, config)
+        if not np.all(np.isfinite(ratios)):
+            break
+        cam = new
+        noise.history.append({"variance_components": ratios.tolist(), "sigma_u": cam.sigma_u,
+                              "sigma_v": cam.sigma_v, "pixel_correlation": cam.pixel_correlation, "n_frames": n})
+        noise = StereoNoise(cam.sigma_u, cam.sigma_v, cam.pixel_correlation, noise.iterations, n,
+                            noise.n_residuals, False, noise.history)
+        if np.all(np.abs(ratios - 1.0) < tol):
             break
     for it in range(it + 1, max_iterations + 1):
         f, n = variance_factor(cam, landmarks, frames, config)
