@@ -60,12 +60,12 @@ def recording_from_starloc(run: StarlocRun, kinds: Sequence[str] = KINDS, tag_id
     ranges = []
     info = {"dataset": "STAR-loc", "run": run.name, "setup": run.setup,
             "landmark_version": run.landmark_version, "time_offset_s": t0 - START_TIME_S,
-            "corrections": list(run.corrections), "ground_truth": run.ground_truth,
-            "gt_time_offset": dict(run.gt_time_offset) or {"offset_s": 0.0, "method": "none (disabled)"}}
+            "corrections": list(run.corrections), "ground_truth": run.ground_truth}
     camera = run.camera
     if use_stereo:
         info.update(detections=True, n_glitch_rows=run.n_glitch_rows,
-                    n_dropped_nonfinite_rows=run.stereo.n_dropped_nonfinite)
+                    n_dropped_nonfinite_rows=run.stereo.n_dropped_nonfinite,
+                    gt_time_offset=dict(run.gt_time_offset) or {"offset_s": 0.0, "method": "none (disabled)"})
         if calibrate_noise and frames:
             from autotight_ros.calibration.stereo_noise import calibrated_recording_camera
 

@@ -20,7 +20,7 @@ from .replay import ReplayError, ReplayOptions, replay
 from .report import markdown, row
 
 
-def jobs(datasets: Path, runs: Optional[list[str]] = None):
+def jobs(datasets: Path, runs: Optional[list[str]] = None, time_offset="auto"):
     """(label, node, recording factory) for every run present."""
     from autotight_ros.datasets.starloc import available_runs
 
@@ -32,7 +32,8 @@ def jobs(datasets: Path, runs: Optional[list[str]] = None):
         for run, kinds in available_runs(starloc).items():
             for kind, node in (("stereo", "stereo"), ("uwb", "range")):
                 if kind in kinds and (not runs or run in runs):
-                    out.append((run, node, lambda run=run, kind=kind: convert_starloc(starloc, run, kinds=[kind])))
+                    out.append((run, node, lambda run=run, kind=kind: convert_starloc(starloc, run, kinds=[kind],
+                                                                                      time_offset=time_offset)))
     mat = datasets / "starrynight" / "dataset3.mat"
     if mat.is_file() and (not runs or "starrynight" in runs):
         from .convert_starrynight import convert_starrynight
@@ -55,6 +56,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="node parameter")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--no-peers", action="store_true", help="skip the side-by-side peers table (bags/peers.py)")
+    p.add_argument("--no-time-offset", action="store_true", help="STAR-loc ground truth at the image stamps")
     args = p.parse_args(argv)
     if not args.datasets.is_dir():
         print(f"evaluate: error: datasets directory {args.datasets} does not exist", file=sys.stderr)
@@ -62,7 +64,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     from .replay_cli import parse_param
 
     params = dict(parse_param(t) for t in args.param)
-    todo = jobs(args.datasets, args.runs)
+    todo = jobs(args.datasets, args.runs, None if args.no_time_offset else "auto")
     if not todo:
         print(f"evaluate: error: no STAR-loc or starrynight run found under {args.datasets}", file=sys.stderr)
         return 1
