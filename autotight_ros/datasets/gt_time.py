@@ -50,7 +50,7 @@ def pose_at_times(times, R, p, query, max_gap_s: float = MAX_GAP_S) -> Shifted:
     gaps = np.diff(t)
     usable = np.flatnonzero(gaps <= max_gap_s)          # interval i = [t_i, t_{i+1}]
     if len(usable) == 0:
-        k = np.clip(np.searchsorted(t, query), 0, len(t) - 1)
+        k = np.argmin(np.abs(query[:, None] - t[None, :]), axis=1)
         return Shifted(R[k], p[k], len(query))
     mid = 0.5 * (t[usable] + t[usable + 1])
     # nearest usable interval: the one containing the query, else the one whose middle is closest
