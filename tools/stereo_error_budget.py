@@ -12,6 +12,10 @@ estimate of every certified frame is compared with the ground truth:
 - median left-image residual of the landmarks at the ground-truth pose vs at the estimate (does the
   ground truth explain the pixels as well as the estimate does?).
 
+``--lag-scan OUT/RUN-stereo/poses.csv`` (STAR-loc run): instead, the RMSE of the trusted poses of
+a replay against the rig x X ground truth shifted by dt (-0.15..0.15 s), separately for position
+and rotation: where each is minimal (a clock offset would move both).
+
 Usage: ``tools/stereo_error_budget.py starrynight`` or ``tools/stereo_error_budget.py RUN`` (a
 STAR-loc run; ``--no-time-offset``), ``--datasets DIR``, ``--every K`` (every K-th frame).
 Prints one JSON object. Ground truth is only read here, never fed back into the noise model.
@@ -90,13 +94,45 @@ def budget(rec, every: int = 1) -> dict:
     }
 
 
+def lag_scan(datasets: Path, run: str, poses_csv: Path) -> dict:
+    """Position / rotation RMSE of a replay's trusted poses against the ground truth at t + dt."""
+    import csv
+
+    from scipy.spatial.transform import Rotation
+
+    from autotight_ros.bags.recording import START_TIME_S
+    from autotight_ros.datasets.gt_time import pose_at_times
+    from autotight_ros.datasets.starloc import load_run
+
+    det = load_run(datasets / "starloc", run, corrections=True, ground_truth="rig").stereo
+    rows = [r for r in csv.DictReader(poses_csv.open()) if r["trusted"] == "True"]
+    ts = np.array([int(r["stamp_ns"]) * 1e-9 for r in rows]) - START_TIME_S + det.time_s.min()
+    P = np.array([[float(r[f"pos_{a}"]) for a in "xyz"] for r in rows])
+    Q = Rotation.from_quat([[float(r[f"orient_{a}"]) for a in ("qx", "qy", "qz", "qw")] for r in rows])
+    out = []
+    for dt in np.round(np.arange(-0.15, 0.1501, 0.005), 3):
+        q = pose_at_times(det.time_s, np.swapaxes(det.cam_C, 1, 2), det.cam_position, ts + dt)
+        out.append((dt, float(np.sqrt(np.mean(np.sum((P - q.p) ** 2, 1)))),
+                    float(np.degrees(np.sqrt(np.mean((Q.inv() * Rotation.from_matrix(q.R)).magnitude() ** 2))))))
+    a = np.array(out)
+    z, ip, ir = int(np.argmin(np.abs(a[:, 0]))), int(np.argmin(a[:, 1])), int(np.argmin(a[:, 2]))
+    return {"run": run, "n_trusted": len(rows), "position_rmse_at_0_m": round(a[z, 1], 4),
+            "position_best_dt_s": a[ip, 0], "position_rmse_at_best_m": round(a[ip, 1], 4),
+            "rotation_rmse_at_0_deg": round(a[z, 2], 3), "rotation_best_dt_s": a[ir, 0],
+            "rotation_rmse_at_best_deg": round(a[ir, 2], 3)}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("recording", help="'starrynight' or a STAR-loc run name")
     p.add_argument("--datasets", type=Path, default=Path("../shared/datasets"))
     p.add_argument("--every", type=int, default=1)
     p.add_argument("--no-time-offset", action="store_true")
+    p.add_argument("--lag-scan", type=Path, default=None, metavar="POSES_CSV")
     a = p.parse_args(argv)
+    if a.lag_scan is not None:
+        print(json.dumps(lag_scan(a.datasets, a.recording, a.lag_scan), indent=1))
+        return 0
     print(json.dumps(budget(_recording(a.recording, a.datasets, not a.no_time_offset), a.every), indent=1))
     return 0
 
