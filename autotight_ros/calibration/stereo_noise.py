@@ -16,7 +16,8 @@ Per-pixel residuals do not see how much of the noise the 6 pose parameters absor
 leverage differs between disparity and image directions), so the shape (sigma_u, sigma_v, rho) is
 then refined by variance-component estimation with the redundancy of each component
 (``variance_components.py``, at most ``vce_iterations`` steps, until every ratio is within ``tol``
-of 1), and the overall scale finally fixed by the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
+of 1; a step that drives |rho| to ``MAX_RHO`` is degenerate, e.g. a 5-frame run, and the per-pixel
+shape is kept), and the overall scale finally fixed by the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
 certified frames (J_k the whitened cost, ``estimators/consistency.py``), sigma <- sigma sqrt(f),
 repeated until |f - 1| < ``tol``. Ground truth is never used.
 """
@@ -168,9 +169,15 @@ def calibrate_stereo(camera: StereoCamera, landmarks: PointMap, frames: Iterable
         noise = StereoNoise(su, sv, rho, it, n, len(res), done, noise.history)
         if done:
             break
+    shape_cam, shape_noise = cam, noise
     for _ in range(vce_iterations):
         new, ratios, n = variance_component_step(cam, landmarks, frames, config)
         if not np.all(np.isfinite(ratios)):
+            break
+        if abs(new.pixel_correlation) >= MAX_RHO:   # degenerate (too few frames): keep the per-pixel shape
+            cam, noise = shape_cam, shape_noise
+            noise.history.append({"variance_components": ratios.tolist(), "rejected":
+                                  f"|rho| reached {MAX_RHO}: per-pixel shape kept", "n_frames": n})
             break
         cam = new
         noise.history.append({"variance_components": ratios.tolist(), "sigma_u": cam.sigma_u,
