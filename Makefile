@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval bench bench-quick templates soundness overload clean
+.PHONY: venv test demo eval studies bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
@@ -32,8 +32,22 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m autotight_ros.bags.demo --out $(OUT)/demo
 
+# autotight-eval (same main as the console script); CLUSTER=tcp://HOST:PORT, WORKERS=1 for in-process
+CLUSTER ?= local
+WORKERS ?=
 eval: $(STAMP)
-	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval
+	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+
+# paper 001-style tightness maps and the paper 000 fig 7 scaling study, as Dask tasks
+STUDIES := tools/results/studies
+studies: $(STAMP)
+	$(PY) -m autotight_ros.studies.cli tightness --problem wahba --grid noise=0.1:10:5,distance=1:10:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli tightness --problem range-only --grid noise=0.01:1:5,distance=1:30:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli scaling --sizes 1 2 5 10 20 --out $(STUDIES) \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out benchmarks/results
@@ -47,7 +61,7 @@ templates: $(STAMP)
 	$(PY) -m autotight_ros.learning.cli range-only --lifting y --out config/templates
 
 soundness: $(STAMP)
-	$(PY) tools/soundness_at_scale.py --n 10000 --out tools/results/soundness_10k.json
+	$(PY) tools/soundness_at_scale.py --n 10000 --out tools/results/soundness_10k.json --readme README.md
 
 overload: $(STAMP)
 	$(PY) tools/overload.py --seconds 30 --out tools/results/overload_30s.json

@@ -33,6 +33,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <!-- pip-only (no rosdep key known to us; install with `pip install -r requirements.txt`):
        cvxpy and clarabel (SDP strategy, learning), rosbags and mcap (autotight-bag/-replay),
+       dask and distributed (autotight-eval, autotight-study),
        gtsam (the peers of make eval, bags/peers.py). Benchmarks only: pytest-benchmark. -->
 
   <test_depend>python3-pytest</test_depend>

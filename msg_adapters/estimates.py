@@ -116,6 +116,9 @@ def diagnostic_status_from_estimate(estimate: Estimate, name: str, hardware_id: 
         "chi2": estimate.chi2, "chi2_bound": estimate.chi2_bound, "chi2_dof": int(estimate.chi2_dof),
         "n_outliers": len(estimate.outlier_ids),
         "outlier_ids": ",".join(str(i) for i in estimate.outlier_ids),
+        # issue 10: every global optimum lies within these of the pose (certificate-radius.md)
+        "radius_pos_m": float(estimate.radius_pos_m),
+        "radius_rot_deg": float(estimate.radius_rot_deg),
     }
     for stage, ms in (estimate.timings or {}).items():
         if stage != "total":

@@ -105,6 +105,13 @@ def test_installed_executable_refuses_invalid_parameter(install, setup_env):
     assert "refusing to start" in done.stderr and "'strategy'" in done.stderr
 
 
+def test_installed_eval_and_study_scripts_answer(install, setup_env):
+    for exe, flag in (("autotight-eval", "--cluster"), ("autotight-study", "tightness")):
+        done = subprocess.run([str(install / "lib" / "autotight_ros" / exe), "--help"], env=setup_env,
+                              capture_output=True, text=True, timeout=TIMEOUT_S)
+        assert done.returncode == 0 and flag in done.stdout, done.stderr
+
+
 def _call(executor, client, request, timeout=30.0):
     assert client.wait_for_service(timeout_sec=timeout), f"no service {client.srv_name}"
     future = client.call_async(request)

@@ -10,6 +10,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: top to bottom (README "Layout"); a layer may import only layers after it in this list
 LAYERS = [
+    "studies",       # tightness maps and the scaling study as Dask tasks (autotight-study)
     "bags",          # bag tools: record, convert, replay through the nodes, evaluate
     "nodes",
     "msg_adapters",
@@ -26,7 +27,7 @@ LAYERS = [
     "vision",        # image front ends: AprilTag detection and stereo association (OpenCV)
     "geometry",
     "linalg",
-    "shared",        # types.py, errors.py, paths.py
+    "shared",        # types.py, errors.py, paths.py, atomic_io.py, cluster.py
 ]
 RUN_TIME = ("estimators", "constraints", "sdp", "problems", "local", "geometry", "linalg", "sim")
 ROS_PACKAGES = ("rclpy", "builtin_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs",
@@ -73,7 +74,7 @@ def layer_of(module: str) -> str:
     parts = module.split(".")
     if parts[0] == "msg_adapters":
         return "msg_adapters"
-    if len(parts) == 1 or parts[1] in ("types", "errors", "paths"):
+    if len(parts) == 1 or parts[1] in ("types", "errors", "paths", "atomic_io", "cluster"):
         return "shared"
     return parts[1]
 

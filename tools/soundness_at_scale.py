@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
-"""Certificate soundness at scale (autotight_ros.validation.soundness): no certified estimate may cost
-more than the best solution found by anything. Writes the counts as JSON; exit status 1 when any
-certificate is false.
+"""Certificate soundness at scale (``autotight_ros.validation.soundness``, issue 10): adversarial
+families through every strategy, judged by an independent global-optimum oracle. Writes the counts
+as JSON (and the table into the README with ``--readme``); exit status 1 when any certificate is
+false.
 
-Usage: ``tools/soundness_at_scale.py --n 10000 --out soundness.json [--workers 2] [--seed 0]``.
+Usage: ``tools/soundness_at_scale.py --n 10000 --out soundness.json [--workers 2] [--seed 0]
+[--readme README.md]`` (``make soundness``).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from typing import Optional
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from autotight_ros.validation.soundness import run  # noqa: E402
+from autotight_ros.validation.soundness import markdown_table, run, write_readme  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -27,19 +29,23 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--details", type=Path, default=None,
                     help="optional JSON-lines file with every problem's outcomes")
     ap.add_argument("--failures", type=int, default=50,
-                    help="how many false or far certificates to list in the JSON")
+                    help="how many false certificates to list in the JSON")
+    ap.add_argument("--readme", type=Path, default=None,
+                    help="write the table into this README between the soundness markers")
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error("--n must be >= 1")
     summary, results = run(args.n, args.seed, args.workers, progress=True)
-    flagged = [r for r in results if any(o["false"] or o["far"] for o in r["outcomes"].values())]
-    summary["flagged_examples"] = flagged[: args.failures]
+    summary["command"] = "tools/soundness_at_scale.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    summary["false_examples"] = [r for r in results
+                                 if any(o["false"] for o in r["outcomes"].values())][: args.failures]
     if args.details is not None:
         args.details.write_text("".join(json.dumps(r, default=float) + "\n" for r in results))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=2, default=float))
-    print(json.dumps({k: summary[k] for k in ("n_problems", "false_certificates", "counts",
-                                               "wall_s")}, indent=1))
+    if args.readme is not None:
+        write_readme(args.readme, summary)
+    print(markdown_table(summary))
     return 0 if summary["false_certificates"] == 0 else 1
 
 

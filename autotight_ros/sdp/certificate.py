@@ -24,6 +24,12 @@ is a valid lower bound on the QCQP optimum, and the candidate (which must be fea
 cost ``q_hat = x_hat^T Q x_hat``) is certified only if ``(q_hat - bound) / max(|q_hat|, floor) <=
 rdg_max`` and ``|H x_hat|_inf <= eps_max`` (both on the problem scaled to ``||Q||_F = 1``).
 A local minimum has a gap of the order of its excess cost and is therefore never certified.
+
+Issue 10: every certificate also carries ``radius``, a proven bound on the distance from x_hat to
+every global optimum (sdp/radius.py, docs/certificate-radius.md); the estimators certify only when
+it is small (a low-cost local minimum can pass the gap test, never the radius). A lower bound
+above the feasible cost beyond round-off, or a constraint violated by the lift of a valid state
+(``x_is_lift``), sets ``inconsistent``: the constraint set is wrong, never certified.
 """
 from __future__ import annotations
 
@@ -40,6 +46,7 @@ from scipy.linalg import lapack as scipy_lapack
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.fast import clarabel_settings, status_name
 from autotight_ros.linalg import lapack
+from autotight_ros.sdp import radius
 from autotight_ros.sdp.multiplier_search import NULL_RTOL, FamilySearch
 from autotight_ros.sdp.result import lower_bound_from_min_eig, rdg
 from autotight_ros.sdp.settings import SdpSettings, TightnessThresholds
@@ -69,6 +76,9 @@ class Certificate:
     reason: str = ""
     solve_ms: float = float("nan")
     second_eig: float = float("nan")  # second-smallest eigenvalue of H (conditioned problem)
+    radius: float = float("inf")  # |x* - x_hat| bound for every global optimum x* (lifted units,
+    #                               sdp/radius.py, docs/certificate-radius.md)
+    inconsistent: bool = False  # lower bound above the feasible cost: the constraints are wrong
 
 
 @dataclass
@@ -84,6 +94,7 @@ class _Trial:
     lower_n: float
     rdg: float
     method: str
+    inconsistent: bool = False
 
 
 class _LazyBound:
@@ -124,11 +135,17 @@ class Certifier:
         self._mats_flat = np.ascontiguousarray(mats.reshape(m, n * n))
         self._mats_rows = np.ascontiguousarray(mats.reshape(m * n, n))
         self._h_target = 1.0 / self.constraints.norms[0]  # <A0/|A0|, x x^T> of a feasible x
+        self.h_index = int(np.argmax(np.abs(mats[0].diagonal())))  # A0 = e_h e_h^T
         self._lstsq_rcond = np.finfo(float).eps * max(m, n)  # numpy lstsq's default cut-off
         self._svec_mats = None
+        self._inconsistent_trial = None
         b = np.zeros(m)
         b[0] = self._h_target
         self._frame = frame(mats, b, self._lstsq_rcond, NULL_RTOL) if frame is not None else None
+
+    def input_index(self, k: int) -> str:
+        """Caller's name of conditioned constraint k (0 = A0, else index into As)."""
+        return "A0" if k == 0 else str(int(self.constraints.kept[k - 1]))
 
     @property
     def has_redundancy(self) -> bool:
@@ -136,12 +153,14 @@ class Certifier:
         return len(self.constraints.mats) > self.constraints.n
 
     def certify(self, Q, x_hat, x_norm_sq_bound=None, use_sdp: bool = True,
-                multipliers: Optional[tuple] = None) -> Certificate:
+                multipliers: Optional[tuple] = None, x_is_lift: bool = False) -> Certificate:
         """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
         returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
         solve with the same constraint set) are first corrected by the smallest change that makes
         H x_hat = 0 hold in the least-squares sense (``projected`` method); then the min-norm
-        solution is tried, then (with redundant constraints) the barrier-Newton family search."""
+        solution is tried, then (with redundant constraints) the barrier-Newton family search.
+        ``x_is_lift``: x_hat is the lift of a valid state, so a violated constraint means the
+        constraint set is wrong (``inconsistent``), not merely that the candidate is infeasible."""
         t0 = time.perf_counter()
         cons, thr = self.constraints, self.thresholds
         Q = as_dense(Q)
@@ -158,11 +177,17 @@ class Certifier:
         viol[0] -= self._h_target
         max_viol = float(np.max(np.abs(viol)))
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
+            reason = f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})"
+            wrong = bool(x_is_lift and math.isfinite(max_viol))
+            if wrong:  # the lift of a valid state violates a constraint: the set is wrong
+                reason = (f"constraints are wrong: constraint {self.input_index(int(np.argmax(np.abs(viol))))}"
+                          f" is violated by the lift of a valid state ({max_viol:.2e})")
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
                                float("nan"), float("inf"), CertificateMethod.NONE, cost_n * q_scale,
-                               reason=f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})",
-                               solve_ms=(time.perf_counter() - t0) * 1e3)
+                               reason=reason, solve_ms=(time.perf_counter() - t0) * 1e3,
+                               inconsistent=wrong)
         bound = _LazyBound(x_norm_sq_bound)
+        self._inconsistent_trial = None
         best = None
         if multipliers is not None:
             y0 = self._conditioned_multipliers(multipliers, q_scale)
@@ -182,7 +207,11 @@ class Certifier:
                 cand = self._evaluate(Qn, x, cost_n, y_sdp, bound, CertificateMethod.EPS_SDP)
                 if cand.certified or cand.rdg < best.rdg:
                     best = cand
+        if self._inconsistent_trial is not None:  # any bound above a feasible cost: never certify
+            best = self._inconsistent_trial
         cert = self._certificate(best, q_scale, cost_n)
+        cert.radius = self.lifted_radius(best.Hn, x, cost_n, float(best.y[0] / cons.norms[0]),
+                                         best.y, bound)
         cert.solve_ms = (time.perf_counter() - t0) * 1e3
         return cert
 
@@ -305,9 +334,53 @@ class Certifier:
         else:
             lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
         gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
-        certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max)
-        return _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
-                      y, Hn, lower_n, gap_rdg, method)
+        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
+        certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max and not inconsistent)
+        trial = _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
+                       y, Hn, lower_n, gap_rdg, method, inconsistent)
+        if inconsistent and getattr(self, "_inconsistent_trial", None) is None:
+            self._inconsistent_trial = trial
+        return trial
+
+    def _roundoff(self, cost_n, y, x) -> float:
+        """Largest amount by which a sound lower bound may exceed the cost of the feasible x
+        through float round-off and the candidate's own tiny infeasibility (conditioned units):
+        x^T H x = cost + rho + sum_k y_k viol_k >= lambda_min |x|^2 (docs/certificate-radius.md)."""
+        n, m = self.constraints.n, len(self.constraints.mats)
+        viol = (self._mats_rows @ x).reshape(m, n) @ x
+        viol[0] -= self._h_target
+        scale = 1.0 + float(np.sum(np.abs(y)))
+        return (float(np.abs(y) @ np.abs(viol))
+                + radius.DELTA_FACTOR * radius.EPS * scale * (1.0 + float(x @ x) + abs(cost_n)))
+
+    def lifted_radius(self, Hn, x, cost_n, rho_n, y, bound) -> float:
+        """sdp/radius.py's bound for the conditioned certificate matrix Hn (||Qn||_F = 1)."""
+        w, V = lapack.eigh(Hn)
+        return radius.lifted_radius(w, V, x, cost_n, rho_n, self.h_index, bound(),
+                                    1.0 + float(np.sum(np.abs(y))))
+
+    def radius_of(self, Q, x_hat, rho: float, lam, bound) -> tuple[float, bool]:
+        """(lifted radius, inconsistent) for multipliers (rho, lam) in the caller's units (e.g.
+        from an SDP solve): H = Q + rho A0 + sum lam_i A_i is rebuilt here exactly as certify
+        does, so the same proof applies (docs/certificate-radius.md, "SDP path")."""
+        Q = as_dense(Q)
+        q_scale = q_scale_of(Q)
+        Qn = Q / q_scale
+        x = np.asarray(x_hat, dtype=float).reshape(-1)
+        n, m = self.constraints.n, len(self.constraints.mats)
+        viol = (self._mats_rows @ x).reshape(m, n) @ x
+        viol[0] -= self._h_target
+        if not float(np.max(np.abs(viol))) <= self.thresholds.feasibility_tol:
+            return float("inf"), True   # x_hat is a lift: a violated constraint is wrong
+        y = self._conditioned_multipliers((rho, lam), q_scale)
+        Hn = self._certificate_matrix(Qn, y)
+        cost_n = float(x @ Qn @ x)
+        rho_n = float(y[0] / self.constraints.norms[0])
+        lazy = _LazyBound(bound)
+        w = lapack.eigvalsh(Hn)
+        lower_n = -rho_n if w[0] >= 0 else lower_bound_from_min_eig(w[0], rho_n, lazy(), Hn)
+        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
+        return self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy), inconsistent
 
     def _certificate(self, tr: "_Trial", q_scale: float, cost_n: float) -> Certificate:
         thr = self.thresholds
@@ -315,9 +388,12 @@ class Certifier:
         reason = "" if tr.certified else (
             f"not certified: rdg {tr.rdg:.2e} (max {thr.rdg_max:g}), eps {tr.eps:.2e}, "
             f"lambda_min(H) {tr.min_eig:.2e}")
+        if tr.inconsistent:
+            reason = (f"constraints are wrong: certified lower bound {tr.lower_n * q_scale:.6g} "
+                      f"is above the feasible cost {cost_n * q_scale:.6g} beyond round-off")
         return Certificate(tr.certified, tr.eps, tr.min_eig, rho, lam, tr.Hn * q_scale,
                            tr.lower_n * q_scale, tr.rdg, tr.method, cost_n * q_scale, reason,
-                           second_eig=tr.second_eig)
+                           second_eig=tr.second_eig, inconsistent=tr.inconsistent)
 
     def _eps_sdp(self, Qn, x, MX) -> Optional[np.ndarray]:
         """min eps s.t. -eps <= H x <= eps, H >= 0 over (rho, lam) (paper 000 VII-C)."""
