@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval studies bench bench-quick templates soundness overload clean
+.PHONY: venv kernels test demo eval studies bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
@@ -22,9 +22,14 @@ $(STAMP): requirements.txt
 	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
 	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m autotight_ros.estimators.precompile
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# compile the numba kernels into the venv's cache (also done by the venv step above)
+kernels: $(STAMP)
+	$(PY) -m autotight_ros.estimators.precompile
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -22,6 +22,7 @@ LAYERS = [
     "sdp",
     "sim",           # instance generators, planted local minima
     "local",
+    "kernels",       # compiled numeric twins of the hot path (docs/performance.md)
     "problems",
     "datasets",      # dataset readers
     "vision",        # image front ends: AprilTag detection and stereo association (OpenCV)
@@ -29,7 +30,8 @@ LAYERS = [
     "linalg",
     "shared",        # types.py, errors.py, paths.py, atomic_io.py, cluster.py
 ]
-RUN_TIME = ("estimators", "constraints", "sdp", "problems", "local", "geometry", "linalg", "sim")
+RUN_TIME = ("estimators", "constraints", "sdp", "problems", "local", "kernels", "geometry", "linalg",
+            "sim")
 ROS_PACKAGES = ("rclpy", "builtin_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs",
                 "diagnostic_msgs", "nav_msgs", "visualization_msgs", "stereo_msgs",
                 "rcl_interfaces")   # ament_index_python (paths.py: share directory lookup) is no ROS graph API
