@@ -219,3 +219,24 @@ def test_path_and_markers_are_throttled_but_odometry_is_not():
         assert len(h.node.frames._path_poses) == 3  # every certified pose is still recorded
     finally:
         h.close()
+
+
+def test_untrusted_pose_is_published_but_moves_neither_tf_nor_path():
+    # pixel noise 40x the declared sigma: the pose is certified (global optimum of its cost) but
+    # the chi2 test rejects it, so it is not trusted and must not reach tf or the path
+    scene = stereo_scene(seed=5, pixel_noise=2.0)
+    h, kp, out = _frame_rig(scene, base_frame="base_link", visualization_period_s=0.0,
+                            pixel_sigma_u=0.05, pixel_sigma_v=0.05)
+    odometry = out["odometry"]
+    try:
+        stamp = sec_to_stamp(90.0)
+        for _ in range(40):
+            kp.publish(cloud_from_keypoints(scene.ids, scene.pixels, stamp=stamp))
+            if h.spin_until(lambda: h.pose_for(stamp) is not None and odometry, timeout=0.5):
+                break
+        assert h.pose_for(stamp) is not None and odometry
+        values = diagnostic_values(h.certificate_for(stamp).status[0])
+        assert values["trusted"] is False and values["consistent"] is False
+        assert h.node.frames.last_transforms == [] and len(h.node.frames._path_poses) == 0
+    finally:
+        h.close()

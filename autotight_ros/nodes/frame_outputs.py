@@ -1,6 +1,6 @@
 """Frames and the frame outputs of a localizer (REP-103/105): the pose of ``base_frame`` (or of the
 sensor when no base is given) in ``map_frame``, ``odometry`` (nav_msgs/Odometry), ``path``
-(nav_msgs/Path of trusted = certified poses), ``map_markers`` (visualization_msgs/MarkerArray of
+(nav_msgs/Path of trusted poses: certified and consistent), ``map_markers`` (visualization_msgs/MarkerArray of
 the map coloured by use in the last input) and tf: ``map_frame -> base_frame``, or
 ``map_frame -> odom_frame`` composed with the latest ``odom_frame -> base_frame`` when
 ``odom_frame`` is set.
@@ -68,7 +68,7 @@ def frame_params(sensor_param: str, sensor_default: str, extrinsic: bool) -> lis
               at_most=1_000_000),
         Param("visualization_period_s", 0.5, "path and map_markers are published at most this "
               "often [s of wall time] (0: with every pose); the path still records every "
-              "certified pose", at_least=0.0),
+              "trusted pose", at_least=0.0),
     ]
     if extrinsic:
         name = "base_T_" + sensor_param.removesuffix("_frame")
@@ -157,15 +157,17 @@ class FrameOutputs:
         if pose is not None:
             if self.odometry_pub.get_subscription_count():  # no serialization for nobody
                 self.odometry_pub.publish(odometry_msg(pose, self.base_frame))
-            if estimate.certified and self._path_enabled:
-                self._path_poses.append(path_pose(pose))
-            self._broadcast(pose, stamp)
+            # tf and path carry only trusted poses: a robot acts on tf without reading the flag
+            if estimate.trusted:
+                if self._path_enabled:
+                    self._path_poses.append(path_pose(pose))
+                self._broadcast(pose, stamp)
         if not self._visualization_due():
             return
         if point_map is not None:
             if self._markers is None or self._markers.source is not point_map:
                 self._markers = MapMarkers(point_map, self.map_frame)
-            self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.certified))
+            self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.trusted))
         if self._path_poses and self.path_pub.get_subscription_count():
             self.path.header.stamp = stamp
             self.path.poses = list(self._path_poses)
