@@ -235,3 +235,17 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
         p = rng.standard_normal(3)
         assert np.allclose(kr.mirror_through_plane(pts, p), mirror_through_plane(pts, p),
                            atol=1e-12)
+
+
+def test_a_violated_lift_is_reported_not_raised_under_the_compiled_preamble():
+    """The compiled preamble returns only max |x^T A x - b|; naming the violated constraint of a
+    lift (x_is_lift=True) must still work (a fuzz case once raised UnboundLocalError here)."""
+    est = WahbaEstimator(EstimatorConfig())
+    cert = est._core.certifier
+    meas = _instances(1, sizes=(20,))[0]
+    ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
+    x = ad.lift(ad.local_solve(None)).copy()
+    x[:9] *= 1.5  # the rotation block is no longer orthogonal
+    res = cert.certify(ad.Q, x, x_is_lift=True, use_sdp=False)
+    assert not res.certified and res.inconsistent
+    assert "constraints are wrong: constraint" in res.reason

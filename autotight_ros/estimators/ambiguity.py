@@ -42,7 +42,8 @@ def range_mirror(prob, theta_c: np.ndarray, cost_c: float, n: int, weighted: boo
     anchors = np.asarray(prob.meas.anchors, dtype=float)
     theta = np.asarray(theta_c, dtype=float).reshape(3)
     start = (_kr.mirror_through_plane(np.ascontiguousarray(anchors), np.ascontiguousarray(theta))
-             if COMPILED else mirror_through_plane(anchors, theta))
+             if COMPILED and anchors.ndim == 2 and anchors.shape[1] == 3
+             else mirror_through_plane(anchors, theta))
     twin = np.asarray(prob.local_solve(start), dtype=float).reshape(3)
     if not np.all(np.isfinite(twin)):
         return None
@@ -65,7 +66,7 @@ def rotation_not_determined(covariance: Optional[np.ndarray], thresholds) -> Opt
     if covariance is None:
         return float("inf")
     cov = np.asarray(covariance, dtype=float)
-    if COMPILED:
+    if COMPILED and cov.shape == (6, 6):  # the kernel reads the 6x6 layout unchecked
         top = float(_kr.max_rotation_variance(np.ascontiguousarray(cov)))
     else:
         rot = cov[3:, 3:]

@@ -193,6 +193,8 @@ class Certifier:
             reason = f"candidate infeasible (max |x^T A x - b| = {max_viol:.2e})"
             wrong = bool(x_is_lift and math.isfinite(max_viol))
             if wrong:  # the lift of a valid state violates a constraint: the set is wrong
+                viol = (self._mats_rows @ x).reshape(m, n) @ x  # the compiled preamble keeps
+                viol[0] -= self._h_target                       # only its maximum
                 reason = (f"constraints are wrong: constraint {self.input_index(int(np.argmax(np.abs(viol))))}"
                           f" is violated by the lift of a valid state ({max_viol:.2e})")
             return Certificate(False, float("nan"), float("nan"), float("nan"), None, None,
