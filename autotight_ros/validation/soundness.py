@@ -184,32 +184,66 @@ def summarize(results: list[dict]) -> dict:
     }
 
 
+def add_node_results(summary: dict, node_results: list[dict], wall_s: float) -> dict:
+    """Counts of the node pass (``validation.node_soundness``) as row group ``node/...``;
+    ``false_certificates`` becomes the total of both passes."""
+    node = summarize(node_results)
+    summary["node_counts"] = {f"node/{k}": v for k, v in node["counts"].items()}
+    summary["node_problems"] = node["n_problems"]
+    summary["node_decisions"] = node["n_decisions"]
+    summary["node_false_certificates"] = node["false_certificates"]
+    summary["node_non_degenerate_problems"] = node["non_degenerate_problems"]
+    summary["node_non_degenerate_certified_fallback"] = node["non_degenerate_certified_fallback"]
+    summary["node_wall_s"] = round(wall_s, 1)
+    summary["estimator_false_certificates"] = summary["false_certificates"]
+    summary["false_certificates"] = summary["false_certificates"] + node["false_certificates"]
+    return summary
+
+
 def markdown_table(summary: dict) -> str:
     rows = ["| problem / family / strategy | decisions | certified | rejected | errors | false |",
             "|---|---:|---:|---:|---:|---:|"]
-    for k, c in summary["counts"].items():
+    for k, c in [*summary["counts"].items(), *summary.get("node_counts", {}).items()]:
         err = c["decisions"] - c.get("certified", 0) - c.get("rejected", 0)
         rows.append(f"| {k} | {c['decisions']} | {c.get('certified', 0)} | {c.get('rejected', 0)} "
                     f"| {err} | {c.get('false', 0)} |")
     rows.append("")
+    node_line = None
+    if "node_counts" in summary:
+        node_line = (f"Through the nodes (rows `node/...`: in-process `stereo_localizer` / "
+                     f"`range_localizer` fed PointCloud2 keypoints / sensor_msgs/Range windows, "
+                     f"strategies local_certify (`fallback`) and `sdp`, default start): "
+                     f"{summary['node_problems']} problems, {summary['node_decisions']} decisions, "
+                     f"**{summary['node_false_certificates']} false**; non-degenerate certified "
+                     f"{summary['node_non_degenerate_certified_fallback']} / "
+                     f"{summary['node_non_degenerate_problems']}; {summary['node_wall_s']} s.")
+    false = summary.get("estimator_false_certificates", summary["false_certificates"])
     rows.append(f"{summary['n_problems']} problems, {summary['n_decisions']} decisions, "
-                f"**{summary['false_certificates']} false certificates**; non-degenerate problems "
+                f"**{false} false certificates**; non-degenerate problems "
                 f"certified by the default strategy: {summary['non_degenerate_certified_fallback']}"
                 f" / {summary['non_degenerate_problems']} "
                 f"({100 * summary['non_degenerate_rate']:.1f} %). Wall time {summary.get('wall_s')} s "
-                f"with {summary.get('workers')} workers (`{summary.get('command')}`).")
+                f"with {summary.get('workers')} workers "
+                f"(`{summary.get('estimator_command') or summary.get('command')}`).")
+    if node_line:
+        if summary.get("estimator_command"):
+            node_line += (f" Node pass and table: `{summary.get('command')}` (estimator outcomes "
+                          f"read from that earlier run's details).")
+        rows += ["", node_line]
     return "\n".join(rows)
 
 
-def write_readme(path: Path, summary: dict) -> None:
-    """Replace the text between the soundness markers of the README by the table."""
+def write_readme(path: Path, summary: dict, marker: str = "soundness") -> None:
+    """Replace the text between the ``<!-- {marker}:begin/end -->`` markers of the README by the
+    table (appended under a heading of its own when the markers are missing)."""
+    begin, end = f"<!-- {marker}:begin -->", f"<!-- {marker}:end -->"
     text = path.read_text()
-    block = f"{README_BEGIN}\n{markdown_table(summary)}\n{README_END}"
-    if README_BEGIN in text and README_END in text:
-        text = re.sub(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), lambda _: block,
-                      text, flags=re.S)
+    block = f"{begin}\n{markdown_table(summary)}\n{end}"
+    if begin in text and end in text:
+        text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
     else:
-        text = text.rstrip() + "\n\n## Soundness at scale\n\n" + block + "\n"
+        title = "Soundness at scale" if marker == "soundness" else f"Soundness ({marker})"
+        text = text.rstrip() + f"\n\n## {title}\n\n" + block + "\n"
     path.write_text(text)
 
 
