@@ -56,3 +56,27 @@ def test_node_indices_are_a_seeded_subset():
     assert a == node_soundness.node_indices(1000, 50, seed=3) and len(set(a)) == 50
     assert a != node_soundness.node_indices(1000, 50, seed=4)
     assert all(0 <= i < 1000 for i in a) and a == sorted(a)
+
+
+def test_cli_reuses_an_earlier_estimator_run(tmp_path):
+    """``--reuse-details`` rebuilds the same estimator counts from an earlier run's details and
+    refuses a details file of another size."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "tools" / "soundness_at_scale.py"
+    spec = importlib.util.spec_from_file_location("soundness_cli", path)
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    first, details = tmp_path / "a.json", tmp_path / "a.jsonl"
+    assert cli.main(["--n", "4", "--node-n", "0", "--workers", "1", "--out", str(first),
+                     "--details", str(details)]) == 0
+    second = tmp_path / "b.json"
+    assert cli.main(["--n", "4", "--node-n", "0", "--out", str(second), "--reuse-details",
+                     str(details), "--reuse-summary", str(first)]) == 0
+    a, b = json.loads(first.read_text()), json.loads(second.read_text())
+    assert a["counts"] == b["counts"] and b["wall_s"] == a["wall_s"]
+    with pytest.raises(SystemExit):
+        cli.main(["--n", "5", "--node-n", "0", "--out", str(second), "--reuse-details",
+                  str(details)])
