@@ -163,7 +163,7 @@ class NodeSoundness:
             cert = r.certificates.pop(key, None)
             if cert is not None and _certified(cert):
                 self._spin_until(lambda: key in r.poses, TIMEOUT_S)
-            e = _estimate_from_messages(inst.problem, cert, r.poses.pop(key, None))
+            e = _estimate_from_messages(inst.problem, cert, r.poses.pop(key, None), len(meas))
             outcomes[name] = self.checker._judge(judged, e, minima)
         return dict(problem=inst.problem, family=inst.family, lifting="z", index=index,
                     non_degenerate=inst.non_degenerate, f_opt=float(minima[0].cost),
@@ -207,8 +207,10 @@ def _certified(cert) -> bool:
     return diagnostic_values(cert.status[0]).get("certified") is True
 
 
-def _estimate_from_messages(problem: str, cert, pose_msg):
-    """The published certificate + pose as the attributes ``Checker._judge`` reads."""
+def _estimate_from_messages(problem: str, cert, pose_msg, n_sent: int):
+    """The published certificate + pose as the attributes ``Checker._judge`` reads. A node that
+    solved fewer measurements than were sent (a message lost on the way) is an error here: the
+    oracle judges the measurements sent."""
     if cert is None:
         return SimpleNamespace(status="no_certificate", certified=False, reason="timeout",
                                radius_pos_m=float("nan"), radius_rot_deg=float("nan"),
@@ -222,11 +224,24 @@ def _estimate_from_messages(problem: str, cert, pose_msg):
         pose = Pose.from_world(R_world_cam, position) if problem == "wahba" else None
     elif certified:  # a certificate without its pose is an error of the node, never judged true
         certified, status = False, "certified_without_pose"
+    n_used = v.get("n_measurements")
+    if certified and isinstance(n_used, int) and n_used + int(v.get("n_rejected", 0)) != n_sent:
+        certified, status = False, f"solved {n_used} of {n_sent} measurements"
     return SimpleNamespace(status=status, certified=certified, reason=str(v.get("reason", "")),
                            radius_pos_m=float(v.get("radius_pos_m", float("nan"))),
                            radius_rot_deg=float(v.get("radius_rot_deg", float("nan"))),
                            position=position, pose=pose, cost=float(v.get("cost", float("nan"))),
                            dual_cost=float(v.get("dual_cost", float("nan"))))
+
+
+def _harness_error(index: int, seed: int, exc: Exception) -> dict:
+    inst, _ = make_instance(seed, index)
+    o = dict(status="harness_error", certified=False, reason=f"{type(exc).__name__}: {exc}"[:160],
+             radius_pos_m=float("nan"), radius_rot_deg=float("nan"), cost=float("nan"),
+             excess=float("nan"), outside=False, false=False)
+    return dict(problem=inst.problem, family=inst.family, lifting="z", index=index,
+                non_degenerate=inst.non_degenerate, f_opt=float("nan"), n_minima=0,
+                outcomes={name: dict(o) for name in NODE_STRATEGIES})
 
 
 def node_indices(n_total: int, n_node: int, seed: int = 0) -> list[int]:
@@ -243,7 +258,10 @@ def run_nodes(indices, seed: int = 0, progress: bool = False,
     out = []
     try:
         for k, i in enumerate(indices, 1):
-            out.append(rig.check(i))
+            try:
+                out.append(rig.check(i))
+            except Exception as exc:  # noqa: BLE001 - counted as an error row, never as sound
+                out.append(_harness_error(i, seed, exc))
             if progress and k % 100 == 0:
                 print(f"node pass: {k}/{len(indices)} problems", file=sys.stderr, flush=True)
     finally:
