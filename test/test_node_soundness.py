@@ -1,11 +1,11 @@
-"""Smoke test of the node pass of the soundness campaign (``validation.node_soundness``; the
+"""Smoke test of the node pass of the soundness campaign (``bags.node_soundness``; the
 full pass is part of ``make soundness``): a handful of problems as real messages through the
 in-process nodes, judged by the independent oracle. A planted mirror (exactly coplanar anchors)
 is not certified through the node; with the certifier and the mirror test broken by fault
 injection the same messages give certificates that the judge counts as false."""
 import pytest
 
-from autotight_ros.validation import node_soundness
+from autotight_ros.bags import node_soundness
 from autotight_ros.validation.soundness import add_node_results, markdown_table, summarize
 
 # Wahba general (0, 2), range mirror h=0 (1, 3), Wahba planted local minimum (10),

@@ -4,7 +4,7 @@ families through every strategy, judged by an independent global-optimum oracle.
 as JSON (and the table into the README with ``--readme``); exit status 1 when any certificate is
 false.
 
-A node pass (``autotight_ros.validation.node_soundness``) then sends a seeded subset of
+A node pass (``autotight_ros.bags.node_soundness``) then sends a seeded subset of
 ``--node-n`` of the same problems through the in-process ``stereo_localizer`` /
 ``range_localizer`` nodes as PointCloud2 / sensor_msgs/Range messages and judges what they publish
 (rows ``node/...``). ``--reuse-details FILE`` takes the estimator pass's per-problem outcomes from
@@ -62,7 +62,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         summary, results = run(args.n, args.seed, args.workers, progress=True)
     node_results = []
     if args.node_n:
-        from autotight_ros.validation.node_soundness import node_indices, run_nodes
+        from autotight_ros.bags.node_soundness import node_indices, run_nodes
         t0 = time.perf_counter()
         node_results = run_nodes(node_indices(args.n, args.node_n, args.seed), args.seed,
                                  progress=True)

@@ -185,7 +185,7 @@ def summarize(results: list[dict]) -> dict:
 
 
 def add_node_results(summary: dict, node_results: list[dict], wall_s: float) -> dict:
-    """Counts of the node pass (``validation.node_soundness``) as row group ``node/...``;
+    """Counts of the node pass (``bags.node_soundness``) as row group ``node/...``;
     ``false_certificates`` becomes the total of both passes."""
     node = summarize(node_results)
     summary["node_counts"] = {f"node/{k}": v for k, v in node["counts"].items()}

@@ -1,4 +1,5 @@
-"""Certificate soundness through the nodes (issue 10, item 6: "... and through the nodes").
+"""Certificate soundness through the nodes (issue 10, item 6: "... and through the nodes");
+a ``bags`` tool (the layer that drives the nodes, test_layers.py).
 
 A seeded subset of the problems of ``validation.soundness`` is turned into the nodes' real input
 messages and sent to ``stereo_localizer`` / ``range_localizer`` running in-process (own rclpy
