@@ -47,7 +47,7 @@ templates: $(STAMP)
 	$(PY) -m autotight_ros.learning.cli range-only --lifting y --out config/templates
 
 soundness: $(STAMP)
-	$(PY) tools/soundness_at_scale.py --n 10000 --node-n 500 --out tools/results/soundness_10k.json --readme README.md
+	$(PY) tools/soundness_at_scale.py --n 10000 --node-n 1000 --out tools/results/soundness_10k.json --readme README.md
 
 overload: $(STAMP)
 	$(PY) tools/overload.py --seconds 30 --out tools/results/overload_30s.json

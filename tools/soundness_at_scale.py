@@ -12,7 +12,7 @@ the ``--details`` file of an earlier run with the same ``--n`` and ``--seed`` in
 recomputing them (the node pass still runs).
 
 Usage: ``tools/soundness_at_scale.py --n 10000 --out soundness.json [--workers 2] [--seed 0]
-[--node-n 500] [--readme README.md [--readme-marker soundness]]`` (``make soundness``).
+[--node-n 1000] [--readme README.md [--readme-marker soundness]]`` (``make soundness``).
 """
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def main(argv: Optional[list[str]] = None) -> int:
                     help="write the table into this README between the soundness markers")
     ap.add_argument("--readme-marker", default="soundness",
                     help="README block <!-- MARKER:begin/end --> to write (default: soundness)")
-    ap.add_argument("--node-n", type=int, default=500,
+    ap.add_argument("--node-n", type=int, default=1000,
                     help="problems (a seeded subset of the --n) sent through the nodes; 0: none")
     ap.add_argument("--reuse-details", type=Path, default=None,
                     help="estimator outcomes from this --details file of an earlier run with the "
