@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: venv test demo eval bench bench-quick templates soundness overload clean
+.PHONY: venv kernels test demo eval studies bench bench-quick templates soundness overload clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
@@ -22,9 +22,14 @@ $(STAMP): requirements.txt
 	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
 	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m autotight_ros.estimators.precompile
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# compile the numba kernels into the venv's cache (also done by the venv step above)
+kernels: $(STAMP)
+	$(PY) -m autotight_ros.estimators.precompile
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
@@ -32,8 +37,22 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m autotight_ros.bags.demo --out $(OUT)/demo
 
+# autotight-eval (same main as the console script); CLUSTER=tcp://HOST:PORT, WORKERS=1 for in-process
+CLUSTER ?= local
+WORKERS ?=
 eval: $(STAMP)
-	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval
+	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+
+# paper 001-style tightness maps and the paper 000 fig 7 scaling study, as Dask tasks
+STUDIES := tools/results/studies
+studies: $(STAMP)
+	$(PY) -m autotight_ros.studies.cli tightness --problem wahba --grid noise=0.1:10:5,distance=1:10:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli tightness --problem range-only --grid noise=0.01:1:5,distance=1:30:5 \
+		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m autotight_ros.studies.cli scaling --sizes 1 2 5 10 20 --out $(STUDIES) \
+		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out benchmarks/results

@@ -1,11 +1,11 @@
 """Benchmark suite of issue 6: ``python -m benchmarks.run --out DIR [--quick]``.
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
-``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``detector_latency_ms``, ``machine``)
-and ``DIR/latest.md``. A peer that cannot run here is recorded as ``{"missing": reason}``. Exit
-status 1 when the suite itself broke (a case raised, an available solver failed on every instance,
-an error is not finite, or one of our own entries -- ``ours_*``, learning, node benchmark -- is
-missing), else 0.
+``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``detector_latency_ms``,
+``cold_start``, ``machine``) and ``DIR/latest.md``. A peer that cannot run here is recorded as
+``{"missing": reason}``. Exit status 1 when the suite itself broke (a case raised, an available
+solver failed on every instance, an error is not finite, or one of our own entries -- ``ours_*``,
+learning, node benchmark -- is missing), else 0.
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from typing import Callable
 
 from . import machine
 from .cases import is_missing, missing
+from .cold_start import cold_start
 from .config import SuiteConfig
 from .detector_cases import detector_latency
 from .learning_cases import learning_seconds
@@ -28,7 +29,8 @@ from .report import markdown
 from .solver_cases import range_latency, wahba_latency, wahba_scaling
 
 RESULT_KEYS = ("wahba_latency_ms", "wahba_scaling_ms", "ro_latency_ms", "learning_s",
-               "node_throughput_hz", "node_latency_ms", "detector_latency_ms", "machine")
+               "node_throughput_hz", "node_latency_ms", "detector_latency_ms", "cold_start",
+               "machine")
 
 
 def _node_case(cfg: SuiteConfig, log) -> dict:
@@ -103,6 +105,8 @@ def run_suite(cfg: SuiteConfig, out_dir: Path, log: Callable[[str], None] = prin
     results.update(node)
     results["detector_latency_ms"] = _guard("detector", lambda: detector_latency(cfg, log),
                                             problems, log)
+    results["cold_start"] = _guard("cold_start", lambda: cold_start(False, log),
+                                   problems, log)
     settings = cfg.settings()
     settings["wall_s"] = round(time.perf_counter() - started, 1)
     results["machine"] = machine.describe(settings)

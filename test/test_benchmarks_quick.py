@@ -14,7 +14,7 @@ from benchmarks.cases import measure_solver, pose_error
 from benchmarks.config import RANGE_ANCHORS, SuiteConfig
 from benchmarks.instances import StereoInstance, range_instances, stereo_instances
 from benchmarks.peers_range import RANGE_PEERS
-from benchmarks.peers_wahba import PEERS, Unavailable
+from benchmarks.peers_wahba import FASTEST_OF, PEERS, Unavailable
 from benchmarks.run import RESULT_KEYS, broken_entries, run_suite
 from benchmarks.timing import TimingPlan, time_solver
 
@@ -41,7 +41,10 @@ def test_tiny_run_writes_exactly_the_issue_keys(tiny_run):
     machine = data["machine"]
     assert machine["cores"] >= 1 and machine["cpu_model"] and "numpy" in machine["libraries"]
     md = (out / "latest.md").read_text()
-    assert "| solver | p50 [ms]" in md and "Goals of issue 6" in md
+    assert "| solver | p50 [ms]" in md and "Goals (issues 6 and 13)" in md
+    cold = data["cold_start"]
+    assert cold["cached"]["first_certified"] and cold["numpy"]["backend"] == "numpy"
+    assert 0 < cold["cached"]["second_pose_ms"] < cold["cached"]["first_pose_ms"]
 
 
 def test_every_reported_number_is_finite(tiny_run):
@@ -55,8 +58,13 @@ def test_every_reported_number_is_finite(tiny_run):
             assert math.isfinite(e[key]), e
         assert 0 < e["p50"] <= e["p95"]
     # the installed peers (cvxpy, gtsam, opencv) must really run, not be reported missing
-    for name in ("cvxpy_rebuild", "cvxpy_param", "gtsam_lm", "opencv_sqpnp"):
+    for name in ("cvxpy_rebuild", "cvxpy_param", "gtsam_lm", "gtsam_stereo_lm", "opencv_sqpnp"):
         assert "missing" not in results["wahba_latency_ms"][name], results["wahba_latency_ms"][name]
+    # each fair CVXPY peer is the faster of its two measured forms
+    wl = results["wahba_latency_ms"]
+    for peer, forms in FASTEST_OF.items():
+        assert wl[peer]["form"] in forms
+        assert wl[peer]["p50"] == min(wl[f]["p50"] for f in forms)
     for e in _entries(results["ro_latency_ms"]):
         assert set(e[1]["by_anchors"]) == {str(n) for n in RANGE_ANCHORS}
     node = results["node_throughput_hz"]

@@ -63,6 +63,8 @@ def test_problem_adapters_satisfy_the_protocol():
 
 def test_every_package_error_is_an_autotight_error():
     import autotight_ros.bags.replay  # noqa: F401  (imports every layer that defines errors)
+    import autotight_ros.cluster  # noqa: F401
+    import autotight_ros.studies.tightness  # noqa: F401
     import autotight_ros.datasets.starloc  # noqa: F401
     import autotight_ros.learning.autotight  # noqa: F401
     import autotight_ros.nodes.estimator_factory  # noqa: F401
@@ -74,8 +76,8 @@ def test_every_package_error_is_an_autotight_error():
 
     names = {c.__name__ for c in below(AutotightError)}
     assert names == {"AdapterError", "ApplicationError", "BagError", "BudgetExceeded",
-                     "CameraInfoError", "CloudFormatError", "EstimatorSetupError",
+                     "CameraInfoError", "CloudFormatError", "ClusterError", "EstimatorSetupError",
                      "ImageFormatError", "InvalidMeasurement", "LearningError", "MapFormatError", "ParameterError",
                      "PolyMatrixError", "RangeFormatError", "ReplayError", "StarlocError",
-                     "TemplateError"}
+                     "StudyError", "TemplateError"}
     assert issubclass(InvalidMeasurement, ValueError)

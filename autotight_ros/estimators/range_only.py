@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators import ambiguity
 from autotight_ros.constraints.check import checked_constraints
@@ -28,7 +29,11 @@ from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
 from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
 from autotight_ros.sdp.covariance import fim_covariance
+from autotight_ros.kernels import COMPILED
 from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements, Status
+
+if COMPILED:
+    from autotight_ros.kernels.range_newton import information_z as _information_z
 
 DEFAULT_MIN_ANCHORS = 4
 #: the Q-based linear trilateration is used when the anchor scatter (Q's theta block, 4 sum a a^T)
@@ -146,6 +151,10 @@ class RangeOnlyEstimator:
     def min_measurements(self) -> int:
         return self.config.min_measurements or DEFAULT_MIN_ANCHORS
 
+    def estimate_many(self, measurements, inits=None, stamps=None) -> list[Estimate]:
+        """One :meth:`estimate` per RangeMeasurements (``estimators.batch.estimate_many``)."""
+        return estimate_many(self.estimate, measurements, inits, stamps)
+
     def estimate(self, meas: RangeMeasurements, init=None, stamp=None) -> Estimate:
         t_start = time.perf_counter()
         n = len(meas) if meas is not None else 0
@@ -214,6 +223,12 @@ class RangeOnlyEstimator:
         weighted eq 26 and this is the covariance itself, without them it is scaled by the
         residual variance sigma^2 = f/(N-3) of the unweighted eq 26, and mapped back through theta = s theta' + a_bar."""
         th = np.asarray(res.theta, dtype=float).reshape(-1)
+        if COMPILED and self.lifter.lifting == "z":
+            ev, cov_c = _information_z(np.ascontiguousarray(res.H, dtype=float), th)
+            # the test of fim_covariance (rcond 1e-12), on the same eigenvalues
+            if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
+                return None
+            return self._scaled_covariance(cov_c, res, prob, cond, n)
         L = np.zeros((self.lifter.dim, 3))
         sl = self.lifter.var_slices()
         L[sl["x_0"], :] = np.eye(3)
@@ -226,7 +241,13 @@ class RangeOnlyEstimator:
             cov_c = fim_covariance(res.H, L)
         except ValueError:
             return None
-        if prob.weights is not None:  # weighted eq 26: H is the Fisher information itself
+        return self._scaled_covariance(cov_c, res, prob, cond, n)
+
+    @staticmethod
+    def _scaled_covariance(cov_c, res, prob, cond, n) -> np.ndarray:
+        """Conditioned covariance in original units (s^2): as is for the weighted eq 26 (H is the
+        Fisher information itself), else times sigma^2 = f / (N - 3)."""
+        if prob.weights is not None:
             return cov_c * cond.scale**2
         sigma2 = res.cost / max(n - 3, 1)
         return cov_c * sigma2 * cond.scale**2 if sigma2 > 0 else cov_c * cond.scale**2

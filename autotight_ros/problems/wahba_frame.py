@@ -119,6 +119,12 @@ class RotationFrame:
         S0 = W.T @ Qs @ W + (y0 @ self._Mc).reshape(9, 9)
         return S0, y0, R
 
+    def kernel_arrays(self) -> tuple:
+        """(Ur, P0, Mc, mats_flat, span_pinv, Sk_rows, N0): the precomputed arrays, for the
+        compiled twin of :meth:`search` / :meth:`to_original` (``kernels.certificate``)."""
+        return (self.Ur, self.P0, self._Mc, self._mats_flat, self._span_pinv, self.Sk_rows,
+                self.N0)
+
     def to_original(self, yc: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Multipliers at x of canonical ones: ``sum y_k M_k = R (sum yc_k M_k) R^T`` (the shear
         of T does not act on the constraints, which do not touch u)."""
