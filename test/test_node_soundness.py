@@ -44,6 +44,8 @@ def test_node_pass_detects_a_broken_certifier(monkeypatch):
 
     monkeypatch.setattr(certificate, "rdg", lambda *args, **kwargs: 0.0)
     monkeypatch.setattr(certificate.radius, "lifted_radius", lambda *args, **kwargs: 0.0)
+    # numba backend: the radius is one kernel call (kernels/radius.py); patch the entry point too
+    monkeypatch.setattr(certificate.Certifier, "lifted_radius", lambda *args, **kwargs: 0.0)
     monkeypatch.setattr(ambiguity, "range_mirror", lambda *args, **kwargs: None)
     out = node_soundness.run_nodes([1, 3], seed=0)
     fallback = [r["outcomes"]["fallback"] for r in out]
