@@ -10,6 +10,7 @@ from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.kernels import BACKEND
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import simulate_stereo
+from autotight_ros.sim.degenerate import squeezed_wahba_instance
 from autotight_ros.sim.local_minima import wahba_local_minimum_instance
 from autotight_ros.types import Pose, WahbaMeasurements
 
@@ -27,6 +28,13 @@ def problems():
     for seed in range(4):
         meas, init = wahba_local_minimum_instance(seed)
         out.append((meas, init))
+    for seed in range(4):  # the same planted local minima from the default starts (fused path)
+        out.append((wahba_local_minimum_instance(seed)[0], None))
+    for n, spread in ((8, 1e-3), (20, 1e-3), (20, 0.05), (30, 0.0)):
+        # (near-)collinear and (with spread 0) coplanar landmarks: rotation checks, closed form
+        out.append((squeezed_wahba_instance(rng, n, spread)[1], None))
+    for n in (6, 20):  # large noise: the frame candidates often fail, the general path decides
+        out.append((simulate_stereo(rng, noise=20.0, n_landmarks=n)[1], None))
     meas = out[0][0]
     W = meas.weights.copy()
     W[0] = -np.eye(3)
@@ -35,6 +43,10 @@ def problems():
     flat[:, 2] = 0.0
     out.append((WahbaMeasurements(flat, meas.points, meas.weights), None))
     return out
+
+
+def _finite(v):
+    return float(v) if np.isfinite(v) else None
 
 
 def main() -> None:
@@ -46,7 +58,9 @@ def main() -> None:
             rows.append({"strategy": strategy, "fallback": fallback, "status": e.status,
                          "certified": bool(e.certified), "method": e.method,
                          "t": None if e.pose is None else e.pose.t.tolist(),
-                         "cost": None if not np.isfinite(e.cost) else float(e.cost)})
+                         "cost": None if not np.isfinite(e.cost) else float(e.cost),
+                         "radius_pos_m": _finite(e.radius_pos_m), "rdg": _finite(e.rdg),
+                         "has_covariance": e.covariance is not None})
     lifter = RangeOnlyLifter(n_positions=1, lifting="z", d=3)
     rng = np.random.default_rng(17)
     ranges = [lifter.simulate(rng, noise=noise, n_anchors=n)[1][0]

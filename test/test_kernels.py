@@ -249,3 +249,91 @@ def test_a_violated_lift_is_reported_not_raised_under_the_compiled_preamble():
     res = cert.certify(ad.Q, x, x_is_lift=True, use_sdp=False)
     assert not res.certified and res.inconsistent
     assert "constraints are wrong: constraint" in res.reason
+
+
+def _fused_problems():
+    """Problems for the fused path: sizes 4..500, noise up to 20 px (frame candidates fail, the
+    general path decides), near-collinear and coplanar landmarks, planted local minima."""
+    from autotight_ros.sim.degenerate import squeezed_wahba_instance
+    from autotight_ros.sim.local_minima import wahba_local_minimum_instance
+    rng = np.random.default_rng(23)
+    out = []
+    for n in (4, 5, 7, 11, 12, 20, 60, 500):
+        for noise in (0.3, 1.0, 5.0, 20.0):
+            out.append(simulate_stereo(rng, noise=noise, n_landmarks=n)[1])
+    for n, spread in ((6, 1e-4), (20, 1e-3), (20, 0.03), (15, 0.0), (40, 0.0)):
+        out.append(squeezed_wahba_instance(rng, n, spread)[1])
+    out += [wahba_local_minimum_instance(seed)[0] for seed in range(3)]
+    return out
+
+
+def _same_estimate(a, b):
+    assert (a.status, a.certified, a.method, a.reason) == (b.status, b.certified, b.method,
+                                                           b.reason)
+    assert (a.pose is None) == (b.pose is None) and (a.covariance is None) == (b.covariance is None)
+    if a.pose is not None:
+        assert np.allclose(a.pose.C, b.pose.C, atol=1e-12) and np.allclose(a.pose.t, b.pose.t,
+                                                                           atol=1e-10)
+    for f in ("cost", "dual_cost", "radius_pos_m", "radius_rot_deg"):
+        assert getattr(a, f) == pytest.approx(getattr(b, f), rel=1e-8, abs=1e-13, nan_ok=True), f
+    assert a.rdg == pytest.approx(b.rdg, abs=1e-9, nan_ok=True)  # rdg_max 1e-5; eigh vs eigvalsh
+    assert a.svr == b.svr or (np.isnan(a.svr) and np.isnan(b.svr))
+    if a.covariance is not None:
+        assert np.allclose(a.covariance, b.covariance, rtol=1e-8, atol=1e-14)
+
+
+def _general(config=None):
+    est = WahbaEstimator(config or EstimatorConfig())
+    est._fused = None  # the general path: Certifier.certify, core.run_local_certify
+    return est
+
+
+def test_fused_path_gives_the_general_path_estimate():
+    """The one-call path (estimators/wahba_fused.py) against the general compiled path on the
+    same data: identical decisions and reasons, numbers to round-off; it answers the certified
+    poses and hands every other case back."""
+    fused, general = WahbaEstimator(EstimatorConfig()), _general()
+    assert fused._fused is not None
+    answered = handed_back = 0
+    for meas in _fused_problems():
+        a, b = fused.estimate(meas), general.estimate(meas)
+        _same_estimate(a, b)
+        if "fused" in a.timings:
+            answered += 1
+        else:
+            handed_back += 1
+    assert answered > 20 and handed_back > 3, (answered, handed_back)
+    # invalid inputs never reach the kernel (validation is shared)
+    meas = _fused_problems()[0]
+    bad = WahbaEstimator(EstimatorConfig()).estimate(
+        type(meas)(meas.landmarks, meas.points, -meas.weights))
+    assert bad.status == "invalid_input"
+
+
+def test_fused_path_withdraws_and_hands_back_like_the_general_path():
+    """Tight radius / rotation-std thresholds: the fused verdict rejects exactly where the
+    general path does (radius: handed back, then the SDP fallback; rotation std: withdrawn)."""
+    from dataclasses import replace
+    from autotight_ros.sdp.settings import TightnessThresholds
+    meas = _fused_problems()[21]
+    for thr in (TightnessThresholds(radius_pos_max_m=1e-9),
+                TightnessThresholds(max_rotation_std_deg=1e-6)):
+        cfg = replace(EstimatorConfig(), thresholds=thr)
+        a, b = WahbaEstimator(cfg).estimate(meas), _general(cfg).estimate(meas)
+        assert not a.certified
+        _same_estimate(a, b)
+
+
+def test_the_python_verdict_judges_what_the_kernel_stop_hint_accepts():
+    """A stop hint that accepts too much (rdg_max 1 inside the kernel) must not certify: the
+    Python verdict (sdp.certificate.trial_verdict) rejects and the general path decides."""
+    from autotight_ros.kernels import wahba_fused as kf
+    est, general = WahbaEstimator(EstimatorConfig()), _general()
+    est._fused._params[kf.P_RDG_MAX] = 1.0
+    est._fused._params[kf.P_EPS_MAX] = 1e9
+    rejected = 0
+    for meas in _fused_problems():
+        a, b = est.estimate(meas), general.estimate(meas)
+        _same_estimate(a, b)
+        rejected += "fused" not in a.timings and b.certified
+    assert rejected > 0

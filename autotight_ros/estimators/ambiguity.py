@@ -60,13 +60,17 @@ def range_mirror(prob, theta_c: np.ndarray, cost_c: float, n: int, weighted: boo
     return (twin, delta) if delta <= thresholds.ambiguity_chi2 else None
 
 
-def rotation_not_determined(covariance: Optional[np.ndarray], thresholds) -> Optional[float]:
+def rotation_not_determined(covariance: Optional[np.ndarray], thresholds,
+                            top_variance: Optional[float] = None) -> Optional[float]:
     """Largest rotation std [deg] of a 6x6 pose covariance when above the threshold, else None
-    (no covariance: inf)."""
+    (no covariance: inf). ``top_variance``: the largest eigenvalue of its rotation block when a
+    kernel computed it already (``kernels.radius.max_rotation_variance``)."""
     if covariance is None:
         return float("inf")
     cov = np.asarray(covariance, dtype=float)
-    if COMPILED and cov.shape == (6, 6):  # the kernel reads the 6x6 layout unchecked
+    if top_variance is not None:
+        top = float(top_variance)
+    elif COMPILED and cov.shape == (6, 6):  # the kernel reads the 6x6 layout unchecked
         top = float(_kr.max_rotation_variance(np.ascontiguousarray(cov)))
     else:
         rot = cov[3:, 3:]

@@ -27,11 +27,14 @@ import numpy as np
 from autotight_ros.linalg import lapack
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
+from autotight_ros.estimators.wahba_fused import FusedLocalCertify
 from autotight_ros.estimators import ambiguity
 from autotight_ros.constraints.check import checked_constraints
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
+from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept importable here)
+    FIM_RCOND, OBSERVABILITY_RCOND, information_verdict, pose_checks, wahba_radius_units)
 from autotight_ros.geometry.so3 import hat, project_so3
 from autotight_ros.kernels import COMPILED
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
@@ -49,15 +52,10 @@ DEFAULT_MIN_LANDMARKS = 4
 BOTH_STARTS_BELOW = 12
 #: relative singular value of the centred landmark matrix below which it counts as rank-deficient
 RANK_TOL = 1e-6
-#: certified poses need a Fisher information with lambda_min / lambda_max above this (conditioned
-#: units): a global optimum of an unobservable problem is not a usable pose
-OBSERVABILITY_RCOND = 1e-9
 _HATS = np.stack([hat(e) for e in np.eye(3)])  # E_i = e_i^, (3, 3, 3)
 # (27, 9): maps row-major vec(C) to the rotation block [-vec(C E_0), -vec(C E_1), -vec(C E_2)]
 _ROT_BLOCK = np.stack([-np.matmul(B, _HATS).transpose(0, 2, 1).reshape(3, 9).T.reshape(27)
                        for B in np.eye(9).reshape(9, 3, 3)], axis=1)
-#: as sdp.covariance.fim_covariance: L^T H L must have lambda_min > FIM_RCOND lambda_max
-FIM_RCOND = 1e-12
 
 
 def _position_scaling(s: float) -> np.ndarray:
@@ -273,8 +271,7 @@ class _WahbaAdapter:
         bounds the angle through |dC|_F = 2 sqrt(2) sin(theta/2); the camera position
         p = s C^T u + m_bar (u = t'' - p_bar) moves by <= s (|du| + |dC| |u|) <= s R sqrt(1+|u|^2)."""
         u = np.asarray(x, dtype=float)[9:12] - self.cond.p_bar
-        pos = self.cond.scale * lifted_radius * math.sqrt(1.0 + float(u @ u))
-        return pos, radius.rotation_radius_deg(lifted_radius)
+        return wahba_radius_units(self.cond.scale, u, lifted_radius)
 
     def x_norm_sq_bound(self, cost_upper: float) -> float:
         """|x*|^2 = |C|_F^2 + |t*|^2 + 1 <= 4 + (sqrt(f_hat / lambda_min(sum W)) + |t_C|max)^2,
@@ -312,8 +309,10 @@ class WahbaEstimator:
         self.lifter = WahbaLifter()
         self.provider = provider or make_provider(self.config, self.lifter)
         self._core: Optional[SolverCore] = None
+        self._fused = None
         if not self.provider.depends_on_parameters:
             self._core = self._build_core(None)
+            self._fused = FusedLocalCertify.of(self._core, self.config)
 
     @property
     def min_measurements(self) -> int:
@@ -359,10 +358,11 @@ class WahbaEstimator:
             # one eigen-decomposition (the inverse of a symmetric matrix is V diag(1/w) V^T)
             w, V = lapack.eigh(info)
             cov = None
-        observable = bool(ev_c[-1] > 0 and ev_c[0] >= OBSERVABILITY_RCOND * ev_c[-1])
-        if not np.all(np.isfinite(w)) or w[0] <= FIM_RCOND * max(w[-1], 0.0) or w[-1] <= 0:
-            return None, (f"no covariance: information matrix L^T H L is not positive definite "
-                          f"(eigs {w[0]:.3g}..{w[-1]:.3g})"), observable
+        why, observable = information_verdict(float(ev_c[0]), float(ev_c[-1]),
+                                              bool(np.all(np.isfinite(w))), float(w[0]),
+                                              float(w[-1]))
+        if why:
+            return None, why, observable
         if cov is None:
             cov = (V / w) @ V.T
             cov = 0.5 * (cov + cov.T)
@@ -370,6 +370,11 @@ class WahbaEstimator:
 
     def _estimate(self, meas: WahbaMeasurements, checked: _Checked, init: Optional[Pose],
                   t_start: float) -> Estimate:
+        if init is None and self._fused is not None:
+            est = self._fused.estimate(checked, checked.n < BOTH_STARTS_BELOW,
+                                       _near_collinear(checked))
+            if est is not None:  # certified in one compiled call; else the general path below
+                return est
         t0 = time.perf_counter()
         shift = "closed_form" if self.config.strategy == "sdp" else "initial"
         cond = _Conditioned(meas, checked, shift=shift)
@@ -393,19 +398,8 @@ class WahbaEstimator:
             est.covariance, why, observable = self._information(res.H, cond, pose)
             if why:
                 est.reason = (est.reason + "; " if est.reason else "") + why
-        if est.certified and observable:
-            rot_std = ambiguity.rotation_not_determined(est.covariance, self.config.thresholds)
-            if rot_std is not None:
-                est.status, est.certified = Status.NOT_CERTIFIED, False
-                line = ("landmarks (near-)collinear: rotation about their line is not determined"
-                        if _near_collinear(checked) else "rotation not determined by the data")
-                est.reason = (est.reason + "; " if est.reason else "") + (
-                    f"{line} (rotation std {rot_std:.3g} deg > "
-                    f"{self.config.thresholds.max_rotation_std_deg:g} deg)")
-        if est.certified and not observable:
-            est.status, est.certified = Status.NOT_CERTIFIED, False
-            est.reason = (est.reason + "; " if est.reason else "") + (
-                "pose not observable: the information matrix L^T H L is (nearly) singular, "
-                "the globally optimal cost does not pin down the pose")
+        pose_checks(est, observable, _near_collinear(checked), self.config.thresholds,
+                    lambda: ambiguity.rotation_not_determined(est.covariance,
+                                                              self.config.thresholds))
         timings["covariance"] = (time.perf_counter() - t0) * 1e3
         return est

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
-from autotight_ros.kernels.small import spd_solve
+from autotight_ros.kernels.small import cholesky_lower, cholesky_solve
 
 
 @njit
@@ -45,13 +45,12 @@ def frame_setup(Qn, x, Ur, P0, Mc):
     Qs = Qn.copy()
     if n > 10:
         nu = n - 10
-        Quu = Qn[9:n - 1, 9:n - 1].copy()
+        Lu, ok = cholesky_lower(Qn[9:n - 1, 9:n - 1].copy())  # one factor, n solves
+        if not ok:
+            return False, Qs, np.zeros(P0.shape[0]), Qs, np.zeros(9), np.zeros((9, 9))
         X = np.empty((nu, n))
         for j in range(n):
-            col, ok = spd_solve(Quu, Qn[9:n - 1, j].copy())
-            if not ok:
-                return False, Qs, np.zeros(P0.shape[0]), Qs, np.zeros(9), np.zeros((9, 9))
-            X[:, j] = col
+            X[:, j] = cholesky_solve(Lu, Qn[9:n - 1, j].copy())
         Qs = Qn - np.ascontiguousarray(Qn[:, 9:n - 1]) @ X
     R = np.eye(n)
     for b in range(3):

@@ -22,14 +22,29 @@ def eigh_radius(H, x, cost, rho, h_index, B, scale_h, tol):
     ``tol = sdp.radius.DELTA_FACTOR * EPS`` (passed in: kernels sit below sdp).
     inf when nothing can be proved (also for a non-finite H)."""
     n = H.shape[0]
+    if n < 2 or not (math.isfinite(cost) and math.isfinite(rho)) or not all_finite(H):
+        return np.inf
+    w, V = np.linalg.eigh(H)
+    return radius_of_eigh(w, V, x, cost, rho, h_index, B, scale_h, tol)
+
+
+@njit
+def all_finite(H):
+    """Every entry of the 2-D array H finite."""
+    for i in range(H.shape[0]):
+        for j in range(H.shape[1]):
+            if not math.isfinite(H[i, j]):
+                return False
+    return True
+
+
+@njit
+def radius_of_eigh(w, V, x, cost, rho, h_index, B, scale_h, tol):
+    """:func:`eigh_radius` for a given eigen-decomposition (w ascending, V) of H."""
+    n = w.shape[0]
     inf = np.inf
     if n < 2 or not (math.isfinite(cost) and math.isfinite(rho)):
         return inf
-    for i in range(n):
-        for j in range(n):
-            if not math.isfinite(H[i, j]):
-                return inf
-    w, V = np.linalg.eigh(H)
     for i in range(n):
         if not math.isfinite(w[i]):
             return inf

@@ -14,19 +14,17 @@ from autotight_ros.kernels.backend import njit
 
 
 @njit
-def spd_solve(A, b):
-    """(x, True) solving A x = b by Cholesky of the symmetric A (lower triangle read), or
-    (zeros, False) when a pivot is not positive (A not numerically positive definite), as
-    LAPACK ``dposv`` decides."""
+def cholesky_lower(A):
+    """(L, True) with A = L L^T for the symmetric A (lower triangle read), or (L, False) when a
+    pivot is not positive (A not numerically positive definite), as LAPACK ``dpotrf`` decides."""
     n = A.shape[0]
     L = np.zeros((n, n))
-    x = np.zeros(n)
     for j in range(n):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
         if not s > 0.0:
-            return x, False
+            return L, False
         d = math.sqrt(s)
         L[j, j] = d
         for i in range(j + 1, n):
@@ -34,6 +32,14 @@ def spd_solve(A, b):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / d
+    return L, True
+
+
+@njit
+def cholesky_solve(L, b):
+    """x with L L^T x = b (forward then backward substitution)."""
+    n = L.shape[0]
+    x = np.zeros(n)
     for i in range(n):
         s = b[i]
         for k in range(i):
@@ -44,7 +50,18 @@ def spd_solve(A, b):
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
-    return x, True
+    return x
+
+
+@njit
+def spd_solve(A, b):
+    """(x, True) solving A x = b by Cholesky of the symmetric A (lower triangle read), or
+    (zeros, False) when a pivot is not positive (A not numerically positive definite), as
+    LAPACK ``dposv`` decides."""
+    L, ok = cholesky_lower(A)
+    if not ok:
+        return np.zeros(A.shape[0]), False
+    return cholesky_solve(L, b), True
 
 
 @njit

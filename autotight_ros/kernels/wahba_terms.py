@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
-from autotight_ros.kernels.small import spd_solve
+from autotight_ros.kernels.small import cholesky_lower, cholesky_solve, spd_solve
 
 
 @njit
@@ -157,12 +157,12 @@ def norm_bound_constants(Q):
     """(ok, lambda_min(sum W), |M|_2 sqrt(3) + |t_0|) of ``_WahbaAdapter.x_norm_sq_bound``:
     sum W = Q_tt, [-M | I | t_0] = Q_tt^-1 Q_t: (the bound B >= |x*|^2 of the certificate)."""
     Wsum = 0.5 * (Q[9:12, 9:12] + Q[9:12, 9:12].T)
+    L, ok = cholesky_lower(Wsum)  # one factor, 13 solves
+    if not ok:
+        return False, 0.0, 0.0
     Mt = np.empty((3, 13))
     for j in range(13):
-        col, ok = spd_solve(Wsum, Q[9:12, j].copy())
-        if not ok:
-            return False, 0.0, 0.0
-        Mt[:, j] = col
+        Mt[:, j] = cholesky_solve(L, Q[9:12, j].copy())
     M = -Mt[:, :9]
     t0 = Mt[:, 12]
     m2 = np.linalg.eigvalsh(M @ M.T)[-1]

@@ -4,7 +4,8 @@ Under the numba backend a kernel is compiled, or loaded from numba's on-disk cac
 call; that first call would otherwise land on the first real measurement (compile: ~20-40 s once
 per install; load from cache: ~0.3-1 s per process, docs/performance.md). :func:`warm_up_wahba`
 runs an estimator on two fixed synthetic stereo problems (one below and one above
-``BOTH_STARTS_BELOW`` landmarks, so both initial-guess paths run) and returns the seconds it took;
+``BOTH_STARTS_BELOW`` landmarks, so both initial-guess paths run; each once without and once with an
+initial pose, so both the fused and the general path load) and returns the seconds it took;
 the node calls it at start-up. Under the numpy backend it does nothing.
 """
 from __future__ import annotations
@@ -27,7 +28,10 @@ def warm_up_wahba(estimator) -> float:
     started = time.perf_counter()
     rng = np.random.default_rng(0)
     for n in WARMUP_LANDMARKS:
-        _, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
+        gt, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
         estimator.estimate(meas)
+        # with an initial pose the general path runs (the fused one, estimators/wahba_fused.py,
+        # is for init=None): its kernels serve every pose the fused path hands back
+        estimator.estimate(meas, init=gt)
     return time.perf_counter() - started
 

@@ -119,6 +119,25 @@ class _LazyBound:
         return self._value
 
 
+def trial_verdict(cost_n: float, min_eig: float, rho: float, eps: float, roundoff: float,
+                  bound: Callable[[], Optional[float]], Hn, thr: TightnessThresholds
+                  ) -> tuple[float, float, bool, bool]:
+    """(lower bound, rdg, inconsistent, certified) of one multiplier vector (conditioned units,
+    ``||Qn||_F = 1``): ``f* >= -rho - max(0, -lambda_min) B`` (``bound()`` = B, asked only when
+    lambda_min < 0; ``Hn`` only for the round-off scale without B), certified iff
+    ``rdg <= rdg_max``, ``|H x|_inf <= eps_max`` and the bound is not above the feasible cost
+    beyond ``roundoff``. The one rule of :meth:`Certifier._evaluate` and of the fused Wahba path
+    (estimators/wahba_fused.py)."""
+    if min_eig >= 0.0:
+        lower_n = -rho
+    else:
+        lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
+    gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
+    inconsistent = bool(lower_n > cost_n + roundoff)
+    certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max and not inconsistent)
+    return lower_n, gap_rdg, inconsistent, certified
+
+
 class Certifier:
     """Certifies candidates for one constraint set (conditioning precomputed once).
 
@@ -323,6 +342,15 @@ class Certifier:
                 return trial
         return trial
 
+    def fused_arrays(self) -> Optional[tuple]:
+        """(frame kernel arrays, mats_rows, mats_flat, h_target, |A0|, h_index) for a compiled
+        caller that runs the frame path in one call (estimators/wahba_fused.py), or None when
+        this certifier has no compiled frame."""
+        if not (COMPILED and hasattr(self._frame, "kernel_arrays")):
+            return None
+        return (self._frame.kernel_arrays(), self._mats_rows, self._mats_flat,
+                float(self._h_target), float(self.constraints.norms[0]), self.h_index)
+
     def _min_norm_multipliers(self, MX, b):
         """(y, N): the min-norm least-squares solution of ``[M_k x]^T y = b`` (numpy lstsq's
         cut-off eps * max(m, n)) and an orthonormal basis N of the null space of ``[M_k x]^T``
@@ -391,13 +419,8 @@ class Certifier:
             ev = lapack.eigvalsh(Hn)
         min_eig = float(ev[0])
         rho = float(y[0] / cons.norms[0])
-        if min_eig >= 0.0:
-            lower_n = -rho
-        else:
-            lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
-        gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
-        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
-        certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max and not inconsistent)
+        lower_n, gap_rdg, inconsistent, certified = trial_verdict(
+            cost_n, min_eig, rho, eps, self._roundoff(cost_n, y, x), bound, Hn, thr)
         trial = _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
                        y, Hn, lower_n, gap_rdg, method, inconsistent)
         if inconsistent and getattr(self, "_inconsistent_trial", None) is None:
