@@ -337,3 +337,25 @@ def test_the_python_verdict_judges_what_the_kernel_stop_hint_accepts():
         _same_estimate(a, b)
         rejected += "fused" not in a.timings and b.certified
     assert rejected > 0
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow of the 1.7e308 inputs
+def test_validation_sum_comes_with_the_terms_and_stops_before_lapack():
+    """kernels.wahba_terms.validated_terms: the entry sum first (non-finite: no LAPACK call on
+    it, the caller reports the bad value); finite data whose sum overflows still validates."""
+    from autotight_ros.kernels import wahba_terms as kw
+    meas = _instances(1, sizes=(8,))[0]
+    m, p, W = (np.asarray(a, dtype=float) for a in (meas.landmarks, meas.points, meas.weights))
+    total, pd, Ws, mbar, mc, ev = kw.validated_terms(m, p, W)
+    assert total == pytest.approx(m.sum() + p.sum() + W.sum(), rel=1e-12)
+    ref = kw.checked_terms(m, p, W)
+    assert pd == ref[0] and np.array_equal(Ws, ref[1]) and np.array_equal(ev, ref[4])
+    bad = p.copy()
+    bad[3, 1] = np.nan
+    assert not np.isfinite(kw.validated_terms(m, bad, W)[0])
+    est = WahbaEstimator(EstimatorConfig())
+    assert "non-finite" in est.estimate(type(meas)(m, bad, W)).reason
+    huge = p.copy()
+    huge[0, 0], huge[1, 0] = 1.7e308, 1.7e308   # finite entries, the sum overflows
+    e = est.estimate(type(meas)(m, huge, W))
+    assert "non-finite" not in e.reason and e.status != "certified"

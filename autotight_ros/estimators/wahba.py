@@ -93,15 +93,20 @@ class _Checked:
         if n == 0:
             raise InvalidMeasurement("Wahba problem has no measurements")
         # one reduction each; only when a sum is not finite are the entries checked one by one
-        # (a sum of huge finite values may overflow without any entry being non-finite)
-        if not math.isfinite(float(m.sum()) + float(p.sum()) + float(W.sum())):
+        # (a sum of huge finite values may overflow without any entry being non-finite);
+        # compiled: the sum comes with the validation terms, in one call
+        if COMPILED:
+            total, pd, Ws, mbar, mc, ev = _kw.validated_terms(m, p, W)
+        else:
+            total = float(m.sum()) + float(p.sum()) + float(W.sum())
+        if not math.isfinite(total):
             if not (np.all(np.isfinite(m)) and np.all(np.isfinite(p)) and np.all(np.isfinite(W))):
                 raise InvalidMeasurement("Wahba data contains non-finite values")
+            if COMPILED:  # finite entries whose sum overflowed
+                pd, Ws, mbar, mc, ev = _kw.checked_terms(m, p, W)
         if n < min_landmarks:
             raise InvalidMeasurement(f"{n} landmarks, need at least {min_landmarks}")
-        if COMPILED:
-            pd, Ws, mbar, mc, ev = _kw.checked_terms(m, p, W)
-        else:
+        if not COMPILED:
             Ws = 0.5 * (W + np.swapaxes(W, 1, 2))
             try:
                 np.linalg.cholesky(Ws)

@@ -3,6 +3,8 @@ the Fisher information of paper 001 Lemma 1 with its chart Jacobian
 (``estimators.wahba._Conditioned.chart_jacobian`` / ``WahbaEstimator._information``)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
@@ -112,6 +114,18 @@ def checked_terms(m, p, W):
     mbar *= 1.0 / n
     mc = m - mbar
     return pd, Ws, mbar, mc, np.linalg.eigvalsh(mc.T @ mc)
+
+
+@njit
+def validated_terms(m, p, W):
+    """(sum of all entries, then :func:`checked_terms`) in one call; only the sum (and dummies)
+    when it is not finite, so the caller's non-finite test runs before any LAPACK call."""
+    total = np.sum(m) + np.sum(p) + np.sum(W)
+    if not math.isfinite(total):
+        n = m.shape[0]
+        return total, False, np.empty((n, 3, 3)), np.zeros(3), np.empty((n, 3)), np.zeros(3)
+    pd, Ws, mbar, mc, ev = checked_terms(m, p, W)
+    return total, pd, Ws, mbar, mc, ev
 
 
 @njit
