@@ -84,7 +84,10 @@ class _Checked:
     def __init__(self, meas: WahbaMeasurements, min_landmarks: int):
         if meas is None:
             raise InvalidMeasurement("no measurements")
-        m, p, W = (np.asarray(a, dtype=float) for a in (meas.landmarks, meas.points, meas.weights))
+        # contiguous float64: the kernels are compiled for that layout only (a strided view
+        # would otherwise compile a second specialisation on the first such message)
+        m, p, W = (np.ascontiguousarray(a, dtype=float)
+                   for a in (meas.landmarks, meas.points, meas.weights))
         n = len(m)
         if m.shape != (n, 3) or p.shape != (n, 3) or W.shape != (n, 3, 3):
             raise InvalidMeasurement(

@@ -97,7 +97,7 @@ class FusedLocalCertify:
         params[_kf.P_BOTH] = 1.0 if both_starts else 0.0
         try:
             code, C, t, cov, nums, trials = _kf.local_certify_wahba(
-                checked.mc, np.ascontiguousarray(checked.p), checked.W, checked.mbar, params,
+                checked.mc, checked.p, checked.W, checked.mbar, params,
                 *self._arrays)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):  # e.g. LAPACK on NaN:
             return None  # the general path meets the same case and reports it
