@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from autotight_ros.estimators.wahba_fused import FusedLocalCertify
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
 from autotight_ros.linalg.svec import svec
@@ -49,6 +50,9 @@ def _never_certify_locally(monkeypatch):
         return cert
 
     monkeypatch.setattr(Certifier, "certify", refuse)
+    # the fused Wahba path (estimators/wahba_fused.py) certifies without Certifier.certify:
+    # it hands every pose back, so the general path above refuses
+    monkeypatch.setattr(FusedLocalCertify, "estimate", lambda self, *args, **kwargs: None)
 
 
 def _one_certificate(rec, stamp):

@@ -41,7 +41,6 @@ from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
-from autotight_ros.sdp import radius
 from autotight_ros.types import Estimate, InvalidMeasurement, Method, Pose, Status, WahbaMeasurements
 
 if COMPILED:

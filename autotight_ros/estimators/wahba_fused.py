@@ -17,7 +17,6 @@ backend, for the ``local_certify`` strategy without an initial pose or a time bu
 """
 from __future__ import annotations
 
-import math
 import time
 from typing import Optional
 

@@ -104,7 +104,6 @@ def local_certify_wahba(mc, p, Ws, mbar, params, Ur, P0, Mc, fmats_flat, span_pi
     s = params[P_SCALE]
     rank = int(params[P_RANK])
     both = params[P_BOTH] > 0.0
-    n = mc.shape[0]
     nums = np.full(len(NUMS), np.nan)
     trials = np.full((1 + int(params[P_FRAME_STEPS]), len(TRIAL)), np.nan)
     C_out = np.eye(3)
