@@ -11,7 +11,7 @@ from autotight_ros.kernels import BACKEND
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import simulate_stereo
 from autotight_ros.sim.local_minima import wahba_local_minimum_instance
-from autotight_ros.types import Pose, WahbaMeasurements
+from autotight_ros.types import Pose, RangeMeasurements, WahbaMeasurements
 
 
 def problems():
@@ -37,6 +37,37 @@ def problems():
     return out
 
 
+def range_problems():
+    """Range-only cases of the compiled route's edges (issue 13): weighted ranges, 4 anchors,
+    (nearly) coplanar anchors with a mirror twin, invalid sigmas / ranges."""
+    rng = np.random.default_rng(31)
+    out = []
+    for n in (4, 5, 8, 16):
+        for kind in ("plain", "weighted", "flat", "nearly_flat", "far"):
+            a = rng.uniform(-5.0, 5.0, (n, 3))
+            p = rng.uniform(-5.0, 5.0, 3)
+            if kind == "flat":
+                a[:, 2] = 0.0
+            elif kind == "nearly_flat":
+                a[:, 2] = rng.normal(0.0, 0.05, n)
+            elif kind == "far":
+                p = p * 20.0
+            d = np.abs(np.linalg.norm(a - p, axis=1) + rng.normal(0.0, 0.05, n))
+            sig = np.full(n, 0.05) if kind == "weighted" else None
+            out.append(RangeMeasurements(anchors=a, ranges=d, sigmas=sig))
+    good = out[0]
+    out.append(RangeMeasurements(anchors=good.anchors, ranges=good.ranges,
+                                 sigmas=np.array([0.05, -1.0, 0.05, 0.05])))
+    bad = good.ranges.copy()
+    bad[1] = np.nan
+    out.append(RangeMeasurements(anchors=good.anchors, ranges=bad))
+    bad = good.ranges.copy()
+    bad[2] = -1.0
+    out.append(RangeMeasurements(anchors=good.anchors, ranges=bad))
+    out.append(RangeMeasurements(anchors=good.anchors[:3], ranges=good.ranges[:3]))
+    return out
+
+
 def main() -> None:
     rows = []
     for strategy, fallback in (("local_certify", False), ("local_certify", True), ("sdp", True)):
@@ -50,7 +81,7 @@ def main() -> None:
     lifter = RangeOnlyLifter(n_positions=1, lifting="z", d=3)
     rng = np.random.default_rng(17)
     ranges = [lifter.simulate(rng, noise=noise, n_anchors=n)[1][0]
-              for n in (4, 6, 12) for noise in (0.01, 0.3, 2.0)]
+              for n in (4, 6, 12) for noise in (0.01, 0.3, 2.0)] + range_problems()
     for strategy in ("local_certify", "sdp"):
         est = RangeOnlyEstimator(EstimatorConfig(strategy=strategy, constraints="primary"))
         for meas in ranges:

@@ -47,14 +47,24 @@ def range_mirror(prob, theta_c: np.ndarray, cost_c: float, n: int, weighted: boo
     twin = np.asarray(prob.local_solve(start), dtype=float).reshape(3)
     if not np.all(np.isfinite(twin)):
         return None
+    x = prob.lift(twin)
+    return mirror_verdict(twin, theta_c, float(x @ prob.Q @ x), cost_c, n, weighted, scale,
+                          float(np.linalg.norm(prob.Q)), thresholds)
+
+
+def mirror_verdict(twin: np.ndarray, theta_c: np.ndarray, twin_cost: float, cost_c: float, n: int,
+                   weighted: bool, scale: float, q_norm: float,
+                   thresholds) -> Optional[tuple[np.ndarray, float]]:
+    """The decision of :func:`range_mirror` on the polished twin (finite, conditioned units) and
+    its cost ``twin_cost`` on the conditioned Q (Frobenius norm ``q_norm``): (twin, delta
+    chi-square) when ambiguous, else None."""
     if float(np.linalg.norm(twin - theta_c)) * scale <= thresholds.radius_pos_max_m:
         return None
-    x = prob.lift(twin)
-    delta = float(x @ prob.Q @ x) - float(cost_c)
+    delta = float(twin_cost) - float(cost_c)
     if not weighted:  # unweighted eq 26: chi-square units through the residual variance
         sigma2 = cost_c / (n - 3) if n > 3 else 0.0
         if not sigma2 > 0:  # no residual to compare with: ambiguous only if it fits exactly too
-            exact = delta <= 1e-9 * (1.0 + float(np.linalg.norm(prob.Q)))
+            exact = delta <= 1e-9 * (1.0 + q_norm)
             return (twin, 0.0) if exact else None
         delta = delta / sigma2
     return (twin, delta) if delta <= thresholds.ambiguity_chi2 else None

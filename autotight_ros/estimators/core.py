@@ -119,6 +119,33 @@ def radius_verdict(prob, lifted_radius: float, x, thresholds) -> tuple[float, fl
     return pos, rot, why
 
 
+def local_certify_verdict(out: CoreResult, prob, theta, x, cert, thresholds) -> CoreResult:
+    """The ``local_certify`` decision on a certificate of the local solution ``theta`` (lift
+    ``x``): constraints wrong (``solver_error``), else certified iff the certificate certifies
+    and the radius is within the thresholds (:func:`radius_verdict`); fills ``out`` (shared by
+    :meth:`SolverCore.run_local_certify` and the compiled range-only route)."""
+    out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
+        theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
+    if cert.inconsistent:
+        out.status = Status.SOLVER_ERROR
+        out.reason = cert.reason if cert.reason.startswith(CONSTRAINTS_WRONG) else (
+            f"{CONSTRAINTS_WRONG}: {cert.reason}")
+        return out
+    out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(prob, cert.radius, x, thresholds)
+    if cert.certified and why:
+        cert.certified, cert.reason = False, why
+    if cert.certified:
+        out.certified, out.status, out.fast_certificate = True, Status.CERTIFIED, True
+        out.method = Method.local(cert.method)
+        if cert.second_eig > thresholds.unique_eig_min:
+            # H >= 0 (certified) with corank 1: X* = x_hat x_hat^T is the unique SDP
+            # solution, i.e. rank one (docs/core-sdp.md, "SVR of local_certify")
+            out.svr = float("inf")
+        return out
+    out.reason = f"local solution: {cert.reason}"
+    return out
+
+
 class SolverCore:
     """SDP solver and certifier for one constraint set, reused across poses."""
 
@@ -158,27 +185,9 @@ class SolverCore:
         t0 = time.perf_counter()
         cert = self._certify(prob, theta, use_sdp=self.config.certificate_sdp)
         out.timings["certify"] = (time.perf_counter() - t0) * 1e3
-        out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
-            theta, cert.cost, cert.dual_cost, cert.rdg, cert.H)
-        if cert.inconsistent:
-            out.status = Status.SOLVER_ERROR
-            out.reason = cert.reason if cert.reason.startswith(CONSTRAINTS_WRONG) else (
-                f"{CONSTRAINTS_WRONG}: {cert.reason}")
+        local_certify_verdict(out, prob, theta, prob.lift(theta), cert, self.config.thresholds)
+        if out.certified or out.status == Status.SOLVER_ERROR:
             return out
-        x = prob.lift(theta)
-        out.radius_pos_m, out.radius_rot_deg, why = radius_verdict(
-            prob, cert.radius, x, self.config.thresholds)
-        if cert.certified and why:
-            cert.certified, cert.reason = False, why
-        if cert.certified:
-            out.certified, out.status, out.fast_certificate = True, Status.CERTIFIED, True
-            out.method = Method.local(cert.method)
-            if cert.second_eig > self.config.thresholds.unique_eig_min:
-                # H >= 0 (certified) with corank 1: X* = x_hat x_hat^T is the unique SDP
-                # solution, i.e. rank one (docs/core-sdp.md, "SVR of local_certify")
-                out.svr = float("inf")
-            return out
-        out.reason = f"local solution: {cert.reason}"
         if not self.config.sdp_fallback:
             return out
         self._remaining_s(t_start)

@@ -146,6 +146,8 @@ class RangeOnlyEstimator:
         if not self.provider.depends_on_parameters:
             self._core = SolverCore(self.lifter.get_A0(),
                                     checked_constraints(self.provider, self.lifter), self.config)
+        from autotight_ros.estimators.range_fast import CompiledRangeFix
+        self._fast = CompiledRangeFix(self) if CompiledRangeFix.applies(self) else None
 
     @property
     def min_measurements(self) -> int:
@@ -162,6 +164,10 @@ class RangeOnlyEstimator:
         def solve() -> Estimate:
             if meas is None:
                 raise InvalidMeasurement("no measurements")
+            if self._fast is not None:  # compiled route; None: the general path decides
+                est = self._fast.estimate(meas, init)
+                if est is not None:
+                    return est
             validate_ranges(meas, 3)
             if n < self.min_measurements:
                 raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
@@ -182,26 +188,33 @@ class RangeOnlyEstimator:
         if res.status == Status.SOLVER_ERROR or res.theta is None:
             return Estimate(status=Status.SOLVER_ERROR, reason=res.reason, method=res.method,
                             timings=timings)
-        # original cost = s^4 x conditioned cost (unweighted eq 26); weighted: invariant
-        s4 = cond.scale**4 if prob.weights is None else 1.0
-        position = cond.to_original(res.theta)
-        est = Estimate(status=res.status, certified=res.certified, method=res.method,
-                       position=position, svr=res.svr, rdg=res.rdg, cost=res.cost * s4,
-                       dual_cost=res.dual_cost * s4, reason=res.reason, timings=timings,
-                       radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
+        weighted = prob.weights is not None
+        est = self.result_estimate(res, cond, weighted, timings)
         if res.H is not None:
             est.covariance = self._covariance(res, prob, cond, len(meas))
         if est.ok:
-            self._check_unique(est, res, prob, cond, len(meas))
+            theta_c = np.asarray(res.theta, dtype=float).reshape(3)
+            found = ambiguity.range_mirror(prob, theta_c, res.cost, len(meas), weighted,
+                                           cond.scale, self.config.thresholds)
+            self.check_unique(est, found, cond, len(meas))
         return est
 
-    def _check_unique(self, est, res, prob, cond, n) -> None:
+    @staticmethod
+    def result_estimate(res, cond: RangeConditioning, weighted: bool, timings) -> Estimate:
+        """The Estimate of a core result in original units (before covariance and uniqueness)."""
+        # original cost = s^4 x conditioned cost (unweighted eq 26); weighted: invariant
+        s4 = 1.0 if weighted else cond.scale**4
+        position = cond.to_original(res.theta)
+        return Estimate(status=res.status, certified=res.certified, method=res.method,
+                        position=position, svr=res.svr, rdg=res.rdg, cost=res.cost * s4,
+                        dual_cost=res.dual_cost * s4, reason=res.reason, timings=timings,
+                        radius_pos_m=res.radius_pos_m, radius_rot_deg=res.radius_rot_deg)
+
+    def check_unique(self, est, found, cond, n) -> None:
         """Not certified (reason names the ambiguity, covariance widened to cover both fixes)
-        when fewer than 4 ranges or a mirror twin fits as well (estimators/ambiguity.py)."""
+        when fewer than 4 ranges or a mirror twin fits as well (``found``: the result of
+        ``ambiguity.range_mirror`` / ``mirror_verdict``)."""
         thr = self.config.thresholds
-        theta_c = np.asarray(res.theta, dtype=float).reshape(3)
-        found = ambiguity.range_mirror(prob, theta_c, res.cost, n, prob.weights is not None,
-                                       cond.scale, thr)
         why = ""
         if found is not None:
             twin = cond.to_original(found[0])
@@ -225,10 +238,7 @@ class RangeOnlyEstimator:
         th = np.asarray(res.theta, dtype=float).reshape(-1)
         if COMPILED and self.lifter.lifting == "z":
             ev, cov_c = _information_z(np.ascontiguousarray(res.H, dtype=float), th)
-            # the test of fim_covariance (rcond 1e-12), on the same eigenvalues
-            if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
-                return None
-            return self._scaled_covariance(cov_c, res, prob, cond, n)
+            return self.information_covariance(ev, cov_c, res, prob.weights is not None, cond, n)
         L = np.zeros((self.lifter.dim, 3))
         sl = self.lifter.var_slices()
         L[sl["x_0"], :] = np.eye(3)
@@ -241,13 +251,22 @@ class RangeOnlyEstimator:
             cov_c = fim_covariance(res.H, L)
         except ValueError:
             return None
-        return self._scaled_covariance(cov_c, res, prob, cond, n)
+        return self._scaled_covariance(cov_c, res, prob.weights is not None, cond, n)
+
+    @classmethod
+    def information_covariance(cls, ev, cov_c, res, weighted, cond, n) -> Optional[np.ndarray]:
+        """Covariance from the compiled (eigenvalues, inverse) of the z-lifted information
+        (``kernels.range_newton.information_z``): the test of ``fim_covariance`` (rcond 1e-12)
+        on those eigenvalues, then :meth:`_scaled_covariance`."""
+        if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
+            return None
+        return cls._scaled_covariance(cov_c, res, weighted, cond, n)
 
     @staticmethod
-    def _scaled_covariance(cov_c, res, prob, cond, n) -> np.ndarray:
+    def _scaled_covariance(cov_c, res, weighted, cond, n) -> np.ndarray:
         """Conditioned covariance in original units (s^2): as is for the weighted eq 26 (H is the
         Fisher information itself), else times sigma^2 = f / (N - 3)."""
-        if prob.weights is not None:
+        if weighted:
             return cov_c * cond.scale**2
         sigma2 = res.cost / max(n - 3, 1)
         return cov_c * sigma2 * cond.scale**2 if sigma2 > 0 else cov_c * cond.scale**2

@@ -1,0 +1,131 @@
+"""Compiled route of a certified range-only fix (z lifting, ``local_certify``; issue 13).
+
+The numbers of one fix come from one compiled call (``kernels.range_certificate.certified_fix``:
+conditioning, Q, start, local solve, certificate preamble, min-norm multipliers, H and its
+eigenvalues, bound B, radius, covariance information, mirror twin). Every decision is then taken
+by the functions the general path uses: ``Certifier._evaluate`` (lower bound, RDG, eps,
+round-off / inconsistency), ``Certifier._certificate``, ``core.local_certify_verdict`` (radius
+thresholds, SVR), ``ambiguity.mirror_verdict`` and ``RangeOnlyEstimator.check_unique`` (mirror
+twin, fewer than 4 ranges), ``RangeOnlyEstimator.information_covariance``.
+
+The route answers only a fix that certifies; anything else (invalid data, the coplanar start, a
+min-norm system whose rank is not clearly full, a candidate the certificate rejects, a radius
+above the threshold) returns None and the caller runs the general path from the start, which
+then gives the reference answer (uncertified result, eps-SDP, SDP fallback, error message).
+Under ``AUTOTIGHT_BACKEND=numpy`` this route is never built.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+import numpy as np
+
+from autotight_ros.estimators import ambiguity
+from autotight_ros.estimators.core import CoreResult, local_certify_verdict
+from autotight_ros.estimators.range_only import (DEFAULT_MIN_ANCHORS, LINEAR_INIT_RCOND,
+                                                  _RangeAdapter)
+from autotight_ros.kernels import COMPILED
+from autotight_ros.local import q_solvers
+from autotight_ros.problems.range_only import RangeConditioning
+from autotight_ros.sdp import radius
+from autotight_ros.sdp.certificate import QR_MIN_RATIO, _LazyBound
+from autotight_ros.types import CertificateMethod, Estimate, Method, Strategy
+
+if COMPILED:
+    from autotight_ros.kernels.range_certificate import certified_fix
+
+#: the compiled min-norm multipliers are used only when the last pivot of the QR is this many
+#: times above the strictest cut-off of ``Certifier._min_norm_multipliers`` (QR_MIN_RATIO; the
+#: rank cut-offs are smaller): the reference then takes the same full-rank QR branch, whose
+#: solution is unique, so both differ by round-off only
+RANK_MARGIN = 100.0
+
+_EMPTY = np.zeros(0)
+
+
+class _Units:
+    """``radius_units`` of the range adapter for a known conditioning scale."""
+
+    __slots__ = ("scale",)
+    radius_units = _RangeAdapter.radius_units
+
+    def __init__(self, scale: float):
+        self.scale = scale
+
+
+class CompiledRangeFix:
+    """The compiled route of one :class:`RangeOnlyEstimator` (module docstring)."""
+
+    @staticmethod
+    def applies(estimator) -> bool:
+        """Compiled backend, z lifting, ``local_certify``, a fixed constraint set without a
+        certificate frame and without redundancy, no time budget (the general path checks it
+        between stages)."""
+        core, cfg = estimator._core, estimator.config
+        if not (COMPILED and core is not None and estimator.lifter.lifting == "z"
+                and cfg.strategy == Strategy.LOCAL_CERTIFY and cfg.max_solve_ms is None):
+            return False
+        cert = core.certifier
+        return (cert._frame is None and not cert.has_redundancy and cert.constraints.n == 5
+                and len(cert.constraints.mats) <= 5)
+
+    def __init__(self, estimator):
+        self.estimator = estimator
+        self.certifier = cert = estimator._core.certifier
+        self.thresholds = estimator.config.thresholds
+        self.min_ranges = max(estimator.min_measurements, DEFAULT_MIN_ANCHORS)
+        self._args = (cert._mats_rows, cert._mats_flat, float(cert._h_target),
+                      float(cert.constraints.norms[0]), int(cert.h_index), LINEAR_INIT_RCOND,
+                      100, 1e-12, q_solvers.LM_INITIAL_DAMPING, q_solvers.NEWTON_STOP,
+                      q_solvers.STEP_FLOOR, q_solvers.MAX_BACKTRACK,
+                      radius.DELTA_FACTOR * radius.EPS)
+        self._rank_min = RANK_MARGIN * QR_MIN_RATIO
+
+    def estimate(self, meas, init) -> Optional[Estimate]:
+        """The certified Estimate of ``meas`` (``init``: start in original units or None), or
+        None when the general path must decide."""
+        t0 = time.perf_counter()
+        try:
+            a = np.ascontiguousarray(meas.anchors, dtype=np.float64)
+            r = np.ascontiguousarray(meas.ranges, dtype=np.float64)
+            sig = None if meas.sigmas is None else np.ascontiguousarray(meas.sigmas,
+                                                                        dtype=np.float64)
+            ini = None if init is None else np.ascontiguousarray(init, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError, AttributeError):
+            return None
+        n = r.shape[0] if r.ndim == 1 else -1
+        if (a.ndim != 2 or a.shape != (n, 3) or n < self.min_ranges
+                or (sig is not None and sig.shape != (n,)) or (ini is not None and ini.shape != (3,))):
+            return None
+        (ok, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B, rad, info_ev,
+         cov_c, twin, twin_cost, q_norm) = certified_fix(
+            a, r, _EMPTY if sig is None else sig, sig is not None,
+            _EMPTY if ini is None else ini, ini is not None, *self._args)
+        thr, cert = self.thresholds, self.certifier
+        # Certifier.certify: feasible candidate; the min-norm multipliers of its QR branch
+        if not (ok and max_viol <= thr.feasibility_tol and math.isfinite(cost_n)
+                and d[-1] > self._rank_min * d[0]):
+            return None
+        cert._inconsistent_trial = None
+        trial = cert._evaluate(None, x, cost_n, y, _LazyBound(B), CertificateMethod.LEAST_SQUARES,
+                               Hn, (eps, ev))
+        if not trial.certified:
+            return None
+        certificate = cert._certificate(trial, q_scale, cost_n)
+        certificate.radius = rad  # Certifier.lifted_radius of this trial (same kernel)
+        res = local_certify_verdict(CoreResult(method=Method.LOCAL_CERTIFY), _Units(s), theta, x,
+                                    certificate, thr)
+        if not res.certified:
+            return None
+        weighted, est_ = sig is not None, self.estimator
+        cond = RangeConditioning(abar=abar, scale=s)
+        est = est_.result_estimate(res, cond, weighted, {"fused": (time.perf_counter() - t0) * 1e3})
+        est.covariance = est_.information_covariance(info_ev, cov_c, res, weighted, cond, n)
+        found = None
+        if math.isfinite(twin[0]) and math.isfinite(twin[1]) and math.isfinite(twin[2]):
+            found = ambiguity.mirror_verdict(twin, theta, twin_cost, res.cost, n, weighted, s,
+                                             q_norm, thr)
+        est_.check_unique(est, found, cond, n)
+        return est

@@ -1,0 +1,215 @@
+"""One compiled call for the arithmetic of a certified range-only fix (z lifting, paper 000
+eqs 26-27; issue 13).
+
+:func:`certified_fix` does, in order, what the numpy path of ``estimators.range_only`` computes
+for one fix: validation of the numbers, conditioning (``_condition``), weights (``range_weights``),
+Q (``_RangeAdapter._cost_matrix``), the start from Q (``_initial_position``), the local solve
+(``kernels.range_newton.levenberg_marquardt_range``), the certificate preamble, the min-norm
+multipliers of the full-rank QR branch of ``Certifier._min_norm_multipliers`` (a column-pivoted
+Householder QR written out here: LAPACK's ``dgeqp3`` has no numba binding), H, |H x|_inf and the
+eigenvalues (``_evaluate``), the round-off allowance, the bound B (``x_norm_sq_bound``), the
+radius, the covariance information and the mirror twin's local solve (``ambiguity.range_mirror``).
+
+Kernels, not decisions: it returns numbers and an ``ok`` flag that only says "the numbers of the
+fast route exist" (finite data, the Q start applies); every threshold and every certified / not
+decision is applied afterwards in Python by the same functions the general path uses
+(``estimators.range_fast``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.certificate import evaluate, preamble
+from autotight_ros.kernels.radius import eigh_radius, mirror_through_plane
+from autotight_ros.kernels.range_newton import information_z, levenberg_marquardt_range
+from autotight_ros.kernels.small import spd_solve
+
+
+@njit
+def pivoted_qr_min_norm(MX, b):
+    """(y, d) for ``MX^T y = b`` with MX (m, n), m <= n: column-pivoted Householder QR
+    ``MX P = Qh R`` (pivot = the remaining column of largest norm, the first on ties, as
+    ``dgeqp3``), ``d = |diag R|`` (the caller's rank test) and the full-rank solution
+    ``y = Qh w`` with ``(R R^T) w = R P^T b`` (Cholesky, as the numpy path). y is zeros when
+    that Cholesky fails."""
+    m, n = MX.shape
+    A = MX.copy()
+    perm = np.arange(n)
+    k = min(m, n)
+    V = np.zeros((k, m))
+    beta = np.zeros(k)
+    for j in range(k):
+        best, p = -1.0, j
+        for c in range(j, n):
+            s = 0.0
+            for i in range(j, m):
+                s += A[i, c] * A[i, c]
+            if s > best:
+                best, p = s, c
+        if p != j:
+            for i in range(m):
+                A[i, j], A[i, p] = A[i, p], A[i, j]
+            perm[j], perm[p] = perm[p], perm[j]
+        normx = 0.0
+        for i in range(j, m):
+            normx += A[i, j] * A[i, j]
+        normx = math.sqrt(normx)
+        if normx == 0.0:
+            continue
+        sign = 1.0 if A[j, j] >= 0.0 else -1.0
+        vv = 0.0
+        for i in range(j, m):
+            V[j, i] = A[i, j]
+        V[j, j] += sign * normx
+        for i in range(j, m):
+            vv += V[j, i] * V[j, i]
+        beta[j] = 2.0 / vv
+        for c in range(j, n):
+            s = 0.0
+            for i in range(j, m):
+                s += V[j, i] * A[i, c]
+            s *= beta[j]
+            for i in range(j, m):
+                A[i, c] -= s * V[j, i]
+    d = np.zeros(k)
+    for i in range(k):
+        d[i] = abs(A[i, i])
+    R = np.zeros((k, n))
+    for i in range(k):
+        for c in range(i, n):
+            R[i, c] = A[i, c]
+    Pb = np.empty(n)
+    for c in range(n):
+        Pb[c] = b[perm[c]]
+    w, ok = spd_solve(R @ R.T, R @ Pb)
+    y = np.zeros(m)
+    if not ok:
+        return y, d
+    y[:k] = w
+    for j in range(k - 1, -1, -1):
+        s = 0.0
+        for i in range(j, m):
+            s += V[j, i] * y[i]
+        s *= beta[j]
+        for i in range(j, m):
+            y[i] -= s * V[j, i]
+    return y, d
+
+
+@njit
+def _lift(theta):
+    x = np.empty(5)
+    x[0] = 1.0
+    x[1:4] = theta
+    x[4] = np.sum(theta * theta)
+    return x
+
+
+@njit
+def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows, mats_flat,
+                  h_target, norm0, h_index, init_rcond, lm_max_iter, lm_tol, lm_damping,
+                  newton_stop, step_floor, max_backtrack, tol):
+    """Numbers of one certified fix (module docstring). ``anchors`` (N, 3), ``ranges`` (N,),
+    ``sigmas`` (N,) when ``has_sigmas``, ``init`` (3,) when ``has_init``; the constraint data
+    of the Certifier (``mats_rows``, ``mats_flat``, ``h_target``, ``norms[0]``, ``h_index``);
+    the LM constants of ``local.q_solvers``; ``tol = sdp.radius.DELTA_FACTOR * EPS``.
+
+    Returns ``(ok, abar, scale, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B,
+    radius, info_ev, cov_c, twin, twin_cost, q_norm)``; conditioned units throughout
+    (``theta``, ``twin``; ``Hn`` and ``cost_n`` on Q / q_scale). ok False: data not finite,
+    negative ranges, sigmas not > 0, or the Q start does not apply (coplanar anchors): the
+    caller then runs the general path."""
+    N = anchors.shape[0]
+    m = mats_flat.shape[0]
+    z3 = np.zeros(3)
+    z5 = np.zeros((5, 5))
+    bad = (False, z3, 1.0, z3, np.zeros(5), np.nan, np.nan, np.nan, np.zeros(m), np.zeros(m),
+           z5, np.nan, np.zeros(5), np.nan, np.inf, z3, np.zeros((3, 3)), z3, np.nan, np.nan)
+    if N < 1 or m > 5:
+        return bad
+    for k in range(N):
+        if not (math.isfinite(ranges[k]) and ranges[k] >= 0.0):
+            return bad
+        for j in range(3):
+            if not math.isfinite(anchors[k, j]):
+                return bad
+        if has_sigmas and not (math.isfinite(sigmas[k]) and sigmas[k] > 0.0):
+            return bad
+    # conditioning: centre on the anchors' mean, scale by their RMS spread
+    abar = np.zeros(3)
+    for k in range(N):
+        abar += anchors[k]
+    abar *= 1.0 / N
+    ac = np.empty((N, 3))
+    ss = 0.0
+    for k in range(N):
+        for j in range(3):
+            ac[k, j] = anchors[k, j] - abar[j]
+            ss += ac[k, j] * ac[k, j]
+    s = math.sqrt(ss / N)
+    if not math.isfinite(s) or s < 1e-9:
+        s = 1.0
+    ac /= s
+    r = ranges / s
+    r2 = r * r
+    w = np.ones(N)
+    if has_sigmas:
+        for k in range(N):
+            v = (sigmas[k] / s) ** 2
+            w[k] = 1.0 / (4.0 * v * (r2[k] + v))
+    # Q = R^T diag(w) R, rows [d_k^2 - |m_k|^2, 2 m_k, -1]
+    an = np.empty(N)
+    R = np.empty((N, 5))
+    for k in range(N):
+        a2 = ac[k, 0] ** 2 + ac[k, 1] ** 2 + ac[k, 2] ** 2
+        an[k] = math.sqrt(a2)
+        R[k, 0] = r2[k] - a2
+        for j in range(3):
+            R[k, 1 + j] = 2.0 * ac[k, j]
+        R[k, 4] = -1.0
+    WR = R.copy()
+    for k in range(N):
+        WR[k] *= w[k]
+    Q = R.T @ WR
+    Q = 0.5 * (Q + Q.T)
+    # start
+    if has_init:
+        start = (init - abar) / s
+    else:
+        sol, ok = spd_solve(Q[1:, 1:].copy(), -Q[1:, 0].copy())
+        if not (ok and math.isfinite(np.sum(sol))):
+            return bad
+        dd = np.linalg.eigvalsh(Q[1:4, 1:4].copy())
+        if not dd[0] > init_rcond * dd[2]:
+            return bad
+        start = sol[:3].copy()
+    theta = levenberg_marquardt_range(Q, start, lm_max_iter, lm_tol, lm_damping, newton_stop,
+                                      step_floor, max_backtrack)[0]
+    x = _lift(theta)
+    for i in range(5):
+        if not math.isfinite(x[i]):
+            return bad
+    q_scale, Qn, Qnx, cost_n, MX, max_viol = preamble(Q, x, mats_rows, h_target)
+    if not math.isfinite(q_scale):
+        return bad
+    y, d = pivoted_qr_min_norm(MX, -Qnx)
+    Hn, eps, ev = evaluate(Qn, x, y, mats_flat)
+    # B >= |x*|^2 (_RangeAdapter.x_norm_sq_bound) for the cost of x on the conditioned Q
+    f = np.sum(x * (Q @ x))
+    rb = np.inf
+    for k in range(N):
+        rb = min(rb, an[k] + math.sqrt(r2[k] + math.sqrt(max(f, 0.0) / w[k])))
+    B = 1.0 + rb * rb + rb ** 4
+    scale_h = 1.0 + np.sum(np.abs(y))
+    rad = eigh_radius(Hn, x, cost_n, y[0] / norm0, h_index, B, scale_h, tol)
+    info_ev, cov_c = information_z(Hn * q_scale, theta)
+    twin = levenberg_marquardt_range(Q, mirror_through_plane(ac, theta), lm_max_iter, lm_tol,
+                                     lm_damping, newton_stop, step_floor, max_backtrack)[0]
+    xt = _lift(twin)
+    twin_cost = np.sum(xt * (Q @ xt))
+    q_norm = math.sqrt(np.sum(Q * Q))
+    return (True, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B, rad,
+            info_ev, cov_c, twin, twin_cost, q_norm)

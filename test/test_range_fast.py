@@ -1,0 +1,124 @@
+"""The compiled route of a certified range-only fix (estimators/range_fast.py,
+kernels/range_certificate.py; issue 13) against the general path it short-cuts."""
+import numpy as np
+import pytest
+from scipy.linalg import lapack as scipy_lapack
+
+from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator
+from autotight_ros.kernels import COMPILED
+from autotight_ros.types import RangeMeasurements, Status
+
+pytestmark = pytest.mark.skipif(not COMPILED, reason="numba backend not active")
+
+
+def _cases(seed=5):
+    """(measurements, init, kind): generic, near-coplanar, coplanar (mirror twin), far outside
+    the anchors, 4..40 anchors, weighted and unweighted, good and bad starts."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in (4, 5, 8, 16, 40):
+        for k in range(24):
+            a = rng.uniform(-5, 5, (n, 3))
+            p = rng.uniform(-5, 5, 3)
+            kind = ("generic", "nearly_flat", "flat", "far")[k % 4]
+            if kind == "nearly_flat":
+                a[:, 2] = rng.normal(0.0, 1e-3, n)
+            elif kind == "flat":
+                a[:, 2] = 0.0
+                p[2] = 0.3
+            elif kind == "far":
+                p *= 30.0
+            noise = (0.0, 0.01, 0.1, 1.0)[(k // 4) % 4]
+            d = np.abs(np.linalg.norm(a - p, axis=1) + rng.normal(0.0, noise + 1e-12, n))
+            sig = np.full(n, noise + 0.01) if k % 3 == 0 else None
+            init = p + rng.normal(0.0, 4.0, 3) if k % 5 == 0 else None
+            out.append((RangeMeasurements(anchors=a, ranges=d, sigmas=sig), init, kind))
+    return out
+
+
+def _general(est, meas, init):
+    fast, est._fast = est._fast, None
+    try:
+        return est.estimate(meas, init=init)
+    finally:
+        est._fast = fast
+
+
+def test_pivoted_qr_kernel_matches_lapack_and_lstsq():
+    from autotight_ros.kernels.range_certificate import pivoted_qr_min_norm
+    rng = np.random.default_rng(3)
+    for m, n in ((1, 5), (2, 5), (3, 5), (5, 5), (2, 2)):
+        for _ in range(20):
+            MX = rng.normal(size=(m, n)) * rng.uniform(1e-3, 1e3, size=(1, n))
+            b = rng.normal(size=n)
+            y, d = pivoted_qr_min_norm(MX, b)
+            qr = scipy_lapack.dgeqp3(MX.copy())[0]
+            assert np.allclose(d, np.abs(qr.diagonal()), rtol=1e-10)
+            assert np.allclose(y, np.linalg.lstsq(MX.T, b, rcond=None)[0], rtol=1e-8, atol=1e-10)
+
+
+def test_compiled_route_takes_the_general_paths_decisions():
+    est = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify"))
+    assert est._fast is not None
+    answered = rejected = 0
+    kinds = set()
+    for meas, init, kind in _cases():
+        ref = _general(est, meas, init)
+        got = est._fast.estimate(meas, init)
+        full = est.estimate(meas, init=init)
+        assert (full.status, full.certified, full.method) == (ref.status, ref.certified, ref.method)
+        if got is None:
+            continue
+        answered += 1
+        kinds.add(kind)
+        rejected += not got.certified
+        assert (got.status, got.certified, got.method, got.reason) == (
+            ref.status, ref.certified, ref.method, ref.reason)
+        assert np.allclose(got.position, ref.position, atol=1e-9)
+        assert got.cost == pytest.approx(ref.cost, rel=1e-8, abs=1e-8)  # noise-free: round-off
+        assert got.dual_cost == pytest.approx(ref.dual_cost, rel=1e-6, abs=1e-8)
+        assert got.svr == ref.svr or (np.isnan(got.svr) and np.isnan(ref.svr))
+        # radius = sqrt(round-off-sized gap / lambda_2) + ...: agrees to round-off of that gap
+        assert got.radius_pos_m == pytest.approx(ref.radius_pos_m, rel=2e-2)
+        assert (got.covariance is None) == (ref.covariance is None)
+        if got.covariance is not None and (meas.sigmas is not None or ref.cost > 1e-6):
+            # (unweighted, noise-free: scaled by cost / (N - 3), a round-off-sized number)
+            assert np.allclose(got.covariance, ref.covariance, rtol=1e-6, atol=1e-12)
+        assert "fused" in got.timings
+    # certified fixes and mirror ambiguities; flat anchors (linear_trilateration start) and the
+    # far fixes (radius above the threshold) go to the general path
+    assert answered > 35 and rejected > 5
+    assert {"generic", "nearly_flat"} <= kinds
+
+
+def test_compiled_route_leaves_everything_unusual_to_the_general_path():
+    est = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify"))
+    for meas, init, kind in _cases(seed=11):
+        ref = _general(est, meas, init)
+        if ref.reason.startswith("local solution") or ref.status != Status.CERTIFIED and (
+                "mirror" not in ref.reason):
+            assert est._fast.estimate(meas, init) is None, ref.reason   # not certified: general
+        if kind == "flat" and init is None:
+            assert est._fast.estimate(meas, init) is None   # coplanar: linear_trilateration start
+    rng = np.random.default_rng(2)
+    a = rng.uniform(-5, 5, (6, 3))
+    d = np.linalg.norm(a - 1.0, axis=1)
+    for meas in (RangeMeasurements(a, np.where(np.arange(6) == 2, np.nan, d)),
+                 RangeMeasurements(a, np.where(np.arange(6) == 2, -1.0, d)),
+                 RangeMeasurements(a, d, sigmas=np.array([0.1, 0.1, 0.0, 0.1, 0.1, 0.1])),
+                 RangeMeasurements(a, d, sigmas=np.ones(5)),
+                 RangeMeasurements(a[:3], d[:3]),
+                 RangeMeasurements(a[:, :2], d)):
+        assert est._fast.estimate(meas, None) is None
+        assert est.estimate(meas).status == Status.INVALID_INPUT
+    assert est._fast.estimate(RangeMeasurements(a, d), np.ones(2)) is None
+    three = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify", min_measurements=3))
+    assert three._fast.estimate(RangeMeasurements(a[:3], d[:3]), None) is None
+    e = three.estimate(RangeMeasurements(a[:3], d[:3]))
+    assert not e.certified and "only 3 ranges" in e.reason
+
+
+def test_compiled_route_is_not_built_where_it_does_not_apply():
+    assert RangeOnlyEstimator(EstimatorConfig(strategy="sdp"))._fast is None
+    assert RangeOnlyEstimator(EstimatorConfig(range_lifting="y"))._fast is None
+    assert RangeOnlyEstimator(EstimatorConfig(max_solve_ms=50.0))._fast is None
