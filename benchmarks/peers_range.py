@@ -55,7 +55,39 @@ def make_least_squares() -> RangeSolver:
     return solve
 
 
+def make_minpack_leastsq() -> RangeSolver:
+    """``scipy.optimize.leastsq`` (MINPACK ``lmder`` called directly, analytic Jacobian ``Dfun``)
+    on the same residuals from the same start: the same Levenberg-Marquardt as ``least_squares``
+    with method ``lm``, without that wrapper's per-call set-up (issue 13: measured ~2x faster on
+    these problems, same positions)."""
+    trilaterate = _project_linear_trilateration()
+
+    def solve(inst: RangeInstance) -> np.ndarray:
+        anchors, ranges = inst.meas.anchors, inst.meas.ranges
+        x0 = np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
+
+        def residuals(x):
+            return np.linalg.norm(anchors - x, axis=1) - ranges
+
+        def jacobian(x):
+            diff = x - anchors
+            return diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+
+        if len(ranges) < 3:  # MINPACK needs at least as many residuals as unknowns
+            return scipy.optimize.least_squares(residuals, x0, jac=jacobian, method="trf").x
+        return scipy.optimize.leastsq(residuals, x0, Dfun=jacobian)[0]
+
+    return solve
+
+
 RANGE_PEERS: dict[str, Callable[[], RangeSolver]] = {
-    "least_squares": make_least_squares,
+    "least_squares_lm": make_least_squares,
+    "minpack_leastsq": make_minpack_leastsq,
     "linear_trilateration": make_linear_trilateration,
+}
+
+#: the fair scipy peer ``least_squares`` is a copy of the faster (p50) of these two forms of the
+#: same MINPACK Levenberg-Marquardt (``solver_cases.with_fastest_forms``, ``form`` names it)
+RANGE_FASTEST_OF: dict[str, tuple[str, str]] = {
+    "least_squares": ("least_squares_lm", "minpack_leastsq"),
 }

@@ -56,9 +56,10 @@ def evaluate_goals(results: dict) -> list[dict]:
         big, small = scaling.get("500", {}).get(ours), scaling.get("10", {}).get(ours)
         row(f"{ours} p50(500 landmarks) <= 2x p50(10) (ratio)",
             _ratio(_p50(big), _p50(small)), SCALING_MAX_RATIO, True)
-    row(f"ours_local_certify range-only p50 <= 0.5 x least_squares p50 ({RANGE_HEADLINE_ANCHORS} "
-        "anchors, ratio)", _ratio(_p50(ro.get("ours_local_certify")), _p50(ro.get("least_squares"))),
-        0.5, True)
+    ro_form = ro.get("least_squares", {}).get("form", "")
+    row(f"ours_local_certify range-only p50 <= 0.5 x least_squares p50 ({ro_form}; "
+        f"{RANGE_HEADLINE_ANCHORS} anchors, ratio)",
+        _ratio(_p50(ro.get("ours_local_certify")), _p50(ro.get("least_squares"))), 0.5, True)
     hz = results.get("node_throughput_hz")
     row(f"node throughput >= {NODE_GOAL_HZ:g} certified poses/s (measured Hz / {NODE_GOAL_HZ:g})",
         hz / NODE_GOAL_HZ if isinstance(hz, (int, float)) else None, 1.0, False)

@@ -8,7 +8,7 @@ from .cases import is_missing, measure_all, missing, pose_error, position_error
 from .config import (RANGE_ANCHORS, RANGE_HEADLINE_ANCHORS, SCALING_SOLVERS, WAHBA_LANDMARKS,
                      SuiteConfig)
 from .instances import range_instances, stereo_instances
-from .peers_range import RANGE_PEERS
+from .peers_range import RANGE_FASTEST_OF, RANGE_PEERS
 from .peers_wahba import FASTEST_OF, PEERS
 
 Log = Callable[[str], None]
@@ -18,11 +18,11 @@ def wahba_factories() -> dict:
     return {**ours.wahba_solvers(), **PEERS}
 
 
-def with_fastest_forms(entries: dict) -> dict:
-    """Add each fair peer of ``FASTEST_OF`` as a copy of the faster (p50) of its measured forms,
+def with_fastest_forms(entries: dict, fastest_of: dict = FASTEST_OF) -> dict:
+    """Add each fair peer of ``fastest_of`` as a copy of the faster (p50) of its measured forms,
     with ``form`` naming it; missing when neither form was measured."""
     out = dict(entries)
-    for peer, forms in FASTEST_OF.items():
+    for peer, forms in fastest_of.items():
         measured = [f for f in forms if f in entries and not is_missing(entries[f])]
         if measured:
             best = min(measured, key=lambda f: entries[f]["p50"])
@@ -59,9 +59,10 @@ def range_latency(cfg: SuiteConfig, log: Log = print) -> dict:
     for n in RANGE_ANCHORS:
         log(f"range-only per position, {n} anchors, {cfg.range_instances} instances")
         insts = range_instances(cfg.seed + n, cfg.range_instances, n)
-        per_count[n] = measure_all(factories, insts, cfg.range_plan, position_error, log)
+        per_count[n] = with_fastest_forms(
+            measure_all(factories, insts, cfg.range_plan, position_error, log), RANGE_FASTEST_OF)
     out = {}
-    for name in factories:
+    for name in per_count[RANGE_HEADLINE_ANCHORS]:
         head = per_count[RANGE_HEADLINE_ANCHORS][name]
         by = {str(n): per_count[n][name] for n in RANGE_ANCHORS}
         if is_missing(head):

@@ -13,7 +13,7 @@ from autotight_ros.problems.wahba import PAPER_TABLE_II_CAMERA as CAM, simulate_
 from benchmarks.cases import measure_solver, pose_error
 from benchmarks.config import RANGE_ANCHORS, SuiteConfig
 from benchmarks.instances import StereoInstance, range_instances, stereo_instances
-from benchmarks.peers_range import RANGE_PEERS
+from benchmarks.peers_range import RANGE_FASTEST_OF, RANGE_PEERS
 from benchmarks.peers_wahba import FASTEST_OF, PEERS, Unavailable
 from benchmarks.run import RESULT_KEYS, broken_entries, run_suite
 from benchmarks.timing import TimingPlan, time_solver
@@ -37,7 +37,10 @@ def test_tiny_run_writes_exactly_the_issue_keys(tiny_run):
     assert tuple(data) == RESULT_KEYS
     assert set(data["wahba_latency_ms"]) >= set(PEERS) | {"ours_local_certify", "ours_sdp"}
     assert set(data["wahba_scaling_ms"]) == {"5", "20"}
-    assert set(data["ro_latency_ms"]) >= set(RANGE_PEERS)
+    assert set(data["ro_latency_ms"]) >= set(RANGE_PEERS) | set(RANGE_FASTEST_OF)
+    ls = data["ro_latency_ms"]["least_squares"]  # the faster scipy form (issue 13)
+    assert ls["form"] in RANGE_FASTEST_OF["least_squares"]
+    assert ls["p50"] == data["ro_latency_ms"][ls["form"]]["p50"]
     machine = data["machine"]
     assert machine["cores"] >= 1 and machine["cpu_model"] and "numpy" in machine["libraries"]
     md = (out / "latest.md").read_text()

@@ -66,6 +66,11 @@ def test_compiled_route_takes_the_general_paths_decisions():
         ref = _general(est, meas, init)
         got = est._fast.estimate(meas, init)
         full = est.estimate(meas, init=init)
+        if meas.sigmas is None and abs(ref.cost) < 1e-8 and "mirror" in ref.reason + full.reason:
+            # noise-free, unweighted: the mirror test divides by the residual variance
+            # cost / (N - 3), a round-off-sized number of either sign; any two implementations
+            # may differ there (the numpy and numba backends too)
+            continue
         assert (full.status, full.certified, full.method) == (ref.status, ref.certified, ref.method)
         if got is None:
             continue

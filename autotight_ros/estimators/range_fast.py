@@ -99,8 +99,8 @@ class CompiledRangeFix:
         if (a.ndim != 2 or a.shape != (n, 3) or n < self.min_ranges
                 or (sig is not None and sig.shape != (n,)) or (ini is not None and ini.shape != (3,))):
             return None
-        (ok, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B, rad, info_ev,
-         cov_c, twin, twin_cost, q_norm) = certified_fix(
+        (ok, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, round_off, B, rad,
+         info_ev, cov_c, twin, twin_cost, q_norm) = certified_fix(
             a, r, _EMPTY if sig is None else sig, sig is not None,
             _EMPTY if ini is None else ini, ini is not None, *self._args)
         thr, cert = self.thresholds, self.certifier
@@ -110,7 +110,7 @@ class CompiledRangeFix:
             return None
         cert._inconsistent_trial = None
         trial = cert._evaluate(None, x, cost_n, y, _LazyBound(B), CertificateMethod.LEAST_SQUARES,
-                               Hn, (eps, ev))
+                               Hn, (eps, ev), round_off)
         if not trial.certified:
             return None
         certificate = cert._certificate(trial, q_scale, cost_n)

@@ -22,14 +22,23 @@ def eigh_radius(H, x, cost, rho, h_index, B, scale_h, tol):
     ``tol = sdp.radius.DELTA_FACTOR * EPS`` (passed in: kernels sit below sdp).
     inf when nothing can be proved (also for a non-finite H)."""
     n = H.shape[0]
-    inf = np.inf
     if n < 2 or not (math.isfinite(cost) and math.isfinite(rho)):
-        return inf
+        return np.inf
     for i in range(n):
         for j in range(n):
             if not math.isfinite(H[i, j]):
-                return inf
+                return np.inf
     w, V = np.linalg.eigh(H)
+    return radius_of_eigh(w, V, x, cost, rho, h_index, B, scale_h, tol)
+
+
+@njit
+def radius_of_eigh(w, V, x, cost, rho, h_index, B, scale_h, tol):
+    """:func:`eigh_radius` from the eigen-decomposition (w ascending, V) of H."""
+    n = w.shape[0]
+    inf = np.inf
+    if n < 2 or not (math.isfinite(cost) and math.isfinite(rho)):
+        return inf
     for i in range(n):
         if not math.isfinite(w[i]):
             return inf
@@ -72,7 +81,7 @@ def mirror_through_plane(points, p):
     for i in range(m):
         for j in range(3):
             P[i, j] = points[i, j] - c[j]
-    normal = np.linalg.svd(P)[2][-1]
+    normal = np.linalg.svd(P, False)[2][-1]   # thin SVD: the same right singular vectors
     s = 0.0
     for j in range(3):
         s += (p[j] - c[j]) * normal[j]

@@ -22,8 +22,8 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
-from autotight_ros.kernels.certificate import evaluate, preamble
-from autotight_ros.kernels.radius import eigh_radius, mirror_through_plane
+from autotight_ros.kernels.certificate import certificate_matrix, preamble
+from autotight_ros.kernels.radius import mirror_through_plane, radius_of_eigh, roundoff
 from autotight_ros.kernels.range_newton import information_z, levenberg_marquardt_range
 from autotight_ros.kernels.small import spd_solve
 
@@ -100,6 +100,15 @@ def pivoted_qr_min_norm(MX, b):
 
 
 @njit
+def _finite(A):
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if not math.isfinite(A[i, j]):
+                return False
+    return True
+
+
+@njit
 def _lift(theta):
     x = np.empty(5)
     x[0] = 1.0
@@ -117,8 +126,8 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
     of the Certifier (``mats_rows``, ``mats_flat``, ``h_target``, ``norms[0]``, ``h_index``);
     the LM constants of ``local.q_solvers``; ``tol = sdp.radius.DELTA_FACTOR * EPS``.
 
-    Returns ``(ok, abar, scale, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B,
-    radius, info_ev, cov_c, twin, twin_cost, q_norm)``; conditioned units throughout
+    Returns ``(ok, abar, scale, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev,
+    round_off, B, radius, info_ev, cov_c, twin, twin_cost, q_norm)``; conditioned units throughout
     (``theta``, ``twin``; ``Hn`` and ``cost_n`` on Q / q_scale). ok False: data not finite,
     negative ranges, sigmas not > 0, or the Q start does not apply (coplanar anchors): the
     caller then runs the general path."""
@@ -127,7 +136,8 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
     z3 = np.zeros(3)
     z5 = np.zeros((5, 5))
     bad = (False, z3, 1.0, z3, np.zeros(5), np.nan, np.nan, np.nan, np.zeros(m), np.zeros(m),
-           z5, np.nan, np.zeros(5), np.nan, np.inf, z3, np.zeros((3, 3)), z3, np.nan, np.nan)
+           z5, np.nan, np.zeros(5), np.nan, np.nan, np.inf, z3, np.zeros((3, 3)), z3, np.nan,
+           np.nan)
     if N < 1 or m > 5:
         return bad
     for k in range(N):
@@ -175,6 +185,8 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
         WR[k] *= w[k]
     Q = R.T @ WR
     Q = 0.5 * (Q + Q.T)
+    if not _finite(Q):
+        return bad
     # start
     if has_init:
         start = (init - abar) / s
@@ -196,7 +208,14 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
     if not math.isfinite(q_scale):
         return bad
     y, d = pivoted_qr_min_norm(MX, -Qnx)
-    Hn, eps, ev = evaluate(Qn, x, y, mats_flat)
+    Hn = certificate_matrix(Qn, y, mats_flat)
+    if not _finite(Hn):
+        return bad
+    eps = np.max(np.abs(Hn @ x))
+    # one dsyevd of H for the eigenvalues of the test and the radius (the general path calls
+    # it twice, values only and with vectors: the same numbers to the last bits)
+    ev, V = np.linalg.eigh(Hn)
+    round_off = roundoff(mats_rows, x, h_target, y, cost_n, tol)
     # B >= |x*|^2 (_RangeAdapter.x_norm_sq_bound) for the cost of x on the conditioned Q
     f = np.sum(x * (Q @ x))
     rb = np.inf
@@ -204,12 +223,12 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
         rb = min(rb, an[k] + math.sqrt(r2[k] + math.sqrt(max(f, 0.0) / w[k])))
     B = 1.0 + rb * rb + rb ** 4
     scale_h = 1.0 + np.sum(np.abs(y))
-    rad = eigh_radius(Hn, x, cost_n, y[0] / norm0, h_index, B, scale_h, tol)
+    rad = radius_of_eigh(ev, V, x, cost_n, y[0] / norm0, h_index, B, scale_h, tol)
     info_ev, cov_c = information_z(Hn * q_scale, theta)
     twin = levenberg_marquardt_range(Q, mirror_through_plane(ac, theta), lm_max_iter, lm_tol,
                                      lm_damping, newton_stop, step_floor, max_backtrack)[0]
     xt = _lift(twin)
     twin_cost = np.sum(xt * (Q @ xt))
     q_norm = math.sqrt(np.sum(Q * Q))
-    return (True, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, B, rad,
-            info_ev, cov_c, twin, twin_cost, q_norm)
+    return (True, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, round_off, B,
+            rad, info_ev, cov_c, twin, twin_cost, q_norm)

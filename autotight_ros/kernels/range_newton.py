@@ -13,16 +13,30 @@ from autotight_ros.kernels.small import spd_solve
 
 @njit
 def _linearise(Q, theta):
-    """x (5), F = [L x]^T Q [L x] (4x4) and Q x, L = dx/dtheta = [0; I; 2 theta^T]."""
+    """x (5), F = [L x]^T Q [L x] (4x4) and Q x, L = dx/dtheta = [0; I; 2 theta^T]; written as
+    loops (a BLAS call per 5x5 product costs more than the arithmetic)."""
     LX = np.zeros((5, 4))
     LX[0, 3] = 1.0
     for i in range(3):
         LX[1 + i, i] = 1.0
         LX[4, i] = 2.0 * theta[i]
         LX[1 + i, 3] = theta[i]
-    LX[4, 3] = np.sum(theta * theta)
-    QLX = Q @ LX
-    return LX[:, 3].copy(), LX.T @ QLX, QLX[:, 3].copy()
+    LX[4, 3] = theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2]
+    QLX = np.zeros((5, 4))
+    for r in range(5):
+        for c in range(4):
+            s = 0.0
+            for k in range(5):
+                s += Q[r, k] * LX[k, c]
+            QLX[r, c] = s
+    F = np.zeros((4, 4))
+    for a in range(4):
+        for c in range(4):
+            s = 0.0
+            for k in range(5):
+                s += LX[k, a] * QLX[k, c]
+            F[a, c] = s
+    return LX[:, 3].copy(), F, QLX[:, 3].copy()
 
 
 @njit
@@ -134,6 +148,8 @@ def information_z(H, theta):
     Hs = 0.5 * (H + H.T)
     info = L.T @ Hs @ L
     info = 0.5 * (info + info.T)
-    ev = np.linalg.eigvalsh(info)
-    cov = np.linalg.inv(info) if ev[0] > 0 else np.zeros((3, 3))
+    ev, V = np.linalg.eigh(info)   # one dsyevd: the PD test and V diag(1/ev) V^T (as fim_covariance)
+    cov = np.zeros((3, 3))
+    if ev[0] > 0:
+        cov = (V / ev) @ V.T
     return ev, 0.5 * (cov + cov.T)

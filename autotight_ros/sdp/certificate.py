@@ -372,9 +372,10 @@ class Certifier:
         return y * cons.norms / q_scale
 
     def _evaluate(self, Qn, x, cost_n, y, bound: _LazyBound, method, Hn=None,
-                  eps_ev=None) -> "_Trial":
+                  eps_ev=None, round_off=None) -> "_Trial":
         """Sound lower bound and residual of one multiplier vector (conditioned units).
-        ``eps_ev``: (|Hn x|_inf, eigenvalues of Hn) when a kernel computed them with Hn."""
+        ``eps_ev``: (|Hn x|_inf, eigenvalues of Hn) when a kernel computed them with Hn;
+        ``round_off``: :meth:`_roundoff` of (cost_n, y, x) when a kernel computed it."""
         cons, thr = self.constraints, self.thresholds
         if eps_ev is not None:
             eps, ev = float(eps_ev[0]), eps_ev[1]
@@ -396,7 +397,9 @@ class Certifier:
         else:
             lower_n = lower_bound_from_min_eig(min_eig, rho, bound(), Hn)
         gap_rdg = rdg(cost_n, lower_n, floor=thr.rdg_floor_rel)
-        inconsistent = bool(lower_n > cost_n + self._roundoff(cost_n, y, x))
+        if round_off is None:
+            round_off = self._roundoff(cost_n, y, x)
+        inconsistent = bool(lower_n > cost_n + round_off)
         certified = bool(gap_rdg <= thr.rdg_max and eps <= thr.eps_max and not inconsistent)
         trial = _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
                        y, Hn, lower_n, gap_rdg, method, inconsistent)
