@@ -28,6 +28,22 @@ def make_linear_trilateration() -> RangeSolver:
     return lambda inst: np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
 
 
+def _range_problem(inst: RangeInstance, trilaterate):
+    """(start, residuals, analytic Jacobian) of the range residuals ``|x - a_k| - d_k``; the
+    start (linear trilateration) is computed here, inside the timed call."""
+    anchors, ranges = inst.meas.anchors, inst.meas.ranges
+    x0 = np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
+
+    def residuals(x):
+        return np.linalg.norm(anchors - x, axis=1) - ranges
+
+    def jacobian(x):
+        diff = x - anchors
+        return diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+
+    return x0, residuals, jacobian
+
+
 def make_least_squares() -> RangeSolver:
     """``scipy.optimize.least_squares`` on the range residuals ``|x - a_k| - d_k`` with the
     analytic Jacobian, started from linear trilateration (inside the timed region).
@@ -38,18 +54,9 @@ def make_least_squares() -> RangeSolver:
     trilaterate = _project_linear_trilateration()
 
     def solve(inst: RangeInstance) -> np.ndarray:
-        anchors, ranges = inst.meas.anchors, inst.meas.ranges
-        x0 = np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
-
-        def residuals(x):
-            return np.linalg.norm(anchors - x, axis=1) - ranges
-
-        def jacobian(x):
-            diff = x - anchors
-            return diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
-
+        x0, residuals, jacobian = _range_problem(inst, trilaterate)
         # 'lm' needs at least as many residuals as unknowns; fall back to 'trf' below that.
-        method = "lm" if len(ranges) >= 3 else "trf"
+        method = "lm" if len(inst.meas.ranges) >= 3 else "trf"
         return scipy.optimize.least_squares(residuals, x0, jac=jacobian, method=method).x
 
     return solve
@@ -63,17 +70,8 @@ def make_minpack_leastsq() -> RangeSolver:
     trilaterate = _project_linear_trilateration()
 
     def solve(inst: RangeInstance) -> np.ndarray:
-        anchors, ranges = inst.meas.anchors, inst.meas.ranges
-        x0 = np.asarray(trilaterate(inst.meas), dtype=float).reshape(3)
-
-        def residuals(x):
-            return np.linalg.norm(anchors - x, axis=1) - ranges
-
-        def jacobian(x):
-            diff = x - anchors
-            return diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
-
-        if len(ranges) < 3:  # MINPACK needs at least as many residuals as unknowns
+        x0, residuals, jacobian = _range_problem(inst, trilaterate)
+        if len(inst.meas.ranges) < 3:  # MINPACK needs at least as many residuals as unknowns
             return scipy.optimize.least_squares(residuals, x0, jac=jacobian, method="trf").x
         return scipy.optimize.leastsq(residuals, x0, Dfun=jacobian)[0]
 

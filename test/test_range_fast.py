@@ -51,7 +51,8 @@ def test_pivoted_qr_kernel_matches_lapack_and_lstsq():
         for _ in range(20):
             MX = rng.normal(size=(m, n)) * rng.uniform(1e-3, 1e3, size=(1, n))
             b = rng.normal(size=n)
-            y, d = pivoted_qr_min_norm(MX, b)
+            y, d, ok = pivoted_qr_min_norm(MX, b)
+            assert ok
             qr = scipy_lapack.dgeqp3(MX.copy())[0]
             assert np.allclose(d, np.abs(qr.diagonal()), rtol=1e-10)
             assert np.allclose(y, np.linalg.lstsq(MX.T, b, rcond=None)[0], rtol=1e-8, atol=1e-10)

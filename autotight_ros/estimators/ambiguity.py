@@ -58,7 +58,8 @@ def mirror_verdict(twin: np.ndarray, theta_c: np.ndarray, twin_cost: float, cost
     """The decision of :func:`range_mirror` on the polished twin (finite, conditioned units) and
     its cost ``twin_cost`` on the conditioned Q (Frobenius norm ``q_norm``): (twin, delta
     chi-square) when ambiguous, else None."""
-    if float(np.linalg.norm(twin - theta_c)) * scale <= thresholds.radius_pos_max_m:
+    step = twin - theta_c
+    if math.sqrt(float(step @ step)) * scale <= thresholds.radius_pos_max_m:
         return None
     delta = float(twin_cost) - float(cost_c)
     if not weighted:  # unweighted eq 26: chi-square units through the residual variance

@@ -258,7 +258,7 @@ class RangeOnlyEstimator:
         """Covariance from the compiled (eigenvalues, inverse) of the z-lifted information
         (``kernels.range_newton.information_z``): the test of ``fim_covariance`` (rcond 1e-12)
         on those eigenvalues, then :meth:`_scaled_covariance`."""
-        if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
+        if not np.isfinite(ev).all() or ev[0] <= 1e-12 * max(ev[-1], 0.0) or ev[-1] <= 0:
             return None
         return cls._scaled_covariance(cov_c, res, weighted, cond, n)
 

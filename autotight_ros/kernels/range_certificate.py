@@ -30,11 +30,11 @@ from autotight_ros.kernels.small import spd_solve
 
 @njit
 def pivoted_qr_min_norm(MX, b):
-    """(y, d) for ``MX^T y = b`` with MX (m, n), m <= n: column-pivoted Householder QR
+    """(y, d, ok) for ``MX^T y = b`` with MX (m, n), m <= n: column-pivoted Householder QR
     ``MX P = Qh R`` (pivot = the remaining column of largest norm, the first on ties, as
     ``dgeqp3``), ``d = |diag R|`` (the caller's rank test) and the full-rank solution
-    ``y = Qh w`` with ``(R R^T) w = R P^T b`` (Cholesky, as the numpy path). y is zeros when
-    that Cholesky fails."""
+    ``y = Qh w`` with ``(R R^T) w = R P^T b`` (Cholesky, as the numpy path); ok False (y zeros)
+    when that Cholesky fails."""
     m, n = MX.shape
     A = MX.copy()
     perm = np.arange(n)
@@ -87,7 +87,7 @@ def pivoted_qr_min_norm(MX, b):
     w, ok = spd_solve(R @ R.T, R @ Pb)
     y = np.zeros(m)
     if not ok:
-        return y, d
+        return y, d, False
     y[:k] = w
     for j in range(k - 1, -1, -1):
         s = 0.0
@@ -96,7 +96,7 @@ def pivoted_qr_min_norm(MX, b):
         s *= beta[j]
         for i in range(j, m):
             y[i] -= s * V[j, i]
-    return y, d
+    return y, d, True
 
 
 @njit
@@ -207,9 +207,9 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
     q_scale, Qn, Qnx, cost_n, MX, max_viol = preamble(Q, x, mats_rows, h_target)
     if not math.isfinite(q_scale):
         return bad
-    y, d = pivoted_qr_min_norm(MX, -Qnx)
+    y, d, solved = pivoted_qr_min_norm(MX, -Qnx)
     Hn = certificate_matrix(Qn, y, mats_flat)
-    if not _finite(Hn):
+    if not (solved and _finite(Hn)):
         return bad
     eps = np.max(np.abs(Hn @ x))
     # one dsyevd of H for the eigenvalues of the test and the radius (the general path calls
