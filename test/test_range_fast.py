@@ -128,3 +128,20 @@ def test_compiled_route_is_not_built_where_it_does_not_apply():
     assert RangeOnlyEstimator(EstimatorConfig(strategy="sdp"))._fast is None
     assert RangeOnlyEstimator(EstimatorConfig(range_lifting="y"))._fast is None
     assert RangeOnlyEstimator(EstimatorConfig(max_solve_ms=50.0))._fast is None
+
+
+def test_cheap_start_and_mirror_tests_agree_with_lapack():
+    from autotight_ros.kernels.radius import mirror_through_plane
+    from autotight_ros.kernels.range_certificate import _mirror_start, _scatter_well_conditioned
+    rng = np.random.default_rng(8)
+    for k in range(200):
+        pts = rng.normal(size=(int(rng.integers(4, 30)), 3))
+        pts[:, k % 3] *= 10.0 ** -rng.uniform(0, 12)         # flat to isotropic
+        if k % 7 == 0:
+            pts[:, (k + 1) % 3] = pts[:, k % 3] * (1 + 1e-9)   # two equal small directions
+        S = (pts - pts.mean(0)).T @ (pts - pts.mean(0))
+        for rcond in (1e-9, 1e-4):
+            dd = np.linalg.eigvalsh(S)
+            assert _scatter_well_conditioned(S, rcond) == (dd[0] > rcond * dd[2])
+        p = rng.normal(size=3) * 3
+        assert np.allclose(_mirror_start(pts, p), mirror_through_plane(pts, p), atol=1e-9)

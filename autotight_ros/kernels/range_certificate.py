@@ -99,6 +99,55 @@ def pivoted_qr_min_norm(MX, b):
     return y, d, True
 
 
+#: det / trace^3 of a PSD 3x3 matrix is a lower bound on lambda_min / lambda_max; this many times
+#: above the caller's cut-off, LAPACK's ratio is above the cut-off too and need not be computed
+SCATTER_MARGIN = 100.0
+#: the mirror normal from the 3x3 scatter instead of the SVD of the anchors only when the two
+#: smallest squared singular values are this far apart relative to the largest (both methods
+#: then give the same normal to ~1e-12; else the SVD, as the general path)
+GRAM_GAP_MIN = 1e-3
+
+
+@njit
+def _scatter_well_conditioned(S, rcond):
+    """``_RangeAdapter._initial_position``'s test lambda_min(S) > rcond lambda_max(S) on the
+    anchor scatter S (PSD, 3x3): decided by det(S) / tr(S)^3 <= lambda_min / lambda_max when
+    that bound is SCATTER_MARGIN times above rcond, else by LAPACK's eigenvalues as there."""
+    tr = S[0, 0] + S[1, 1] + S[2, 2]
+    det = (S[0, 0] * (S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1])
+           - S[0, 1] * (S[1, 0] * S[2, 2] - S[1, 2] * S[2, 0])
+           + S[0, 2] * (S[1, 0] * S[2, 1] - S[1, 1] * S[2, 0]))
+    if tr > 0.0 and det > SCATTER_MARGIN * rcond * tr * tr * tr:
+        return True
+    dd = np.linalg.eigvalsh(S.copy())
+    return dd[0] > rcond * dd[2]
+
+
+@njit
+def _mirror_start(points, p):
+    """``radius.mirror_through_plane`` (normal = last right singular vector of the centred
+    points) with the normal taken from the eigen-decomposition of the 3x3 scatter when its two
+    smallest eigenvalues are well separated (GRAM_GAP_MIN)."""
+    m = points.shape[0]
+    c = np.zeros(3)
+    for i in range(m):
+        c += points[i]
+    c /= m
+    S = np.zeros((3, 3))
+    for i in range(m):
+        for a in range(3):
+            for b in range(3):
+                S[a, b] += (points[i, a] - c[a]) * (points[i, b] - c[b])
+    w, V = np.linalg.eigh(S)
+    if not (w[2] > 0.0 and w[1] - w[0] > GRAM_GAP_MIN * w[2]):
+        return mirror_through_plane(points, p)
+    normal = V[:, 0]
+    s = 0.0
+    for j in range(3):
+        s += (p[j] - c[j]) * normal[j]
+    return p - 2.0 * s * normal
+
+
 @njit
 def _finite(A):
     for i in range(A.shape[0]):
@@ -194,8 +243,7 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
         sol, ok = spd_solve(Q[1:, 1:].copy(), -Q[1:, 0].copy())
         if not (ok and math.isfinite(np.sum(sol))):
             return bad
-        dd = np.linalg.eigvalsh(Q[1:4, 1:4].copy())
-        if not dd[0] > init_rcond * dd[2]:
+        if not _scatter_well_conditioned(Q[1:4, 1:4], init_rcond):
             return bad
         start = sol[:3].copy()
     theta = levenberg_marquardt_range(Q, start, lm_max_iter, lm_tol, lm_damping, newton_stop,
@@ -225,7 +273,7 @@ def certified_fix(anchors, ranges, sigmas, has_sigmas, init, has_init, mats_rows
     scale_h = 1.0 + np.sum(np.abs(y))
     rad = radius_of_eigh(ev, V, x, cost_n, y[0] / norm0, h_index, B, scale_h, tol)
     info_ev, cov_c = information_z(Hn * q_scale, theta)
-    twin = levenberg_marquardt_range(Q, mirror_through_plane(ac, theta), lm_max_iter, lm_tol,
+    twin = levenberg_marquardt_range(Q, _mirror_start(ac, theta), lm_max_iter, lm_tol,
                                      lm_damping, newton_stop, step_floor, max_backtrack)[0]
     xt = _lift(twin)
     twin_cost = np.sum(xt * (Q @ xt))
