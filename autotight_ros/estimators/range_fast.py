@@ -24,8 +24,6 @@ import numpy as np
 
 from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.core import CoreResult, local_certify_verdict
-from autotight_ros.estimators.range_only import (DEFAULT_MIN_ANCHORS, LINEAR_INIT_RCOND,
-                                                  _RangeAdapter)
 from autotight_ros.kernels import COMPILED
 from autotight_ros.local import q_solvers
 from autotight_ros.problems.range_only import RangeConditioning
@@ -46,13 +44,16 @@ _EMPTY = np.zeros(0)
 
 
 class _Units:
-    """``radius_units`` of the range adapter for a known conditioning scale."""
+    """The range adapter's ``radius_units`` (``fn``, reads only ``scale``) for a known
+    conditioning scale."""
 
-    __slots__ = ("scale",)
-    radius_units = _RangeAdapter.radius_units
+    __slots__ = ("scale", "_fn")
 
-    def __init__(self, scale: float):
-        self.scale = scale
+    def __init__(self, scale: float, fn):
+        self.scale, self._fn = scale, fn
+
+    def radius_units(self, lifted_radius: float, x):
+        return self._fn(self, lifted_radius, x)
 
 
 class CompiledRangeFix:
@@ -71,13 +72,17 @@ class CompiledRangeFix:
         return (cert._frame is None and not cert.has_redundancy and cert.constraints.n == 5
                 and len(cert.constraints.mats) <= 5)
 
-    def __init__(self, estimator):
+    def __init__(self, estimator, init_rcond: float, min_anchors: int, radius_units):
+        """``init_rcond``: the start test of ``_RangeAdapter._initial_position``;
+        ``min_anchors``: fewer ranges are never certified (``check_unique``); ``radius_units``:
+        ``_RangeAdapter.radius_units`` (passed in: range_only imports this module)."""
         self.estimator = estimator
         self.certifier = cert = estimator._core.certifier
         self.thresholds = estimator.config.thresholds
-        self.min_ranges = max(estimator.min_measurements, DEFAULT_MIN_ANCHORS)
+        self.min_ranges = max(estimator.min_measurements, min_anchors)
+        self._radius_units = radius_units
         self._args = (cert._mats_rows, cert._mats_flat, float(cert._h_target),
-                      float(cert.constraints.norms[0]), int(cert.h_index), LINEAR_INIT_RCOND,
+                      float(cert.constraints.norms[0]), int(cert.h_index), float(init_rcond),
                       100, 1e-12, q_solvers.LM_INITIAL_DAMPING, q_solvers.NEWTON_STOP,
                       q_solvers.STEP_FLOOR, q_solvers.MAX_BACKTRACK,
                       radius.DELTA_FACTOR * radius.EPS)
@@ -115,8 +120,8 @@ class CompiledRangeFix:
             return None
         certificate = cert._certificate(trial, q_scale, cost_n)
         certificate.radius = rad  # Certifier.lifted_radius of this trial (same kernel)
-        res = local_certify_verdict(CoreResult(method=Method.LOCAL_CERTIFY), _Units(s), theta, x,
-                                    certificate, thr)
+        res = local_certify_verdict(CoreResult(method=Method.LOCAL_CERTIFY),
+                                    _Units(s, self._radius_units), theta, x, certificate, thr)
         if not res.certified:
             return None
         weighted, est_ = sig is not None, self.estimator

@@ -23,6 +23,7 @@ from autotight_ros.constraints.check import checked_constraints
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.core import SolverCore, run_guarded
+from autotight_ros.estimators.range_fast import CompiledRangeFix
 from autotight_ros.linalg import lapack
 from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
@@ -146,8 +147,9 @@ class RangeOnlyEstimator:
         if not self.provider.depends_on_parameters:
             self._core = SolverCore(self.lifter.get_A0(),
                                     checked_constraints(self.provider, self.lifter), self.config)
-        from autotight_ros.estimators.range_fast import CompiledRangeFix
-        self._fast = CompiledRangeFix(self) if CompiledRangeFix.applies(self) else None
+        self._fast = (CompiledRangeFix(self, LINEAR_INIT_RCOND, DEFAULT_MIN_ANCHORS,
+                                       _RangeAdapter.radius_units)
+                      if CompiledRangeFix.applies(self) else None)
 
     @property
     def min_measurements(self) -> int:
