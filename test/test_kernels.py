@@ -122,6 +122,12 @@ def test_compiled_and_numpy_backends_take_the_same_decisions():
                                                                b["method"]), (a, b)
         if a["t"] is not None:
             assert np.allclose(a["t"], b["t"], atol=1e-6)
+        # Wahba rows: certificate numbers of the fused / general compiled path vs numpy
+        assert a.get("has_covariance") == b.get("has_covariance"), (a, b)
+        for key, tol in (("radius_pos_m", dict(rel=1e-6, abs=1e-12)), ("rdg", dict(abs=1e-9))):
+            assert (a.get(key) is None) == (b.get(key) is None), (key, a, b)
+            if a.get(key) is not None:
+                assert b[key] == pytest.approx(a[key], **tol), (key, a, b)
 
 
 def test_an_unknown_backend_is_an_error():

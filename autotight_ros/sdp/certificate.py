@@ -400,9 +400,10 @@ class Certifier:
         return y * cons.norms / q_scale
 
     def _evaluate(self, Qn, x, cost_n, y, bound: _LazyBound, method, Hn=None,
-                  eps_ev=None) -> "_Trial":
+                  eps_ev=None, round_off=None) -> "_Trial":
         """Sound lower bound and residual of one multiplier vector (conditioned units).
-        ``eps_ev``: (|Hn x|_inf, eigenvalues of Hn) when a kernel computed them with Hn."""
+        ``eps_ev``: (|Hn x|_inf, eigenvalues of Hn) when a kernel computed them with Hn;
+        ``round_off``: :meth:`_roundoff` of (cost_n, y, x) when a kernel computed it."""
         cons, thr = self.constraints, self.thresholds
         if eps_ev is not None:
             eps, ev = float(eps_ev[0]), eps_ev[1]
@@ -419,8 +420,10 @@ class Certifier:
             ev = lapack.eigvalsh(Hn)
         min_eig = float(ev[0])
         rho = float(y[0] / cons.norms[0])
+        if round_off is None:
+            round_off = self._roundoff(cost_n, y, x)
         lower_n, gap_rdg, inconsistent, certified = trial_verdict(
-            cost_n, min_eig, rho, eps, self._roundoff(cost_n, y, x), bound, Hn, thr)
+            cost_n, min_eig, rho, eps, round_off, bound, Hn, thr)
         trial = _Trial(certified, eps, min_eig, float(ev[1]) if len(ev) > 1 else float("nan"),
                        y, Hn, lower_n, gap_rdg, method, inconsistent)
         if inconsistent and getattr(self, "_inconsistent_trial", None) is None:
