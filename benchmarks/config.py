@@ -25,6 +25,7 @@ class SuiteConfig:
     range_plan: TimingPlan = TimingPlan(warmup=20, repeats=2000, max_seconds=4.0)
     node_seconds: float = 20.0         # sustained-throughput window
     node_latency_samples: int = 300    # one-at-a-time publish -> pose round trips
+    overload_seconds: float = 5.0      # measured window of the 10x overload (benchmarks/overload.py)
     detector_plan: TimingPlan = TimingPlan(warmup=5, repeats=200, max_seconds=10.0)
     learning_time_cli: bool = False    # full run may re-run the learning CLI (slow); else read reports
     mode: str = "full"
@@ -36,7 +37,7 @@ class SuiteConfig:
             wahba_instances=10, wahba_plan=TimingPlan(warmup=5, repeats=300, max_seconds=1.0),
             scaling_instances=5, scaling_plan=TimingPlan(warmup=3, repeats=100, max_seconds=0.3),
             range_instances=10, range_plan=TimingPlan(warmup=5, repeats=300, max_seconds=0.4),
-            node_seconds=3.0, node_latency_samples=50, mode="quick",
+            node_seconds=3.0, node_latency_samples=50, overload_seconds=1.5, mode="quick",
             detector_plan=TimingPlan(warmup=2, repeats=30, max_seconds=2.0))
 
     @staticmethod
@@ -46,7 +47,8 @@ class SuiteConfig:
         return SuiteConfig(
             wahba_instances=3, wahba_plan=tiny_plan, scaling_landmarks=(5, 20),
             scaling_instances=2, scaling_plan=tiny_plan, range_instances=3, range_plan=tiny_plan,
-            node_seconds=1.0, node_latency_samples=5, mode="tiny", detector_plan=tiny_plan)
+            node_seconds=1.0, node_latency_samples=5, overload_seconds=0.5, mode="tiny",
+            detector_plan=tiny_plan)
 
     def settings(self) -> dict:
         """JSON-friendly copy recorded under machine.run_settings."""

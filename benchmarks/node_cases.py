@@ -1,13 +1,17 @@
 """Case 5 of issue 6: ``stereo_localizer`` in-process throughput and publish -> pose latency.
 
-One process, one ``SingleThreadedExecutor`` spinning the node under test and a driver node that
-publishes keypoint clouds (20 landmarks, the stereo instances of case 1) and subscribes to
-``pose`` and ``certificate``. Closed loop: exactly one cloud is in flight; the next is published as
-soon as the certificate of the previous one arrives (a cloud lost by best-effort transport is
-resent after 0.5 s and counted), so nothing queues or drops; latency is the time from ``publish``
-to the ``pose`` callback (matched by stamp), and throughput = 1 / round trip. Throughput counts certified
-poses per second of the sustained window. The node runs with its default parameters (strategy,
-constraints, timer period); only the camera (table II) and the map file are set.
+One process, one executor -- the one the node ships with (``executor`` parameter, default
+``events`` = ``rclpy.experimental.EventsExecutor``; ``node_benchmark(executor=...)`` picks
+another) -- spinning the node under test and a driver node that publishes keypoint clouds (20
+landmarks, the stereo instances of case 1) and subscribes to ``pose`` and ``certificate``.
+Closed loop: exactly one cloud is in flight; the next is published as soon as the certificate
+of the previous one arrives (a cloud lost by best-effort transport is resent after 0.5 s and
+counted), so nothing queues or drops; latency is the time from ``publish`` to the ``pose``
+callback (matched by stamp), and throughput = 1 / round trip: certified poses delivered per
+second of the sustained window (an answer that is not certified is not counted). The node runs
+with its default parameters (strategy, constraints, timer period); only the camera (table II)
+and the map file are set. The driver reads only the ``certified`` and ``method`` keys of each
+certificate (its own work is part of the round trip). Overload (10x) is ``overload.py``.
 """
 from __future__ import annotations
 
@@ -24,6 +28,8 @@ import numpy as np
 from .cases import missing
 from .config import WAHBA_LANDMARKS, SuiteConfig
 from .instances import stereo_instances
+
+DEFAULT_EXECUTOR = "events"  # autotight_ros.nodes.executors.DEFAULT_EXECUTOR: the node as shipped
 
 NODE_INSTANCES = 20
 WARMUP_POSES = 20
@@ -50,7 +56,7 @@ def _scene(cfg: SuiteConfig, map_path: Path):
 
 
 def node_benchmark(cfg: SuiteConfig, log: Callable[[str], None] = print,
-                   node_overrides: dict | None = None) -> dict:
+                   node_overrides: dict | None = None, executor: str = DEFAULT_EXECUTOR) -> dict:
     """``node_throughput_hz`` and ``node_latency_ms`` (missing with a reason when unavailable).
 
     ``node_overrides``: extra node parameters (e.g. ``{"process_period_s": 0.001}``) for
@@ -61,10 +67,10 @@ def node_benchmark(cfg: SuiteConfig, log: Callable[[str], None] = print,
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import PointCloud2
 
+        from autotight_ros.nodes.executors import make_executor
         from autotight_ros.nodes.qos import output_qos, sensor_input_qos
         from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
         from msg_adapters.estimates import diagnostic_values
@@ -81,7 +87,7 @@ def node_benchmark(cfg: SuiteConfig, log: Callable[[str], None] = print,
         cam = insts[0].camera
         context = rclpy.Context()
         rclpy.init(context=context)
-        executor = SingleThreadedExecutor(context=context)
+        executor_name, executor = executor, make_executor(executor, context)
         node = driver = None
         try:
             try:
@@ -97,9 +103,13 @@ def node_benchmark(cfg: SuiteConfig, log: Callable[[str], None] = print,
                 reason = f"stereo node cannot start: {exc}"
                 return {"node_throughput_hz": missing(reason), "node_latency_ms": missing(reason)}
             driver = rclpy.create_node("benchmark_driver", context=context)
-            return _drive(cfg, executor, node, driver, insts, ids, log, PointCloud2, DiagnosticArray,
-                          PoseWithCovarianceStamped, output_qos, sensor_input_qos,
-                          cloud_from_keypoints, diagnostic_values, sec_to_stamp, stamp_to_ns)
+            result = _drive(cfg, executor, node, driver, insts, ids, log, PointCloud2,
+                            DiagnosticArray, PoseWithCovarianceStamped, output_qos,
+                            sensor_input_qos, cloud_from_keypoints, diagnostic_values,
+                            sec_to_stamp, stamp_to_ns)
+            if "missing" not in result["node_latency_ms"]:
+                result["node_latency_ms"]["executor"] = executor_name
+            return result
         finally:
             for n in (driver, node):
                 if n is not None:
@@ -142,9 +152,9 @@ def _drive(cfg, executor, node, driver, insts, ids, log, PointCloud2, Diagnostic
         state["answered"] += 1
         state["kicks_since_answer"] = 0
         if state["measuring"] and msg.status:
-            values = diagnostic_values(msg.status[0])
-            state["certified"] += values.get("certified") is True
-            state["methods"][str(values.get("method", ""))] += 1
+            values = _certificate_fields(msg.status[0], ("certified", "method"))
+            state["certified"] += values.get("certified") == "true"
+            state["methods"][values.get("method", "")] += 1
         # Answered (or, when older, dropped by the node as overload): publish the next cloud
         # only when nothing is in flight, so exactly one cloud is in the pipeline.
         ns = stamp_to_ns(msg.header.stamp)
@@ -185,6 +195,7 @@ def _drive(cfg, executor, node, driver, insts, ids, log, PointCloud2, Diagnostic
     return {"node_throughput_hz": hz,
             "node_latency_ms": {"p50": float(np.percentile(lat, 50)),
                                 "p95": float(np.percentile(lat, 95)),
+                                "p99": float(np.percentile(lat, 99)),
                                 "n_samples": int(len(lat)),
                                 "certified_frac": state["certified"] / max(answered, 1),
                                 "resent_lost_clouds": state["kicks"],
@@ -192,6 +203,18 @@ def _drive(cfg, executor, node, driver, insts, ids, log, PointCloud2, Diagnostic
                                 "process_period_s": node.params["process_period_s"],
                                 "strategy": node.params["strategy"],
                                 "constraints": node.params["constraints"]}}
+
+
+def _certificate_fields(status, keys) -> dict[str, str]:
+    """The raw text of ``keys`` in a certificate status (the driver reads only what it counts, so
+    that the harness adds little to the measured round trip)."""
+    wanted, out = set(keys), {}
+    for kv in status.values:
+        if kv.key in wanted:
+            out[kv.key] = kv.value
+            if len(out) == len(wanted):
+                break
+    return out
 
 
 def _spin_or_stall(executor, state, publish_next) -> None:

@@ -6,6 +6,7 @@ from .config import RANGE_HEADLINE_ANCHORS, WAHBA_LANDMARKS
 
 CERTIFIED = ("ours_local_certify", "ours_sdp")
 NODE_GOAL_HZ = 1000.0          # issue 13 (issue 6: 200)
+OVERLOAD_FACTOR, OVERLOAD_P99_MS = 10.0, 5.0   # issue 13 (benchmarks/overload.py)
 SCALING_MAX_RATIO = 2.0
 
 
@@ -62,6 +63,11 @@ def evaluate_goals(results: dict) -> list[dict]:
     hz = results.get("node_throughput_hz")
     row(f"node throughput >= {NODE_GOAL_HZ:g} certified poses/s (measured Hz / {NODE_GOAL_HZ:g})",
         hz / NODE_GOAL_HZ if isinstance(hz, (int, float)) else None, 1.0, False)
+    ov = results.get("node_overload", {})
+    p99 = ov.get("p99") if isinstance(ov, dict) and not is_missing(ov) else None
+    row(f"node p99 latency under {OVERLOAD_FACTOR:g}x overload <= {OVERLOAD_P99_MS:g} ms "
+        f"(measured p99 / {OVERLOAD_P99_MS:g} ms)", p99 / OVERLOAD_P99_MS if p99 else None, 1.0,
+        True)
     return rows
 
 
@@ -122,7 +128,17 @@ def markdown(results: dict) -> str:
     hz, lat = results.get("node_throughput_hz"), results.get("node_latency_ms", {})
     out.append("missing: " + hz["missing"] if is_missing(hz) else f"Sustained throughput: {hz:.1f} poses/s.")
     if not is_missing(lat):
-        out.append(f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms.")
+        out.append(f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms"
+                   f" (executor {lat.get('executor', '?')}).")
+    ov = results.get("node_overload", {})
+    if is_missing(ov):
+        out.append(f"Overload: missing: {ov['missing']}")
+    elif ov:
+        out.append(f"Overload ({ov['factor']:g}x the solve rate, {ov['publish_hz_achieved']} Hz "
+                   f"published for {ov['seconds']:g} s, executor {ov['executor']}): input stamp -> "
+                   f"certificate p50 {ov['p50']} ms, p95 {ov['p95']} ms, p99 {ov['p99']} ms; "
+                   f"{ov['certificates']} answered ({ov['certified']} certified), dropped "
+                   f"{ov['dropped_overload']} parked + {ov['dropped_queue']} in the DDS queue.")
     det = results.get("detector_latency_ms", {})
     out += ["", f"## stereo_tag_detector per stereo pair ({det.get('resolution', '?')}, "
             "12 AprilTags 36h11, corners)", ""]

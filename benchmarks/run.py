@@ -1,7 +1,7 @@
 """Benchmark suite of issue 6: ``python -m benchmarks.run --out DIR [--quick]``.
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
-``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``detector_latency_ms``,
+``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``node_overload``, ``detector_latency_ms``,
 ``cold_start``, ``machine``) and ``DIR/latest.md``. A peer that cannot run here is recorded as
 ``{"missing": reason}``. Exit status 1 when the suite itself broke (a case raised, an available
 solver failed on every instance, an error is not finite, or one of our own entries -- ``ours_*``,
@@ -29,13 +29,18 @@ from .report import markdown
 from .solver_cases import range_latency, wahba_latency, wahba_scaling
 
 RESULT_KEYS = ("wahba_latency_ms", "wahba_scaling_ms", "ro_latency_ms", "learning_s",
-               "node_throughput_hz", "node_latency_ms", "detector_latency_ms", "cold_start",
-               "machine")
+               "node_throughput_hz", "node_latency_ms", "node_overload", "detector_latency_ms",
+               "cold_start", "machine")
 
 
 def _node_case(cfg: SuiteConfig, log) -> dict:
     from .node_cases import node_benchmark   # rclpy only here; an ImportError is a crashed case
     return node_benchmark(cfg, log)
+
+
+def _overload_case(cfg: SuiteConfig, log) -> dict:
+    from .overload import overload_benchmark   # rclpy + a publisher process
+    return overload_benchmark(cfg, log)
 
 
 def _guard(name: str, fn: Callable[[], object], problems: list[str], log) -> object:
@@ -62,7 +67,8 @@ def _solver_entries(results: dict):
 
 
 #: results of our own code: any of them missing means the suite is broken
-OWN_SECTIONS = ("learning_s", "node_throughput_hz", "node_latency_ms", "detector_latency_ms")
+OWN_SECTIONS = ("learning_s", "node_throughput_hz", "node_latency_ms", "node_overload",
+                "detector_latency_ms")
 
 
 def broken_entries(results: dict) -> list[str]:
@@ -103,6 +109,8 @@ def run_suite(cfg: SuiteConfig, out_dir: Path, log: Callable[[str], None] = prin
     if is_missing(node):
         node = {"node_throughput_hz": node, "node_latency_ms": node}
     results.update(node)
+    results["node_overload"] = _guard("node_overload", lambda: _overload_case(cfg, log), problems,
+                                      log)
     results["detector_latency_ms"] = _guard("detector", lambda: detector_latency(cfg, log),
                                             problems, log)
     results["cold_start"] = _guard("cold_start", lambda: cold_start(False, log),

@@ -12,6 +12,7 @@ certified, or input rejected; ERROR = the solver failed (status ``solver_error``
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping, Optional
 
 import numpy as np
@@ -51,16 +52,39 @@ def pose_msg_from_estimate(estimate: Estimate, stamp: Time, frame_id: str
         return None
     if estimate.pose is not None:
         position = np.asarray(estimate.pose.position, dtype=float)
-        quat = Rotation.from_matrix(estimate.pose.R_world_cam).as_quat()  # x, y, z, w
+        quat = quaternion_xyzw(estimate.pose.R_world_cam)
     else:
         position = np.asarray(estimate.position, dtype=float).reshape(3)
-        quat = np.array([0.0, 0.0, 0.0, 1.0])
+        quat = (0.0, 0.0, 0.0, 1.0)
     msg = PoseWithCovarianceStamped(header=Header(stamp=stamp, frame_id=frame_id))
     p = msg.pose.pose
-    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
-    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in quat)
-    msg.pose.covariance = covariance_6x6(estimate).reshape(-1).tolist()
+    p.position.x, p.position.y, p.position.z = position.tolist()
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quat
+    msg.pose.covariance = covariance_6x6(estimate).reshape(-1)  # float64 (36,): no list copy
     return msg
+
+
+def quaternion_xyzw(R) -> tuple[float, float, float, float]:
+    """Unit quaternion ``(x, y, z, w)`` of the 3x3 rotation matrix ``R``, in plain float arithmetic.
+
+    The same construction as ``scipy.spatial.transform.Rotation.from_matrix`` (the largest of
+    ``trace, R_00, R_11, R_22`` picks the stable formula, then normalisation), so the result equals
+    scipy's up to round-off; ~30x cheaper per pose than building a scipy ``Rotation`` (about
+    0.15 ms in the node's publish path, docs/performance.md "Node").
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=float).tolist()
+    trace = r00 + r11 + r22
+    biggest = max(r00, r11, r22, trace)
+    if biggest == trace:
+        q = [r21 - r12, r02 - r20, r10 - r01, 1.0 + trace]
+    elif biggest == r00:
+        q = [1.0 - trace + 2.0 * r00, r10 + r01, r20 + r02, r21 - r12]
+    elif biggest == r11:
+        q = [r01 + r10, 1.0 - trace + 2.0 * r11, r21 + r12, r02 - r20]
+    else:
+        q = [r02 + r20, r12 + r21, 1.0 - trace + 2.0 * r22, r10 - r01]
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
 
 
 def covariance_6x6(estimate: Estimate) -> np.ndarray:

@@ -1,264 +1,27 @@
 #!/usr/bin/env python3
 """Overload of ``stereo_localizer``: keypoints at 10x the sustainable rate for ``--seconds``.
 
-1. Sustainable rate: the node's own per-frame cost, ``max(mean process_keypoints time, timer
-   period process_period_s)``, measured in-process on the scene used below (20 landmarks).
-2. A separate publisher process (own rclpy context, so it does not share the GIL with the node)
-   sends keypoint clouds at ``--factor`` (default 10) times that rate, each stamped with its
-   wall-clock publish time. The node (default parameters, map from a YAML file) and a probe that
-   subscribes to ``certificate`` are spun in this process by one executor.
-3. Measured: messages published / certificates received / certified; the node's drop counters
-   from the last certificate (``dropped_overload``: replaced in the node's one-slot buffer before
-   it was solved; ``dropped_queue``: lost in the DDS queue, from sequence-number gaps); latency =
-   certificate arrival - input stamp (publish time), so an old input that was processed late would
-   show up as a large latency; stamps of the answered inputs must increase; RSS (from /proc) and
-   Python heap (tracemalloc) sampled once a second after a warm-up.
-
-Writes a JSON with the measurements and pass/fail of the bounds (``--rss-growth-mb``,
-``--latency-bound-ms``). Usage: ``tools/overload.py --seconds 30 --out overload.json``;
-``--quick`` = 3 s smoke run. Exit status 0 when every bound held.
+The measurement is ``benchmarks/overload.py`` (also the ``node_overload`` key of
+``python -m benchmarks.run``); this CLI writes its full record as JSON with pass/fail of the
+bounds (``--rss-growth-mb``, ``--latency-bound-ms``). Usage: ``tools/overload.py --seconds 30
+--out overload.json``; ``--quick`` = 3 s smoke run. Exit status 0 when every bound held.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import random
 import sys
-import tempfile
-import time
-import tracemalloc
 from pathlib import Path
 from typing import Optional
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(1, 100)))
 
-N_LANDMARKS = 20
-WARMUP_S = 1.0
-
-
-def make_scene(seed: int = 0):
-    """(landmark PointMap, ids, pixels): landmarks 2-6 m in front of a random camera (eq 38)."""
-    from autotight_ros.geometry.so3 import random_rotation
-    from autotight_ros.geometry.stereo import project
-    from autotight_ros.problems.wahba import PAPER_TABLE_II_CAMERA
-    from autotight_ros.types import PointMap, Pose
-
-    rng = np.random.default_rng(seed)
-    pose = Pose.from_world(random_rotation(rng), rng.uniform(-2, 2, 3))
-    p_cam = np.column_stack([rng.uniform(-1.5, 1.5, N_LANDMARKS), rng.uniform(-1, 1, N_LANDMARKS),
-                             rng.uniform(2, 6, N_LANDMARKS)])
-    world = (p_cam + pose.t) @ pose.C
-    ids = np.arange(100, 100 + N_LANDMARKS)
-    pixels = project(PAPER_TABLE_II_CAMERA, p_cam) + rng.normal(scale=0.3, size=(N_LANDMARKS, 4))
-    return PointMap(ids=ids, points=world), ids, pixels
-
-
-def camera_params() -> dict:
-    from autotight_ros.problems.wahba import PAPER_TABLE_II_CAMERA as cam
-    return {"fu": cam.fu, "fv": cam.fv, "cu": cam.cu, "cv": cam.cv, "baseline": cam.baseline,
-            "pixel_sigma_u": cam.sigma_u, "pixel_sigma_v": cam.sigma_v}
-
-
-def publisher_main(namespace: str, rate_hz: float, seconds: float, start_at: float, conn) -> None:
-    """Child process: publish keypoint clouds at ``rate_hz`` from ``start_at`` for ``seconds``."""
-    import rclpy
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import PointCloud2
-
-    from msg_adapters.keypoints import cloud_from_keypoints
-    from msg_adapters.stamps import sec_to_stamp
-
-    _, ids, pixels = make_scene()
-    rclpy.init()
-    node = rclpy.create_node("overload_publisher", namespace=namespace)
-    pub = node.create_publisher(PointCloud2, "keypoints", qos_profile_sensor_data)
-    template = cloud_from_keypoints(ids, pixels)
-    deadline = time.time() + 20.0
-    while pub.get_subscription_count() == 0 and time.time() < deadline:
-        time.sleep(0.01)
-    while time.time() < start_at:
-        time.sleep(0.001)
-    period = 1.0 / rate_hz
-    t0 = time.time()
-    sent = 0
-    while True:
-        now = time.time()
-        if now - t0 >= seconds:
-            break
-        due = t0 + sent * period
-        if now < due:
-            time.sleep(min(due - now, 0.002))
-            continue
-        template.header.stamp = sec_to_stamp(time.time())
-        pub.publish(template)
-        sent += 1
-    conn.send({"sent": sent, "elapsed_s": time.time() - t0})
-    node.destroy_node()
-    rclpy.shutdown()
-
-
-def _rss_mb() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
-def sustainable_rate(node, ids, pixels, n: int = 200) -> tuple[float, float, float]:
-    """(rate [Hz], mean solve [ms], timer period [s]) of the node solving frames back to back (process_keypoints)."""
-    from msg_adapters.keypoints import cloud_from_keypoints
-    from msg_adapters.stamps import sec_to_stamp
-
-    times = []
-    for k in range(n):
-        msg = cloud_from_keypoints(ids, pixels, stamp=sec_to_stamp(1.0 + k * 1e-3))
-        t0 = time.perf_counter()
-        node.process_keypoints(msg)
-        times.append(time.perf_counter() - t0)
-    solve_s = float(np.mean(times[n // 5:]))
-    period = float(node.params["process_period_s"])
-    return 1.0 / max(solve_s, period), solve_s * 1e3, period
-
-
-def run(seconds: float, factor: float, rss_growth_mb: float, latency_bound_ms: float,
-        trace_heap: bool = True) -> dict:
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
-    from msg_adapters.estimates import diagnostic_values
-    from msg_adapters.maps import save_point_map_yaml
-    from msg_adapters.stamps import stamp_to_sec
-
-    point_map, ids, pixels = make_scene()
-    namespace = f"/overload{os.getpid()}"
-    with tempfile.TemporaryDirectory() as tmp:
-        map_file = Path(tmp) / "landmarks.yaml"
-        save_point_map_yaml(point_map, map_file)
-        ctx = Context()
-        rclpy.init(context=ctx)
-        params = {"map_file": str(map_file), **camera_params()}
-        node = StereoLocalizerNode(context=ctx, namespace=namespace,
-                                   parameter_overrides=[Parameter(k, value=v)
-                                                        for k, v in params.items()])
-        rate, solve_ms, period = sustainable_rate(node, ids, pixels)
-        node._last_stamp_ns = None  # the calibration frames had old stamps
-        node.counters.clear()
-        probe = rclpy.create_node("overload_probe", namespace=namespace, context=ctx)
-        # preallocated, so that the probe's own bookkeeping does not grow the memory samples
-        capacity = int((seconds + WARMUP_S + 5.0) * max(rate, 1.0) * 2) + 1000
-        log = np.full((capacity, 3), np.nan)   # arrival [s], input stamp [s], certified
-        count = [0]
-        last_values: dict = {}
-
-        def on_certificate(msg):
-            values = diagnostic_values(msg.status[0])
-            if count[0] < capacity:
-                log[count[0]] = (time.time(), stamp_to_sec(msg.header.stamp),
-                                 float(bool(values.get("certified"))))
-            count[0] += 1
-            last_values.clear()
-            last_values.update(values)
-
-        probe.create_subscription(DiagnosticArray, "certificate", on_certificate, 1000)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        executor.add_node(probe)
-
-        publish_hz = factor * rate
-        parent, child = mp.get_context("spawn").Pipe()
-        start_at = time.time() + 3.0  # publisher process start-up and discovery
-        proc = mp.get_context("spawn").Process(
-            target=publisher_main, args=(namespace, publish_hz, seconds + WARMUP_S, start_at, child))
-        proc.start()
-        samples = []
-        if trace_heap:
-            tracemalloc.start()
-        end = start_at + WARMUP_S + seconds + 1.0
-        next_sample = start_at + WARMUP_S
-        while time.time() < end:
-            executor.spin_once(timeout_sec=0.01)
-            if time.time() >= next_sample:
-                current = tracemalloc.get_traced_memory()[0] if trace_heap else float("nan")
-                samples.append({"t_s": round(time.time() - start_at - WARMUP_S, 2),
-                                "rss_mb": round(_rss_mb(), 2),
-                                "heap_mb": round(current / 2**20, 3) if trace_heap else None})
-                next_sample += 1.0
-        heap_peak = tracemalloc.get_traced_memory()[1] if trace_heap else float("nan")
-        if trace_heap:
-            tracemalloc.stop()
-        pub_info = parent.recv() if parent.poll(10.0) else {"sent": -1, "elapsed_s": float("nan")}
-        proc.join(10.0)
-        executor.shutdown()
-        node.destroy_node()
-        probe.destroy_node()
-        rclpy.shutdown(context=ctx)
-    received = [(a, st, bool(c)) for a, st, c in log[: min(count[0], capacity)]]
-    return summarize(received, last_values, samples, pub_info, rate, solve_ms, period, publish_hz,
-                     seconds, factor, heap_peak, start_at, rss_growth_mb, latency_bound_ms)
-
-
-def summarize(received, last, samples, pub_info, rate, solve_ms, period, publish_hz, seconds,
-              factor, heap_peak, start_at, rss_growth_mb, latency_bound_ms) -> dict:
-    t_measure = start_at + WARMUP_S
-    measured = [(arr, st, v) for arr, st, v in received if st >= t_measure]
-    latencies = np.array([(arr - st) * 1e3 for arr, st, _ in measured]) if measured else np.zeros(0)
-    stamps = [st for _, st, _ in received]
-    rss = [s["rss_mb"] for s in samples]
-    heap = [s["heap_mb"] for s in samples if s["heap_mb"] is not None]
-    # growth: last third of the run against the first third (warm caches excluded by WARMUP_S)
-    third = max(len(samples) // 3, 1)
-    rss_growth = float(np.mean(rss[-third:]) - np.mean(rss[:third])) if rss else float("nan")
-    heap_growth = float(np.mean(heap[-third:]) - np.mean(heap[:third])) if heap else float("nan")
-
-    def pct(q):
-        return round(float(np.percentile(latencies, q)), 2) if len(latencies) else None
-
-    out = {
-        "seconds": seconds, "factor": factor,
-        "sustainable_hz": round(rate, 1), "mean_solve_ms": round(solve_ms, 3),
-        "process_period_s": period,
-        "publish_hz_target": round(publish_hz, 1),
-        "published": pub_info["sent"],
-        "publish_hz_achieved": round(pub_info["sent"] / pub_info["elapsed_s"], 1)
-        if pub_info["sent"] > 0 else None,
-        "certificates": len(received),
-        "certified": sum(c for _, _, c in received),
-        "answered_hz": round(len(measured) / seconds, 1),
-        "dropped_overload": int(last.get("dropped_overload", 0)),
-        "dropped_queue": int(last.get("dropped_queue", 0)),
-        "stamps_backwards": int(last.get("stamps_backwards", 0)),
-        "answered_stamps_increase": bool(all(b > a for a, b in zip(stamps, stamps[1:]))),
-        "latency_ms": {"p50": pct(50), "p95": pct(95), "p99": pct(99),
-                       "max": round(float(latencies.max()), 2) if len(latencies) else None},
-        "rss_mb": {"first": rss[0] if rss else None, "last": rss[-1] if rss else None,
-                   "max": max(rss) if rss else None, "growth": round(rss_growth, 2)},
-        "heap_mb": {"first": heap[0] if heap else None, "last": heap[-1] if heap else None,
-                    "peak": round(heap_peak / 2**20, 3) if heap else None,
-                    "growth": round(heap_growth, 3) if heap else None},
-        "samples": samples,
-    }
-    accounted = out["certificates"] + out["dropped_overload"] + out["dropped_queue"]
-    out["unaccounted"] = out["published"] - accounted if out["published"] >= 0 else None
-    out["bounds"] = {
-        "rss_growth_mb_max": rss_growth_mb, "latency_ms_max": latency_bound_ms,
-        "memory_bounded": bool(rss and rss_growth <= rss_growth_mb),
-        "latency_bounded": bool(len(latencies) and latencies.max() <= latency_bound_ms),
-        "newest_wins": bool(out["dropped_overload"] + out["dropped_queue"] > 0
-                            and out["answered_stamps_increase"]),
-        "all_certified": out["certified"] == out["certificates"] > 0,
-    }
-    return out
+from autotight_ros.nodes.executors import DEFAULT_EXECUTOR, EXECUTORS  # noqa: E402
+from benchmarks.overload import run  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -272,13 +35,15 @@ def main(argv: Optional[list[str]] = None) -> int:
                     help="largest acceptable input-stamp -> certificate latency")
     ap.add_argument("--no-tracemalloc", action="store_true",
                     help="skip the Python heap samples (tracemalloc slows every allocation)")
+    ap.add_argument("--executor", choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                    help="executor spinning the node and the probe (default: the shipped one)")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     seconds = 3.0 if args.quick else args.seconds
     if not seconds > 0 or not args.factor > 0:
         ap.error("--seconds and --factor must be > 0")
     result = run(seconds, args.factor, args.rss_growth_mb, args.latency_bound_ms,
-                 trace_heap=not args.no_tracemalloc)
+                 trace_heap=not args.no_tracemalloc, executor=args.executor)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     brief = {k: v for k, v in result.items() if k != "samples"}

@@ -15,6 +15,7 @@ N = 3 range) or the range noise is unknown the test cannot reject: ``consistent`
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Optional
 
@@ -32,7 +33,14 @@ def chi2_bound(dof: int, level: float = DEFAULT_CONSISTENCY_LEVEL) -> float:
     """Upper ``level`` quantile of chi-square(dof); inf when dof <= 0."""
     if not 0.0 < level < 1.0:
         raise ValueError(f"consistency_level must lie in (0, 1), got {level}")
-    return float(_chi2.ppf(level, dof)) if dof > 0 else math.inf
+    return _chi2_quantile(int(dof), float(level)) if dof > 0 else math.inf
+
+
+@functools.lru_cache(maxsize=4096)
+def _chi2_quantile(dof: int, level: float) -> float:
+    """``scipy.stats.chi2.ppf(level, dof)``, memoised: the same few (dof, level) pairs recur
+    every frame and scipy's distribution machinery costs ~50 us per call."""
+    return float(_chi2.ppf(level, dof))
 
 
 def wahba_dof(n: int) -> int:

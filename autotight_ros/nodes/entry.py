@@ -13,9 +13,11 @@ from rclpy.executors import ExternalShutdownException
 from autotight_ros.types import InvalidMeasurement
 from msg_adapters.errors import AdapterError
 
+from .executors import make_executor
 from .params import Param, ParameterError, parameter_table
 
 EXIT_BAD_CONFIGURATION = 2
+SIGNAL_POLL_S = 0.1  # longest idle wait before Ctrl-C / SIGTERM is noticed
 
 
 def usage(name: str, summary: str, params: Sequence[Param]) -> str:
@@ -69,11 +71,33 @@ def run_node(node_class, name: str, args: Optional[list[str]],
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {err}")
         rclpy.try_shutdown()
         return EXIT_BAD_CONFIGURATION
+    executor = None
     try:
-        rclpy.spin(node)
+        executor = node_executor(node)
+        executor.add_node(node)
+        # spin_once with a timeout, not spin(): the EventsExecutor waits in C++, where Python's
+        # SIGINT handler (KeyboardInterrupt) cannot run; this returns to Python every 0.1 s idle.
+        while node.context.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def node_executor(node):
+    """The executor named by the node's ``executor`` parameter (executors.py); a node without
+    that parameter (stereo_tag_detector) is spun by ``SingleThreadedExecutor``. Where the
+    EventsExecutor is missing (an rclpy before Jazzy) the node says so and falls back."""
+    name = getattr(node, "params", {}).get("executor", "single_threaded")
+    try:
+        executor = make_executor(name, node.context)
+    except RuntimeError as err:
+        node.get_logger().warning(f"{err}; spinning with single_threaded instead")
+        name, executor = "single_threaded", make_executor("single_threaded", node.context)
+    node.get_logger().info(f"executor: {name}")
+    return executor

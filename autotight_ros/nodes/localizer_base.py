@@ -25,6 +25,7 @@ from msg_adapters.estimates import diagnostic_array_from_estimate, pose_msg_from
 from msg_adapters.maps import load_point_map_yaml, map_file_frame_id, point_map_from_cloud
 from msg_adapters.stamps import stamp_to_ns
 
+from .executors import DEFAULT_EXECUTOR, EXECUTORS, with_message_info
 from .frame_outputs import FrameOutputs
 from .params import Param, ParameterError, declare_params, validate_changes
 from .qos import latched_map_qos, output_qos
@@ -67,6 +68,9 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
         Param("max_stamp_ahead_s", 60.0, "an input stamped more than this after the node clock "
               "is rejected alone and does not enter the stamp ordering (checked only while the "
               "node clock runs, i.e. not under use_sim_time before /clock)", greater_than=0.0),
+        Param("executor", DEFAULT_EXECUTOR, "rclpy executor that spins the node under ros2 run: "
+              "events (rclpy.experimental.EventsExecutor, low dispatch overhead) or "
+              "single_threaded (SingleThreadedExecutor); read at start", choices=EXECUTORS),
     ]
 
 
@@ -270,8 +274,9 @@ class LocalizerNode(Node):
         return guarded_callback
 
     def guarded_with_info(self, what: str, callback: Callable[[Any, Any], None]
-                          ) -> Callable[[Any, Any], None]:
-        """As :meth:`guarded` for callbacks that take ``(msg, message_info)``."""
+                          ) -> Callable[..., None]:
+        """As :meth:`guarded` for callbacks that take ``(msg, message_info)``; works under both
+        executors (executors.with_message_info)."""
 
         def guarded_callback(msg: Any, info: Any) -> Any:
             try:
@@ -279,7 +284,7 @@ class LocalizerNode(Node):
             except Exception as err:  # noqa: BLE001
                 return self._report_crash(what, msg, err)
 
-        return guarded_callback
+        return with_message_info(guarded_callback)
 
     def guarded_timer(self, what: str, callback: Callable[[], None]) -> Callable[[], None]:
         def guarded_callback() -> None:

@@ -5,9 +5,10 @@ or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes 
 (PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
 Schedule: a message that arrives while the node is idle is solved at once in the keypoint
 callback. Overload (newest input wins): a message that arrived during a solve is only parked, and a
-timer (``process_period_s``, armed only while a message is parked) solves the newest parked one; a parked message replaced before it was
-solved is dropped and counted (``dropped_overload``); messages lost in the DDS queue are counted
-from publication sequence gaps (``dropped_queue``, one publisher assumed).
+timer (``process_period_s``, armed only while a message is parked) solves the newest parked one; a
+parked message replaced before it was solved is dropped and counted (``dropped_overload``);
+messages lost in the DDS queue are counted from publication sequence gaps (``dropped_queue``, one
+publisher assumed).
 """
 from __future__ import annotations
 
@@ -180,7 +181,10 @@ class StereoLocalizerNode(LocalizerNode):
         time is after the end of the last solve, and nothing is parked) is solved right here;
         one that arrived during a solve is parked, replacing (and counting) an older parked one,
         and the processing timer solves the newest. Without a reception time (e.g. a direct call)
-        the message is parked."""
+        the message is parked. The timer's event comes after every message that arrived before
+        it fired (the EventsExecutor queues events in arrival order), so the messages that
+        queued up during a solve are taken (and all but the newest dropped) before the next
+        solve: the backlog of one solve is cleared each cycle and cannot grow."""
         self.count_queue_drops("keypoints", info)
         if self._pending is not None:
             self.counters["dropped_overload"] += 1
