@@ -15,10 +15,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from autotight_ros.geometry.stereo import project
+from autotight_ros.nodes.executors import make_executor
 from autotight_ros.types import PointMap, Pose, StereoCamera
 
 CAMERA = StereoCamera(fu=484.5, fv=484.5, cu=321.68, cv=247.48, baseline=0.24)
@@ -79,13 +79,15 @@ def range_scene(seed: int = 0, n_anchors: int = 6, noise: float = 0.01) -> Range
 
 
 class NodeHarness:
-    """A localizer node plus a probe node, spun by one SingleThreadedExecutor."""
+    """A localizer node plus a probe node, spun by one executor (``executor``: a name of
+    autotight_ros.nodes.executors; default SingleThreadedExecutor)."""
 
-    def __init__(self, make_node: Callable[..., object], **node_kwargs) -> None:
+    def __init__(self, make_node: Callable[..., object], executor: str = "single_threaded",
+                 **node_kwargs) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
         self.namespace = "/t" + uuid.uuid4().hex[:10]
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(executor, self.context)
         self.nodes = []
         try:
             self.node = make_node(context=self.context, namespace=self.namespace, **node_kwargs)

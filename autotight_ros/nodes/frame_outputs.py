@@ -162,13 +162,17 @@ class FrameOutputs:
                 if self._path_enabled:
                     self._path_poses.append(path_pose(pose))
                 self._broadcast(pose, stamp)
-        if not self._visualization_due():
+        # no serialization for nobody: a subscriber that comes later gets the next one (markers
+        # are transient local, so it still gets the latest after that)
+        want_markers = point_map is not None and self.markers_pub.get_subscription_count() > 0
+        want_path = bool(self._path_poses) and self.path_pub.get_subscription_count() > 0
+        if not (want_markers or want_path) or not self._visualization_due():
             return
-        if point_map is not None:
+        if want_markers:
             if self._markers is None or self._markers.source is not point_map:
                 self._markers = MapMarkers(point_map, self.map_frame)
             self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.trusted))
-        if self._path_poses and self.path_pub.get_subscription_count():
+        if want_path:
             self.path.header.stamp = stamp
             self.path.poses = list(self._path_poses)
             self.path_pub.publish(self.path)
