@@ -110,9 +110,9 @@ def _rss_mb() -> float:
 
 
 def sustainable_rate(node, ids, pixels, n: int = 200) -> tuple[float, float, float]:
-    """(rate [Hz], mean solve [ms], timer period [s]) of the node solving frames back to back
-    (``process_keypoints``, no transport): rate = 1 / mean solve. (Before the schedule solved a
-    fresh arrival at once, the rate was capped at 1 / ``process_period_s``; it no longer is.)"""
+    """(rate [Hz], mean solve [ms], timer period [s]): rate = 1 / max(mean solve of frames back
+    to back (``process_keypoints``, no transport), ``process_period_s``): under overload every
+    answer waits for the processing timer, so the node cannot answer faster than that."""
     from msg_adapters.keypoints import cloud_from_keypoints
     from msg_adapters.stamps import sec_to_stamp
 
@@ -124,7 +124,7 @@ def sustainable_rate(node, ids, pixels, n: int = 200) -> tuple[float, float, flo
         times.append(time.perf_counter() - t0)
     solve_s = float(np.mean(times[n // 5:]))
     period = float(node.params["process_period_s"])
-    return 1.0 / solve_s, solve_s * 1e3, period
+    return 1.0 / max(solve_s, period), solve_s * 1e3, period
 
 
 def _certified_text(status) -> str:

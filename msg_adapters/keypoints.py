@@ -26,8 +26,9 @@ def keypoints_from_cloud(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
     """
     records = read_fields(msg, KEYPOINT_FIELDS)
     ids = records["id"].astype(np.int64)
-    pixels = np.column_stack([records[name].astype(np.float64) for name in PIXEL_FIELDS]) \
-        if len(records) else np.zeros((0, 4))
+    pixels = np.empty((len(records), 4))
+    for k, name in enumerate(PIXEL_FIELDS):
+        pixels[:, k] = records[name]  # float32 or float64, either byte order -> float64
     return ids, pixels
 
 

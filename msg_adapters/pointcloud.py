@@ -6,6 +6,7 @@ field at ``offset`` with a ``PointField`` datatype; rows are ``row_step`` bytes 
 """
 from __future__ import annotations
 
+import functools
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
@@ -73,17 +74,33 @@ def read_fields(msg: PointCloud2, required: Mapping[str, Sequence[int]]) -> np.n
         raise CloudFormatError(
             f"row_step {msg.row_step} < width {msg.width} * point_step {msg.point_step}")
     expected = int(msg.row_step) * int(msg.height)
-    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    raw = _bytes_view(msg.data)
     if raw.size != expected:
         raise CloudFormatError(
             f"data has {raw.size} bytes, expected row_step {msg.row_step} * height {msg.height}"
             f" = {expected} (truncated or padded cloud)")
-    record = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                       "itemsize": max(int(msg.point_step), 1)})
+    record = _record_dtype(tuple(names), tuple(formats), tuple(offsets),
+                           max(int(msg.point_step), 1))
     if n_points == 0:
         return np.zeros(0, dtype=record)
     rows = raw.reshape(int(msg.height), int(msg.row_step))[:, : msg.width * msg.point_step]
     return np.ascontiguousarray(rows).view(record).reshape(-1)
+
+
+def _bytes_view(data) -> np.ndarray:
+    """uint8 view of a message's ``data`` (``array.array('B')`` in rclpy, or bytes / a list
+    where a message was built by hand): no copy where the buffer protocol allows it."""
+    try:
+        return np.frombuffer(data, dtype=np.uint8)
+    except (TypeError, ValueError):
+        return np.frombuffer(bytes(data), dtype=np.uint8)
+
+
+@functools.lru_cache(maxsize=256)
+def _record_dtype(names: tuple, formats: tuple, offsets: tuple, itemsize: int) -> np.dtype:
+    """Structured record dtype of a cloud layout, built once per layout (~10 us each)."""
+    return np.dtype({"names": list(names), "formats": list(formats), "offsets": list(offsets),
+                     "itemsize": itemsize})
 
 
 def write_cloud(arrays: Mapping[str, np.ndarray], header: Optional[Header] = None) -> PointCloud2:

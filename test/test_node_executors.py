@@ -154,3 +154,18 @@ def test_markers_are_built_only_for_a_subscriber_and_appear_when_one_comes():
         h.probe.destroy_subscription(sub)
     finally:
         h.close()
+
+
+def test_undecodable_raw_keypoints_give_a_warn_certificate_and_the_node_goes_on():
+    h, kp = _rig("events")
+    try:
+        before = len(h.certificates)
+        h.node._on_keypoints(b"\x00\x01\x00\x00garbage", {"received_timestamp": time.time_ns()})
+        assert h.spin_until(lambda: len(h.certificates) > before, 5.0)
+        values = diagnostic_values(h.certificates[-1].status[0])
+        assert values["certified"] is False and "undecodable keypoint message" in values["reason"]
+        msg = _cloud(70.0)  # the next valid input is handled normally
+        cert = _send_until_answered(h, kp, msg)
+        assert cert is not None and diagnostic_values(cert.status[0])["certified"] is True
+    finally:
+        h.close()

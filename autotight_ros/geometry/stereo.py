@@ -89,14 +89,17 @@ def triangulate(camera: StereoCamera, pixels, min_disparity: float = DEFAULT_MIN
     finite = np.all(np.isfinite(px), axis=1)
     d = np.where(finite, px[:, 0] - px[:, 2], np.nan)
     disparity_ok = finite & (d > min_disparity)
-    reasons = []
-    for k in range(n):
-        if not finite[k]:
-            reasons.append("non-finite pixel coordinates")
-        elif not disparity_ok[k]:
-            reasons.append(f"disparity {d[k]:.3g} px <= minimum {min_disparity:.3g} px")
-        else:
-            reasons.append("")
+    if disparity_ok.all():
+        reasons = [""] * n  # the usual frame: no per-row Python loop
+    else:
+        reasons = []
+        for k in range(n):
+            if not finite[k]:
+                reasons.append("non-finite pixel coordinates")
+            elif not disparity_ok[k]:
+                reasons.append(f"disparity {d[k]:.3g} px <= minimum {min_disparity:.3g} px")
+            else:
+                reasons.append("")
     points = np.full((n, 3), np.nan)
     covs = np.full((n, 3, 3), np.nan)
     ok = disparity_ok

@@ -89,7 +89,8 @@ class FrameOutputs:
         self.odom_frame = params["odom_frame"]
         extrinsic = "base_T_" + sensor_param.removesuffix("_frame")
         self.base_T_sensor = Transform.from_xyz_quat(params.get(extrinsic, IDENTITY_XYZ_QUAT))
-        if not params["base_frame"] and not self.base_T_sensor.is_identity:
+        self._sensor_is_base = self.base_T_sensor.is_identity  # read-only parameter: test once
+        if not params["base_frame"] and not self._sensor_is_base:
             raise ParameterError(f"parameter '{extrinsic}' is set but 'base_frame' is empty")
         if self.odom_frame and self.odom_frame in (self.map_frame, self.base_frame):
             raise ParameterError("parameter 'odom_frame' must differ from map_frame and base_frame")
@@ -136,7 +137,7 @@ class FrameOutputs:
     # -- pose of the base -----------------------------------------------------------------------
     def to_base(self, estimate: Estimate) -> Estimate:
         """``estimate`` with the pose (and covariance) of base_frame instead of the sensor."""
-        if estimate.pose is None or self.base_T_sensor.is_identity:
+        if estimate.pose is None or self._sensor_is_base:
             return estimate
         map_T_base, cov = base_in_map(Transform.from_pose(estimate.pose), self.base_T_sensor,
                                       estimate.covariance)

@@ -15,9 +15,10 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import replace
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 from builtin_interfaces.msg import Time
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, PointCloud2
 
 from autotight_ros.estimators.config import EstimatorConfig
@@ -79,7 +80,7 @@ class StereoLocalizerNode(LocalizerNode):
         self._localizer = None
         self._estimator = None
         self._setup_error = ""
-        self._pending: Optional[PointCloud2] = None
+        self._pending: Optional[Union[PointCloud2, bytes]] = None  # bytes: raw subscription
         self._idle_since_ns = 0  # wall time [ns] at which the last solve ended
         self._camera_infos: dict[str, CameraInfo] = {}
         super().__init__(node_name, STEREO_PARAMS, **node_kwargs)
@@ -108,9 +109,11 @@ class StereoLocalizerNode(LocalizerNode):
         self._estimator = probe.estimator
         warm_s = warm_up_wahba(self._estimator)  # compile / load the kernels before the first pose
         self._rebuild()
+        # raw: the executor hands over the serialized bytes; only the message that is solved is
+        # deserialized, so an input dropped under overload costs a take, not a PointCloud2
         self.create_subscription(PointCloud2, "keypoints",
                                  self.guarded_with_info("keypoints", self._on_keypoints),
-                                 sensor_input_qos(p["qos_depth"]))
+                                 sensor_input_qos(p["qos_depth"]), raw=True)
         self._process_timer = self.create_timer(
             p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending),
             clock=steady_clock())  # runs under use_sim_time without /clock
@@ -176,7 +179,7 @@ class StereoLocalizerNode(LocalizerNode):
             self._rebuild()
 
     # -- keypoints ------------------------------------------------------------------------------
-    def _on_keypoints(self, msg: PointCloud2, info: Any) -> None:
+    def _on_keypoints(self, msg: Union[PointCloud2, bytes], info: Any) -> None:
         """Newest input wins: a message that arrived while the node was idle (its DDS reception
         time is after the end of the last solve, and nothing is parked) is solved right here;
         one that arrived during a solve is parked, replacing (and counting) an older parked one,
@@ -184,7 +187,7 @@ class StereoLocalizerNode(LocalizerNode):
         the message is parked. The timer's event comes after every message that arrived before
         it fired (the EventsExecutor queues events in arrival order), so the messages that
         queued up during a solve are taken (and all but the newest dropped) before the next
-        solve: the backlog of one solve is cleared each cycle and cannot grow."""
+        solve. ``msg`` is the serialized message (raw subscription) or a PointCloud2."""
         self.count_queue_drops("keypoints", info)
         if self._pending is not None:
             self.counters["dropped_overload"] += 1
@@ -204,8 +207,15 @@ class StereoLocalizerNode(LocalizerNode):
         if msg is not None:
             self._solve_now(msg)
 
-    def _solve_now(self, msg: PointCloud2) -> None:
+    def _solve_now(self, msg: Union[PointCloud2, bytes]) -> None:
         try:
+            if isinstance(msg, (bytes, bytearray, memoryview)):  # from the raw subscription
+                try:
+                    msg = deserialize_message(bytes(msg), PointCloud2)
+                except Exception as err:  # noqa: BLE001 - e.g. a truncated CDR buffer
+                    self.reject(f"undecodable keypoint message: {type(err).__name__}: {err}",
+                                self.get_clock().now().to_msg())
+                    return
             self.process_keypoints(msg)
         finally:
             self._idle_since_ns = time.time_ns()  # same clock as the DDS reception stamps
