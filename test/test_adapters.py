@@ -331,3 +331,20 @@ def test_certificate_diagnostic(status, level):
 
 def test_adapter_errors_are_value_errors():
     assert issubclass(AdapterError, ValueError)
+
+
+def test_pose_quaternion_matches_scipy_on_random_and_half_turn_rotations():
+    from scipy.spatial.transform import Rotation
+
+    from msg_adapters.estimates import quaternion_xyzw
+    rng = np.random.default_rng(13)
+    mats = list(Rotation.random(300, random_state=rng).as_matrix())
+    axes = rng.normal(size=(100, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    mats += list(Rotation.from_rotvec(axes * (np.pi - rng.uniform(0, 1e-6, (100, 1)))).as_matrix())
+    mats += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0])]
+    for R in mats:
+        q = np.array(quaternion_xyzw(R))
+        assert abs(np.linalg.norm(q) - 1.0) < 1e-12
+        # same rotation (q and -q are the same); checked by scipy, which shares no code with it
+        assert np.allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-9)
