@@ -169,3 +169,23 @@ def test_undecodable_raw_keypoints_give_a_warn_certificate_and_the_node_goes_on(
         assert cert is not None and diagnostic_values(cert.status[0])["certified"] is True
     finally:
         h.close()
+
+
+def test_events_executor_solves_a_parked_message_after_the_queue_without_the_timer():
+    """EventsExecutor: the parked message is solved by a task queued behind the messages that
+    arrived meanwhile, not by the (here: hour-long) timer; SingleThreadedExecutor waits for the
+    timer, taking newer messages off the DDS queue meanwhile."""
+    for executor, solved in (("events", True), ("single_threaded", False)):
+        h, kp = _rig(executor, process_period_s=3600.0)
+        try:
+            node = h.node
+            node._on_keypoints(_cloud(80.0), {"received_timestamp": time.time_ns()})  # idle
+            older, newer = _cloud(81.0), _cloud(82.0)
+            node._on_keypoints(older, {"received_timestamp": 1})  # "arrived during a solve"
+            node._on_keypoints(newer, {"received_timestamp": 1})  # replaces it (newest wins)
+            assert node.counters["dropped_overload"] == 1
+            got = h.spin_until(lambda: h.certificate_for(newer.header.stamp) is not None, 1.0)
+            assert got is solved, executor
+            assert h.certificate_for(older.header.stamp) is None
+        finally:
+            h.close()

@@ -65,3 +65,11 @@ def with_message_info(callback: Callable[[Any, Any], Any]) -> Callable[..., Any]
     dispatch.__signature__ = _MSG_AND_INFO  # type: ignore[attr-defined]
     dispatch.__wrapped_callback__ = callback  # type: ignore[attr-defined]
     return dispatch
+
+
+def runs_tasks_after_queued_events(executor) -> bool:
+    """True for the EventsExecutor: a task created in a callback runs after every event already
+    in its queue (arrival order), so ``create_task`` means "after the messages that queued up
+    meanwhile have been taken". (SingleThreadedExecutor runs a new task at its next
+    ``spin_once``, before taking anything else.)"""
+    return type(executor).__name__ == "EventsExecutor"

@@ -32,6 +32,7 @@ from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_stereo_localizer
+from .executors import runs_tasks_after_queued_events
 from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params, steady_clock
 from .params import Param, ParameterError, positive
@@ -198,8 +199,13 @@ class StereoLocalizerNode(LocalizerNode):
             self._solve_now(msg)
             return
         self._pending = msg
+        executor = self.executor
+        if executor is not None and runs_tasks_after_queued_events(executor):
+            # EventsExecutor: solve right after the messages queued behind this one are taken
+            # (newest wins); its timers fire ~1 ms late behind a busy queue (docs/performance.md)
+            executor.create_task(self._process_pending)
         if self._process_timer.is_canceled():
-            self._process_timer.reset()
+            self._process_timer.reset()  # fallback: at the latest process_period_s from now
 
     def _process_pending(self) -> None:
         msg, self._pending = self._pending, None
