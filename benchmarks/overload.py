@@ -136,9 +136,10 @@ def _certified_text(status) -> str:
 
 def run(seconds: float, factor: float, rss_growth_mb: float, latency_bound_ms: float,
         trace_heap: bool = True, executor: str = DEFAULT_EXECUTOR,
-        node_overrides: Optional[dict] = None) -> dict:
+        node_overrides: Optional[dict] = None, publish_hz: Optional[float] = None) -> dict:
     """The overload run (module docstring); ``node_overrides``: extra node parameters for
-    experiments (the benchmark runs the defaults)."""
+    experiments (the benchmark runs the defaults); ``publish_hz``: a fixed input rate instead
+    of ``factor`` x the measured sustainable rate (to compare variants at equal input)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -185,7 +186,10 @@ def run(seconds: float, factor: float, rss_growth_mb: float, latency_bound_ms: f
         spinner.add_node(node)
         spinner.add_node(probe)
 
-        publish_hz = factor * rate
+        if publish_hz is None:
+            publish_hz = factor * rate
+        else:
+            factor = publish_hz / rate
         parent, child = mp.get_context("spawn").Pipe()
         proc = mp.get_context("spawn").Process(
             target=publisher_main, args=(namespace, publish_hz, seconds + WARMUP_S, child))

@@ -37,13 +37,16 @@ def main(argv: Optional[list[str]] = None) -> int:
                     help="skip the Python heap samples (tracemalloc slows every allocation)")
     ap.add_argument("--executor", choices=EXECUTORS, default=DEFAULT_EXECUTOR,
                     help="executor spinning the node and the probe (default: the shipped one)")
+    ap.add_argument("--publish-hz", type=float, default=None,
+                    help="fixed input rate [Hz] instead of --factor x the sustainable rate")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     seconds = 3.0 if args.quick else args.seconds
-    if not seconds > 0 or not args.factor > 0:
-        ap.error("--seconds and --factor must be > 0")
+    if not seconds > 0 or not args.factor > 0 or not (args.publish_hz or 1.0) > 0:
+        ap.error("--seconds, --factor and --publish-hz must be > 0")
     result = run(seconds, args.factor, args.rss_growth_mb, args.latency_bound_ms,
-                 trace_heap=not args.no_tracemalloc, executor=args.executor)
+                 trace_heap=not args.no_tracemalloc, executor=args.executor,
+                 publish_hz=args.publish_hz)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     brief = {k: v for k, v in result.items() if k != "samples"}

@@ -5,7 +5,8 @@ or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes 
 (PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
 Schedule: a message that arrives while the node is idle is solved at once in the keypoint
 callback. Overload (newest input wins): a message that arrived during a solve is only parked, and a
-timer (``process_period_s``, armed only while a message is parked) solves the newest parked one; a
+timer (``process_period_s``, armed only while a message is parked) solves the newest parked one
+(under the EventsExecutor a task queued behind the waiting messages does it first); a
 parked message replaced before it was solved is dropped and counted (``dropped_overload``);
 messages lost in the DDS queue are counted from publication sequence gaps (``dropped_queue``, one
 publisher assumed).
@@ -67,7 +68,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
           "time and memory per message)", at_least=1),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
-             "message is parked)"),
+             "message is parked; under the events executor a task solves it as soon as the "
+             "queued messages are taken, the timer is the fallback)"),
 ] + frame_params("camera_frame", "camera_left_optical", extrinsic=True)
 
 
