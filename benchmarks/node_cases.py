@@ -25,11 +25,12 @@ from typing import Callable
 
 import numpy as np
 
+from autotight_ros.nodes.executors import DEFAULT_EXECUTOR  # the node as shipped
+
 from .cases import missing
 from .config import WAHBA_LANDMARKS, SuiteConfig
 from .instances import stereo_instances
 
-DEFAULT_EXECUTOR = "events"  # autotight_ros.nodes.executors.DEFAULT_EXECUTOR: the node as shipped
 
 NODE_INSTANCES = 20
 WARMUP_POSES = 20

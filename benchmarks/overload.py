@@ -30,13 +30,14 @@ from typing import Optional
 
 import numpy as np
 
+from autotight_ros.nodes.executors import DEFAULT_EXECUTOR  # the node as shipped
 
 N_LANDMARKS = 20
 WARMUP_S = 1.0             # s of overload before the measured window
 DISCOVERY_TIMEOUT_S = 20.0
 OVERLOAD_FACTOR = 10.0     # issue 13: p99 latency under 10x overload
 GOAL_P99_MS = 5.0
-DEFAULT_EXECUTOR = "events"  # the node as shipped (autotight_ros.nodes.executors)
+
 
 
 def make_scene(seed: int = 0):

@@ -3,10 +3,12 @@ from __future__ import annotations
 
 from .cases import is_missing
 from .config import RANGE_HEADLINE_ANCHORS, WAHBA_LANDMARKS
+from .overload import GOAL_P99_MS as OVERLOAD_P99_MS
+from .overload import OVERLOAD_FACTOR
 
 CERTIFIED = ("ours_local_certify", "ours_sdp")
 NODE_GOAL_HZ = 1000.0          # issue 13 (issue 6: 200)
-OVERLOAD_FACTOR, OVERLOAD_P99_MS = 10.0, 5.0   # issue 13 (benchmarks/overload.py)
+
 SCALING_MAX_RATIO = 2.0
 
 
