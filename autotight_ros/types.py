@@ -107,16 +107,19 @@ class PointMap:
             raise InvalidMeasurement("map has duplicate ids")
         if not np.all(np.isfinite(self.points)):
             raise InvalidMeasurement("map has non-finite coordinates")
-        self._index = {int(i): k for k, i in enumerate(self.ids)}
+        self._order = np.argsort(self.ids, kind="stable")   # ids sorted: lookup by bisection
+        self._sorted_ids = self.ids[self._order]
 
     def lookup(self, ids) -> tuple[np.ndarray, np.ndarray]:
-        """Return (points (N,3) with NaN rows for unknown ids, known mask (N,))."""
+        """Return (points (N,3) with NaN rows for unknown ids, known mask (N,)); one
+        ``searchsorted`` over the sorted map ids (no per-id Python loop)."""
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-        known = np.array([int(i) in self._index for i in ids], dtype=bool)
         pts = np.full((len(ids), 3), np.nan)
-        for row, i in enumerate(ids):
-            if known[row]:
-                pts[row] = self.points[self._index[int(i)]]
+        if len(self._sorted_ids) == 0:
+            return pts, np.zeros(len(ids), dtype=bool)
+        pos = np.minimum(np.searchsorted(self._sorted_ids, ids), len(self._sorted_ids) - 1)
+        known = self._sorted_ids[pos] == ids
+        pts[known] = self.points[self._order[pos[known]]]
         return pts, known
 
     def __len__(self) -> int:

@@ -19,9 +19,13 @@ from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.consistency import check_wahba
 from autotight_ros.estimators.robust_stereo import ransac_points
 from autotight_ros.estimators.wahba import WahbaEstimator
-from autotight_ros.geometry.stereo import triangulate
+from autotight_ros.geometry.stereo import DEFAULT_MIN_DISPARITY, intermediate_covariance, triangulate
+from autotight_ros.kernels import COMPILED
 from autotight_ros.types import (Estimate, InvalidMeasurement, PointMap, StereoCamera,
                                  Status, WahbaMeasurements)
+
+if COMPILED:
+    from autotight_ros.kernels import stereo_front as _ks
 
 
 #: drop reasons listed in a diagnostic (most frequent first); the rest are summed (bounded size)
@@ -91,6 +95,22 @@ class StereoLocalizer:
         self.camera, self.map = camera, landmark_map
         self.config = config or EstimatorConfig()
         self.estimator = estimator or WahbaEstimator(self.config)
+        self._front = None
+        if COMPILED:  # camera constants of the compiled front end (kernels/stereo_front.py)
+            c = camera
+            self._front = (float(c.fu), float(c.fv), float(c.cu), float(c.cv), float(c.baseline),
+                           np.ascontiguousarray(intermediate_covariance(c)),
+                           float(DEFAULT_MIN_DISPARITY))
+
+    def _clean_frame(self, ids, pixels, landmarks) -> Optional[WahbaMeasurements]:
+        """Measurements of a frame whose rows are all known and usable, from one compiled call
+        (kernels/stereo_front.py); None when any row is not (the numpy functions then produce
+        the drop reasons)."""
+        points, _, weights, codes = _ks.triangulate_weights(
+            np.ascontiguousarray(pixels), *self._front)
+        if codes.any():
+            return None
+        return WahbaMeasurements(landmarks=landmarks, points=points, weights=weights, ids=ids)
 
     def measurements(self, ids, pixels) -> tuple[Optional[WahbaMeasurements], Counter, str]:
         """(measurements or None, drop reasons, error) from raw keypoints."""
@@ -110,6 +130,10 @@ class StereoLocalizer:
         if len(np.unique(ids)) != len(ids):
             return None, drops, "duplicate landmark ids in one frame", notes
         landmarks, known = self.map.lookup(ids)
+        if self._front is not None and known.all():
+            meas = self._clean_frame(ids, pixels, landmarks)
+            if meas is not None:
+                return meas, drops, "", notes
         if np.any(~known):
             drops["unknown landmark id"] += int(np.sum(~known))
         tri = triangulate(self.camera, pixels[known])

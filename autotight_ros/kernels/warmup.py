@@ -29,5 +29,13 @@ def warm_up_wahba(estimator) -> float:
     for n in WARMUP_LANDMARKS:
         _, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
         estimator.estimate(meas)
+    warm_up_stereo_front()
     return time.perf_counter() - started
+
+
+def warm_up_stereo_front() -> None:
+    """Compile / load ``kernels.stereo_front`` (the stereo node's triangulation) on two rows."""
+    from autotight_ros.kernels.stereo_front import triangulate_weights
+    px = np.array([[700.0, 400.0, 650.0, 400.0], [600.0, 300.0, 590.0, 300.0]])
+    triangulate_weights(px, 480.0, 480.0, 640.0, 360.0, 0.24, np.eye(3), 0.0)
 
