@@ -3,7 +3,9 @@
 the node keeps serving (the next message is certified once the fault is gone).
 
 The faults are injected into ``FastSdpSolver`` (the Clarabel fast path, sdp/fast.py) so that the
-real error handling of the solver wrapper, the estimator and the node is exercised.
+real error handling of the solver wrapper, the estimator and the node is exercised. The default
+interior-point solver (sdp/ipm.py) is made to fail first (``_ipm_fails``), so every fault reaches
+the Clarabel fallback as it would in the field.
 """
 import time
 from types import SimpleNamespace
@@ -16,6 +18,7 @@ from hypothesis import strategies as st
 
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
+from autotight_ros.sdp.ipm import IpmSdp
 from autotight_ros.linalg.svec import svec
 from test_fuzz_nodes import RSCENE, RangeUnderTest, StereoUnderTest, _values, assert_certified
 
@@ -30,11 +33,18 @@ def _fake_solution(solver: FastSdpSolver, status: str, value: float = 0.0):
                            iterations=100)
 
 
+def _ipm_fails(monkeypatch):
+    """The interior-point solver reports non-convergence, so FastSdpSolver falls back to Clarabel."""
+    monkeypatch.setattr(IpmSdp, "solve", lambda self, Qn: (None, None, "ipm_max_iter", 100))
+
+
 def _inject(monkeypatch, solve):
-    """Every FastSdpSolver's Clarabel solver is replaced by one whose solve() is ``solve(self)``."""
+    """Every FastSdpSolver's Clarabel solver is replaced by one whose solve() is ``solve(self)``
+    (after the interior-point solver failed)."""
     def fake_get_solver(self, b, time_limit_s):
         return SimpleNamespace(solve=lambda: solve(self, time_limit_s))
 
+    _ipm_fails(monkeypatch)
     monkeypatch.setattr(FastSdpSolver, "_get_solver", fake_get_solver)
 
 
@@ -117,6 +127,7 @@ def test_time_out_is_an_error_naming_the_budget(tmp_path, monkeypatch):
             solver = real(self, b, time_limit_s)
             return SimpleNamespace(solve=lambda: (time.sleep(0.3), solver.solve())[1])
 
+        _ipm_fails(monkeypatch)
         monkeypatch.setattr(FastSdpSolver, "_get_solver", slow)
         msg = stereo.good()
         stereo.feed(msg)

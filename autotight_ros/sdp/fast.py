@@ -6,6 +6,11 @@ depends on the measurements: A, the cone and the settings are built in the const
 ``solve(Q)`` only replaces ``b`` (``solver.update(b=...)``). The primal X of eq 7 is Clarabel's cone
 dual ``z`` (KKT: ``<A0, X> = 1``, ``<A_i, X> = 0``, ``X >= 0``). This has m + 1 variables instead of
 the n(n+1)/2 of the primal svec.
+
+With ``SdpSettings.solver == "ipm"`` (the default) the same pair is first solved by the dense
+interior-point method of ``sdp.ipm`` (issue 13 item 3: ~10x faster at these sizes, see
+docs/performance.md); when it does not report success the pose is solved by Clarabel as before,
+``SdpResult.info["ipm_status"]`` says why and ``FastSdpSolver.ipm_fallbacks`` counts it.
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
+from autotight_ros.sdp.ipm import IpmSdp
 from autotight_ros.sdp.result import SdpResult, extract_solution, svr
 from autotight_ros.sdp.settings import SdpSettings
 from autotight_ros.linalg.svec import smat, svec, svec_layout
@@ -65,6 +71,8 @@ class FastSdpSolver:
         self._solver = None
         self._solver_limit = "unset"
         svec_layout(n)
+        self._ipm = IpmSdp(self.constraints, self.settings) if self.settings.solver == "ipm" else None
+        self.ipm_fallbacks = 0  # poses the IPM did not solve (Clarabel solved them instead)
 
     @property
     def n_constraints(self) -> int:
@@ -90,6 +98,24 @@ class FastSdpSolver:
             raise ValueError(f"Q has shape {Q.shape}, the constraint set needs {(self.n, self.n)}")
         q_scale = q_scale_of(Q)
         Qn = Q / q_scale
+        ipm_status = None
+        if self._ipm is not None:
+            try:
+                X, y, ipm_status, iterations = self._ipm.solve(Qn)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError, SystemError) as exc:
+                ipm_status = f"ipm_exception: {type(exc).__name__}: {exc}"
+            if IpmSdp.succeeded(ipm_status):
+                res = self._assemble(Q, Qn, q_scale, X, -y, "optimal", iterations)
+                res.info["solver"] = "ipm"
+                res.solve_ms = (time.perf_counter() - t0) * 1e3
+                return res
+            self.ipm_fallbacks += 1
+        res = self._solve_clarabel(Q, Qn, q_scale, time_limit_s, t0)
+        if ipm_status is not None:
+            res.info["ipm_status"] = ipm_status
+        return res
+
+    def _solve_clarabel(self, Q, Qn, q_scale, time_limit_s, t0) -> SdpResult:
         try:
             solver = self._get_solver(svec(Qn), time_limit_s)
             sol = solver.solve()
@@ -109,17 +135,22 @@ class FastSdpSolver:
             return SdpResult(None, float("nan"), float("nan"), None, float("nan"), None,
                              status=status if status not in ("optimal", "inaccurate") else "nan",
                              solve_ms=(time.perf_counter() - t0) * 1e3, iterations=sol.iterations)
-        X = smat(z, self.n)
+        res = self._assemble(Q, Qn, q_scale, smat(z, self.n), y, status, int(sol.iterations))
+        res.solve_ms = (time.perf_counter() - t0) * 1e3
+        res.info.update(clarabel_status=str(sol.status), solver="clarabel")
+        return res
+
+    def _assemble(self, Q, Qn, q_scale, X, y, status, iterations) -> SdpResult:
+        """SdpResult of the conditioned primal X and multipliers y = (rho, lam) (eq 7/8)."""
         Hn = self.constraints.certificate_matrix(Qn, y)
         rho, lam = self.constraints.multipliers(y, q_scale)
         res = SdpResult(
             X=X, cost=float(np.sum(Q * X)), dual_cost=-rho, H=Hn * q_scale, rho=rho, lam=lam,
-            status=status, svr=svr(X), iterations=int(sol.iterations),
+            status=status, svr=svr(X), iterations=iterations,
         )
         try:
             res.x = extract_solution(X, self.h_index)
         except ValueError:
             res.x = None
-        res.solve_ms = (time.perf_counter() - t0) * 1e3
-        res.info = {"q_scale": q_scale, "clarabel_status": str(sol.status)}
+        res.info = {"q_scale": q_scale}
         return res

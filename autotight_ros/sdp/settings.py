@@ -19,6 +19,9 @@ from dataclasses import dataclass
 from typing import Optional
 
 
+SOLVERS = ("ipm", "clarabel")
+
+
 @dataclass(frozen=True)
 class SdpSettings:
     """Clarabel interior-point settings used by both SDP paths (reference and fast)."""
@@ -30,6 +33,7 @@ class SdpSettings:
     accept_almost_solved: bool = True  # Clarabel's reduced-accuracy status is still usable
     direct_solve_method: str = "qdldl"  # Clarabel KKT solver ("qdldl" or "faer")
     time_limit_s: Optional[float] = None  # hard budget per solve (None: no limit)
+    solver: str = "ipm"  # FastSdpSolver: "ipm" (sdp.ipm, Clarabel when it fails) or "clarabel"
 
     def __post_init__(self) -> None:
         for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
@@ -37,6 +41,8 @@ class SdpSettings:
                 raise ValueError(f"SdpSettings.{name} must lie in (0, 1)")
         if self.max_iter < 1:
             raise ValueError("SdpSettings.max_iter must be >= 1")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"SdpSettings.solver must be one of {SOLVERS}, not {self.solver!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise ValueError("SdpSettings.time_limit_s must be > 0 or None")
 

@@ -1,0 +1,335 @@
+"""Compiled primal-dual interior-point method for the small dense SDP of paper 000 eq 7/8.
+
+The same algorithm, rules and status codes as the numpy twin ``sdp.ipm_reference.ipm_reference``
+(docstring there: HKM direction, Mehrotra predictor-corrector, SDPT3's start and step rules, the
+primal equation of each direction made exact with the constraints' Gram matrix), written as
+scalar loops for n ~ 5..13 and m ~ 2..21 so one solve is one compiled call. The constraint
+matrices enter as their non-zeros (both triangles): ``A_i = sum_k vv[k] e_ri[k] e_ci[k]^T`` for
+``k`` in ``ptr[i]:ptr[i+1]``, so the Schur complement ``M_ij = <A_i, X A_j S^-1>`` costs
+``nnz_i * nnz_j`` per entry. Arrays in, arrays out; the solve / fallback decision stays in
+``sdp.ipm``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autotight_ros.kernels.backend import njit
+
+SOLVED, MAX_ITER, NUMERICAL, DIVERGED, STALLED, NOT_FINITE = 0, 1, 2, 3, 4, 5
+DIVERGE_AT = 1e12
+BISECTIONS = 6
+
+
+@njit
+def _chol(A, L):
+    """Lower Cholesky factor of the symmetric A into L; False at the first non-positive pivot."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return True
+
+
+@njit
+def _chol_solve(L, h):
+    n = L.shape[0]
+    x = np.empty(n)
+    for i in range(n):
+        s = h[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@njit
+def _inverse_from_chol(L):
+    """(L L^T)^-1 from the lower factor L."""
+    n = L.shape[0]
+    Li = np.zeros((n, n))
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Li[k, j]
+            Li[i, j] = s / L[i, i]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(i, n):
+                s += Li[k, i] * Li[k, j]
+            out[i, j] = s
+            out[j, i] = s
+    return out
+
+
+@njit
+def _matmul(A, B):
+    """A B (BLAS dgemm through numba: ~4x faster than loops at n = 10..13)."""
+    return np.dot(A, B)
+
+
+@njit
+def _sym(Z):
+    n = Z.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            v = 0.5 * (Z[i, j] + Z[j, i])
+            out[i, j] = v
+            out[j, i] = v
+    return out
+
+
+@njit
+def _apply(ptr, ri, ci, vv, Z):
+    """A(Z)_i = <A_i, Z>."""
+    m = ptr.shape[0] - 1
+    out = np.zeros(m)
+    for i in range(m):
+        s = 0.0
+        for k in range(ptr[i], ptr[i + 1]):
+            s += vv[k] * Z[ri[k], ci[k]]
+        out[i] = s
+    return out
+
+
+@njit
+def _adjoint(ptr, ri, ci, vv, y, n):
+    """A*(y) = sum_i y_i A_i."""
+    m = ptr.shape[0] - 1
+    out = np.zeros((n, n))
+    for i in range(m):
+        for k in range(ptr[i], ptr[i + 1]):
+            out[ri[k], ci[k]] += y[i] * vv[k]
+    return out
+
+
+@njit
+def _schur(ptr, ri, ci, vv, X, Sinv):
+    """M_ij = <A_i, P_j>, P_j = (X A_j) S^-1: the m blocks X A_j (sparse columns
+    v_b X[:, r_b] at column c_b) stacked into one (m n, n) matrix times S^-1 (one GEMM), then
+    gathered at the non-zeros of each A_i; symmetrised."""
+    m, n = ptr.shape[0] - 1, X.shape[0]
+    Z = np.zeros((m * n, n))
+    for j in range(m):
+        for bb in range(ptr[j], ptr[j + 1]):
+            rb, cb, vb = ri[bb], ci[bb], vv[bb]
+            for p in range(n):
+                Z[j * n + p, cb] += vb * X[p, rb]
+    P = np.dot(Z, Sinv)
+    M = np.empty((m, m))
+    for j in range(m):
+        for i in range(m):
+            s = 0.0
+            for a in range(ptr[i], ptr[i + 1]):
+                s += vv[a] * P[j * n + ri[a], ci[a]]
+            M[i, j] = s
+    for i in range(m):
+        for j in range(i):
+            v = 0.5 * (M[i, j] + M[j, i])
+            M[i, j] = v
+            M[j, i] = v
+    return M
+
+
+@njit
+def _regularised_chol(M):
+    """Cholesky of M, else of M + delta max(diag M) I for delta = 1e-14, 1e-12; ok flag."""
+    m = M.shape[0]
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(M[i, i]))
+    L = np.zeros((m, m))
+    T = M.copy()
+    for delta in (0.0, 1e-14, 1e-12):
+        for i in range(m):
+            T[i, i] = M[i, i] + delta * scale
+        if _chol(T, L):
+            return L, True
+    return L, False
+
+
+@njit
+def _pd_at(X, dX, t, W, L):
+    n = X.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            W[i, j] = X[i, j] + t * dX[i, j]
+    return _chol(W, L)
+
+
+@njit
+def _step_length(X, dX, gamma):
+    """min(1, gamma * a_max), a_max: largest a with X + a dX Cholesky-factorable (halving, then
+    BISECTIONS bisections); 0 when even a tiny step fails."""
+    n = X.shape[0]
+    W = np.zeros((n, n))
+    L = np.zeros((n, n))
+    if _pd_at(X, dX, 1.0 / gamma, W, L):
+        return 1.0
+    t = 1.0 / gamma
+    while True:
+        t *= 0.5
+        if t < 1e-14:
+            return 0.0
+        if _pd_at(X, dX, t, W, L):
+            break
+    lo, hi = t, 2.0 * t
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if _pd_at(X, dX, mid, W, L):
+            lo = mid
+        else:
+            hi = mid
+    return gamma * lo
+
+
+@njit
+def _frob_dot(A, B):
+    s = 0.0
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            s += A[i, j] * B[i, j]
+    return s
+
+
+@njit
+def _all_finite(Z):
+    for v in Z.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit
+def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_feas, max_iter):
+    """(X, y, S, status, iterations) of min <C,X> s.t. A(X) = b, X >= 0 and its dual
+    max b^T y s.t. A*(y) + S = C, S >= 0; ``Lg`` the Cholesky factor of the constraints' Gram
+    matrix, ``xi``/``eta`` the start scales (``sdp.ipm_reference.initial_scales``)."""
+    n, m = C.shape[0], b.shape[0]
+    X = xi * np.eye(n)
+    S = eta * np.eye(n)
+    y = np.zeros(m)
+    nb = 1.0 + math.sqrt(np.sum(b * b))
+    nc = 1.0 + math.sqrt(np.sum(C * C))
+    Ls = np.zeros((n, n))
+    for it in range(max_iter + 1):
+        if not (_all_finite(X) and _all_finite(S) and _all_finite(y)):
+            return X, y, S, NOT_FINITE, it
+        rp = b - _apply(ptr, ri, ci, vv, X)
+        Rd = C - _adjoint(ptr, ri, ci, vv, y, n) - S
+        pobj, dobj = _frob_dot(C, X), np.sum(b * y)
+        gap = max(abs(pobj - dobj), _frob_dot(X, S))
+        if (math.sqrt(np.sum(rp * rp)) / nb <= tol_feas and
+                math.sqrt(np.sum(Rd * Rd)) / nc <= tol_feas and
+                (gap <= tol_gap_abs or gap <= tol_gap_rel * min(abs(pobj), abs(dobj)))):
+            return X, y, S, SOLVED, it
+        if it == max_iter:
+            return X, y, S, MAX_ITER, it
+        if np.max(np.abs(X)) > DIVERGE_AT or np.max(np.abs(y)) > DIVERGE_AT:
+            return X, y, S, DIVERGED, it
+        if not _chol(S, Ls):
+            return X, y, S, NUMERICAL, it
+        Sinv = _inverse_from_chol(Ls)
+        Lm, ok = _regularised_chol(_schur(ptr, ri, ci, vv, X, Sinv))
+        if not ok:
+            return X, y, S, NUMERICAL, it
+        mu = _frob_dot(X, S) / n
+        XRd = _matmul(X, Rd)
+        # predictor (sigma = 0, K = 0)
+        dy = _chol_solve(Lm, b + _apply(ptr, ri, ci, vv, _matmul(XRd, Sinv)))
+        dS = Rd - _adjoint(ptr, ri, ci, vv, dy, n)
+        dX = _sym(-X - _matmul(_matmul(X, dS), Sinv))
+        dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
+        ap, bp = _step_length(X, dX, 1.0), _step_length(S, dS, 1.0)
+        mu_aff = _frob_dot(X + ap * dX, S + bp * dS) / n
+        expon = max(1.0, 3.0 * min(ap, bp) ** 2) if mu > 1e-6 else 3.0
+        sigma = min(1.0, max(0.0, mu_aff / mu) ** expon)
+        # corrector: K = dX_p dS_p
+        K = _matmul(dX, dS)
+        dy = _chol_solve(Lm, b - sigma * mu * _apply(ptr, ri, ci, vv, Sinv)
+                         + _apply(ptr, ri, ci, vv, _matmul(K + XRd, Sinv)))
+        dS = Rd - _adjoint(ptr, ri, ci, vv, dy, n)
+        dX = _sym(sigma * mu * Sinv - X - _matmul(K + _matmul(X, dS), Sinv))
+        dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
+        gamma = 0.9 + 0.09 * min(ap, bp)
+        a, bb = _step_length(X, dX, gamma), _step_length(S, dS, gamma)
+        if a < 1e-10 and bb < 1e-10:
+            return X, y, S, STALLED, it
+        X = _sym(X + a * dX)
+        y = y + bb * dy
+        S = _sym(S + bb * dS)
+    return X, y, S, MAX_ITER, max_iter
+
+
+NOT_REDUCIBLE = 6   # Q_ff not positive definite: solve the full problem instead
+
+
+@njit
+def ipm_solve_eliminated(Qn, s, f, ptr, ri, ci, vv, b, Lg, xi, eta0, tol_gap_abs, tol_gap_rel,
+                         tol_feas, max_iter):
+    """:func:`ipm_solve` on the block ``s`` of the lifted coordinates after eliminating the free
+    coordinates ``f`` that no constraint touches (``sdp.ipm`` docstring): cost
+    ``Q' = Q_ss - Q_sf Q_ff^-1 Q_fs``, primal ``X = T X_ss T^T``, ``T = [I; -Q_ff^-1 Q_fs]``.
+    The triplets index the block ``s``. (X, y, status, iterations); status ``NOT_REDUCIBLE``
+    when the Cholesky factorisation of ``Q_ff`` fails."""
+    n, ns, nf = Qn.shape[0], s.shape[0], f.shape[0]
+    Qff = np.empty((nf, nf))
+    for i in range(nf):
+        for j in range(nf):
+            Qff[i, j] = 0.5 * (Qn[f[i], f[j]] + Qn[f[j], f[i]])
+    Lf = np.zeros((nf, nf))
+    if not _chol(Qff, Lf):
+        return np.zeros((n, n)), np.zeros(b.shape[0]), NOT_REDUCIBLE, 0
+    K = np.empty((nf, ns))   # -Q_ff^-1 Q_fs
+    for j in range(ns):
+        col = np.empty(nf)
+        for i in range(nf):
+            col[i] = Qn[f[i], s[j]]
+        sol = _chol_solve(Lf, col)
+        for i in range(nf):
+            K[i, j] = -sol[i]
+    Qr = np.empty((ns, ns))
+    for i in range(ns):
+        for j in range(ns):
+            v = Qn[s[i], s[j]]
+            for k in range(nf):
+                v += Qn[s[i], f[k]] * K[k, j]
+            Qr[i, j] = v
+    Qr = _sym(Qr)
+    eta = max(eta0, math.sqrt(_frob_dot(Qr, Qr)))
+    Xs, y, _, code, it = ipm_solve(Qr, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel,
+                                   tol_feas, max_iter)
+    KX = np.dot(K, Xs)
+    KXK = np.dot(KX, K.T)
+    X = np.empty((n, n))
+    for i in range(ns):
+        for j in range(ns):
+            X[s[i], s[j]] = Xs[i, j]
+        for j in range(nf):
+            X[f[j], s[i]] = KX[j, i]
+            X[s[i], f[j]] = KX[j, i]
+    for i in range(nf):
+        for j in range(nf):
+            X[f[i], f[j]] = KXK[i, j]
+    return X, y, code, it
