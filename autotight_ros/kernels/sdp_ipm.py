@@ -20,6 +20,8 @@ from autotight_ros.kernels.backend import njit
 SOLVED, MAX_ITER, NUMERICAL, DIVERGED, STALLED, NOT_FINITE = 0, 1, 2, 3, 4, 5
 DIVERGE_AT = 1e12
 BISECTIONS = 6
+BISECTIONS_PREDICTOR = 3
+START_X, START_S = 1.0, 0.5
 
 
 @njit
@@ -179,9 +181,9 @@ def _pd_at(X, dX, t, W, L):
 
 
 @njit
-def _step_length(X, dX, gamma):
+def _step_length(X, dX, gamma, bisections):
     """min(1, gamma * a_max), a_max: largest a with X + a dX Cholesky-factorable (halving, then
-    BISECTIONS bisections); 0 when even a tiny step fails."""
+    ``bisections`` bisections); 0 when even a tiny step fails."""
     n = X.shape[0]
     W = np.zeros((n, n))
     L = np.zeros((n, n))
@@ -195,7 +197,7 @@ def _step_length(X, dX, gamma):
         if _pd_at(X, dX, t, W, L):
             break
     lo, hi = t, 2.0 * t
-    for _ in range(BISECTIONS):
+    for _ in range(bisections):
         mid = 0.5 * (lo + hi)
         if _pd_at(X, dX, mid, W, L):
             lo = mid
@@ -225,7 +227,7 @@ def _all_finite(Z):
 def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_feas, max_iter):
     """(X, y, S, status, iterations) of min <C,X> s.t. A(X) = b, X >= 0 and its dual
     max b^T y s.t. A*(y) + S = C, S >= 0; ``Lg`` the Cholesky factor of the constraints' Gram
-    matrix, ``xi``/``eta`` the start scales (``sdp.ipm_reference.initial_scales``)."""
+    matrix, start ``X = xi I``, ``S = eta I`` (``START_X``, ``START_S``)."""
     n, m = C.shape[0], b.shape[0]
     X = xi * np.eye(n)
     S = eta * np.eye(n)
@@ -261,7 +263,8 @@ def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_
         dS = Rd - _adjoint(ptr, ri, ci, vv, dy, n)
         dX = _sym(-X - _matmul(_matmul(X, dS), Sinv))
         dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
-        ap, bp = _step_length(X, dX, 1.0), _step_length(S, dS, 1.0)
+        ap = _step_length(X, dX, 1.0, BISECTIONS_PREDICTOR)
+        bp = _step_length(S, dS, 1.0, BISECTIONS_PREDICTOR)
         mu_aff = _frob_dot(X + ap * dX, S + bp * dS) / n
         expon = max(1.0, 3.0 * min(ap, bp) ** 2) if mu > 1e-6 else 3.0
         sigma = min(1.0, max(0.0, mu_aff / mu) ** expon)
@@ -273,7 +276,7 @@ def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_
         dX = _sym(sigma * mu * Sinv - X - _matmul(K + _matmul(X, dS), Sinv))
         dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
         gamma = 0.9 + 0.09 * min(ap, bp)
-        a, bb = _step_length(X, dX, gamma), _step_length(S, dS, gamma)
+        a, bb = _step_length(X, dX, gamma, BISECTIONS), _step_length(S, dS, gamma, BISECTIONS)
         if a < 1e-10 and bb < 1e-10:
             return X, y, S, STALLED, it
         X = _sym(X + a * dX)
@@ -317,8 +320,7 @@ def ipm_solve_eliminated(Qn, s, f, ptr, ri, ci, vv, b, Lg, xi, eta0, tol_gap_abs
                 v += Qn[s[i], f[k]] * K[k, j]
             Qr[i, j] = v
     Qr = _sym(Qr)
-    eta = max(eta0, math.sqrt(_frob_dot(Qr, Qr)))
-    Xs, y, _, code, it = ipm_solve(Qr, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel,
+    Xs, y, _, code, it = ipm_solve(Qr, ptr, ri, ci, vv, b, Lg, xi, eta0, tol_gap_abs, tol_gap_rel,
                                    tol_feas, max_iter)
     KX = np.dot(K, Xs)
     KXK = np.dot(KX, K.T)

@@ -22,7 +22,7 @@ import numpy as np
 
 from autotight_ros.kernels import COMPILED
 from autotight_ros.sdp.conditioning import ConstraintSet
-from autotight_ros.sdp.ipm_reference import (NOT_REDUCIBLE, SOLVED, STATUS_NAMES, initial_scales,
+from autotight_ros.sdp.ipm_reference import (NOT_REDUCIBLE, SOLVED, START_S, START_X, STATUS_NAMES,
                                              ipm_reference, ipm_reference_eliminated)
 from autotight_ros.sdp.settings import SdpSettings
 
@@ -32,10 +32,10 @@ if COMPILED:
 
 
 class _Data:
-    """Conditioned constraint matrices on one index block: dense, as non-zeros, their Gram
-    matrix's Cholesky factor and the start scales."""
+    """Conditioned constraint matrices on one index block: dense, as non-zeros and their Gram
+    matrix's Cholesky factor."""
 
-    def __init__(self, mats: np.ndarray, b: np.ndarray):
+    def __init__(self, mats: np.ndarray):
         m, n = mats.shape[0], mats.shape[1]
         self.n, self.mats = n, np.ascontiguousarray(mats)
         rows, cols, vals, ptr = [], [], [], [0]
@@ -50,7 +50,6 @@ class _Data:
         flat = mats.reshape(m, n * n)
         # the constraints are independent (ConstraintSet drops dependent ones): Gram matrix PD
         self.Lg = np.linalg.cholesky(flat @ flat.T)
-        self.xi, self.eta0 = initial_scales(n, b, np.linalg.norm(flat, axis=1))
 
 
 class IpmSdp:
@@ -65,8 +64,8 @@ class IpmSdp:
         touched = np.any(mats != 0.0, axis=(0, 2))
         self.s = np.flatnonzero(touched).astype(np.int64)
         self.f = np.flatnonzero(~touched).astype(np.int64)
-        self.full = _Data(mats, self.b)
-        self.block = _Data(mats[:, self.s][:, :, self.s], self.b) if len(self.f) else None
+        self.full = _Data(mats)
+        self.block = _Data(mats[:, self.s][:, :, self.s]) if len(self.f) else None
 
     def _tols(self):
         st = self.settings
@@ -74,20 +73,19 @@ class IpmSdp:
 
     def _full(self, Qn):
         d = self.full
-        eta = max(d.eta0, float(np.sqrt(np.sum(Qn * Qn))))
         if COMPILED:
-            X, y, _, code, it = _ipm_solve(Qn, d.ptr, d.ri, d.ci, d.vv, self.b, d.Lg, d.xi, eta,
+            X, y, _, code, it = _ipm_solve(Qn, d.ptr, d.ri, d.ci, d.vv, self.b, d.Lg, START_X, START_S,
                                            *self._tols())
         else:
-            X, y, _, code, it = ipm_reference(Qn, d.mats, self.b, d.Lg, d.xi, eta, *self._tols())
+            X, y, _, code, it = ipm_reference(Qn, d.mats, self.b, d.Lg, START_X, START_S, *self._tols())
         return X, y, code, it
 
     def _eliminated(self, Qn):
         d = self.block
         if COMPILED:
             return _ipm_solve_eliminated(Qn, self.s, self.f, d.ptr, d.ri, d.ci, d.vv, self.b, d.Lg,
-                                         d.xi, d.eta0, *self._tols())
-        return ipm_reference_eliminated(Qn, self.s, self.f, d.mats, self.b, d.Lg, d.xi, d.eta0,
+                                         START_X, START_S, *self._tols())
+        return ipm_reference_eliminated(Qn, self.s, self.f, d.mats, self.b, d.Lg, START_X, START_S,
                                         *self._tols())
 
     def solve(self, Qn: np.ndarray):

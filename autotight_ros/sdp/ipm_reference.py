@@ -23,22 +23,18 @@ from __future__ import annotations
 import numpy as np
 
 from autotight_ros.kernels.sdp_ipm import (
-    BISECTIONS, DIVERGE_AT, DIVERGED, MAX_ITER, NOT_FINITE, NOT_REDUCIBLE, NUMERICAL, SOLVED,
-    STALLED)
+    BISECTIONS, BISECTIONS_PREDICTOR, DIVERGE_AT, DIVERGED, MAX_ITER, NOT_FINITE, NOT_REDUCIBLE,
+    NUMERICAL, SOLVED, STALLED, START_S, START_X)
 
 # status codes and rules shared with the compiled twin (0 is success); DIVERGE_AT: |X| or |y|
-# beyond it means infeasible or unbounded; BISECTIONS: step length to 2^-6 of its bracket
+# beyond it means infeasible or unbounded; BISECTIONS: corrector step length to 2^-6 of its
+# bracket (the predictor's, which only sets the centring, to 2^-3); START_X/S: start scales
+# X = START_X I, S = START_S I (the data are conditioned, ||C||_F = ||A_i||_F = 1 and b = e_0, so
+# no data-dependent scale is needed; SDPT3's generic xi ~ n, eta ~ 10 took 1-2 more iterations)
 
 STATUS_NAMES = {SOLVED: "optimal", MAX_ITER: "ipm_max_iter", NUMERICAL: "ipm_numerical",
                 DIVERGED: "ipm_diverged", STALLED: "ipm_stalled", NOT_FINITE: "ipm_nan",
                 NOT_REDUCIBLE: "ipm_not_reducible"}
-
-
-def initial_scales(n: int, b: np.ndarray, a_norms: np.ndarray) -> tuple[float, float]:
-    """(xi, eta0) of the start X = xi I, S = max(eta0, ||C||_F) I (SDPT3's rule)."""
-    xi = max(10.0, np.sqrt(n), n * float(np.max((1.0 + np.abs(b)) / (1.0 + a_norms))))
-    eta0 = max(10.0, np.sqrt(n), float(np.max(a_norms)))
-    return xi, eta0
 
 
 def _is_pd(M) -> bool:
@@ -62,9 +58,9 @@ def regularised_cholesky(M):
     return None
 
 
-def step_length(X, dX, gamma: float) -> float:
+def step_length(X, dX, gamma: float, bisections: int = BISECTIONS) -> float:
     """min(1, gamma * a_max) with a_max the largest a keeping X + a dX positive definite
-    (Cholesky test); 0 when even a tiny step fails."""
+    (Cholesky test; halving, then ``bisections`` bisections); 0 when even a tiny step fails."""
     if _is_pd(X + dX / gamma):
         return 1.0
     t = 1.0 / gamma
@@ -75,7 +71,7 @@ def step_length(X, dX, gamma: float) -> float:
         if _is_pd(X + t * dX):
             break
     lo, hi = t, 2.0 * t
-    for _ in range(BISECTIONS):
+    for _ in range(bisections):
         mid = 0.5 * (lo + hi)
         if _is_pd(X + mid * dX):
             lo = mid
@@ -134,7 +130,8 @@ def ipm_reference(C, mats, b, Lg, xi: float, eta: float, tol_gap_abs: float, tol
         dy = solve(b + A(XRd @ Sinv))
         dS = Rd - At(dy)
         dX = feasible(sym(-X - (X @ dS) @ Sinv), rp)
-        ap, bp = step_length(X, dX, 1.0), step_length(S, dS, 1.0)
+        ap = step_length(X, dX, 1.0, BISECTIONS_PREDICTOR)
+        bp = step_length(S, dS, 1.0, BISECTIONS_PREDICTOR)
         mu_aff = float(np.sum((X + ap * dX) * (S + bp * dS))) / n
         expon = max(1.0, 3.0 * min(ap, bp) ** 2) if mu > 1e-6 else 3.0
         sigma = min(1.0, max(0.0, mu_aff / mu) ** expon)
@@ -166,8 +163,7 @@ def ipm_reference_eliminated(Qn, s, f, mats_s, b, Lg, xi: float, eta0: float, to
     K = -np.linalg.solve(Lf.T, np.linalg.solve(Lf, Qn[np.ix_(f, s)]))
     Qr = Qn[np.ix_(s, s)] + Qn[np.ix_(s, f)] @ K
     Qr = 0.5 * (Qr + Qr.T)
-    eta = max(eta0, float(np.linalg.norm(Qr)))
-    Xs, y, _, code, it = ipm_reference(Qr, mats_s, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel,
+    Xs, y, _, code, it = ipm_reference(Qr, mats_s, b, Lg, xi, eta0, tol_gap_abs, tol_gap_rel,
                                        tol_feas, max_iter)
     X = np.empty((n, n))
     KX = K @ Xs
