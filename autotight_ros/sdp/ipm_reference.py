@@ -21,6 +21,7 @@ sound lower bound from the multipliers and stays the judge.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from autotight_ros.kernels.sdp_ipm import (
     BISECTIONS, BISECTIONS_PREDICTOR, DIVERGE_AT, DIVERGED, MAX_ITER, NOT_FINITE, NOT_REDUCIBLE,
@@ -37,14 +38,6 @@ STATUS_NAMES = {SOLVED: "optimal", MAX_ITER: "ipm_max_iter", NUMERICAL: "ipm_num
                 NOT_REDUCIBLE: "ipm_not_reducible"}
 
 
-def _is_pd(M) -> bool:
-    try:
-        np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
-        return False
-    return True
-
-
 def regularised_cholesky(M):
     """Cholesky factor of the Schur complement; when it breaks down (M singular to round-off
     near the optimum) of M + delta I with delta = 1e-14, then 1e-12, times max(diag M); None when
@@ -58,22 +51,37 @@ def regularised_cholesky(M):
     return None
 
 
+def max_step(X, dX) -> float:
+    """Largest a with X + a dX positive definite for a positive definite X: with X = L L^T,
+    X + a dX = L (I + a P) L^T, P = L^-1 dX L^-T, so a_max = -1 / lambda_min(P) (inf when
+    lambda_min(P) >= 0)."""
+    L = np.linalg.cholesky(X)
+    P = solve_triangular(L, solve_triangular(L, dX, lower=True).T, lower=True)
+    lam = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
+    return np.inf if lam >= 0.0 else -1.0 / lam
+
+
 def step_length(X, dX, gamma: float, bisections: int = BISECTIONS) -> float:
-    """min(1, gamma * a_max) with a_max the largest a keeping X + a dX positive definite
-    (Cholesky test; halving, then ``bisections`` bisections); 0 when even a tiny step fails."""
-    if _is_pd(X + dX / gamma):
+    """min(1, gamma * a_max) by the compiled kernel's search (halving from 1/gamma, then
+    ``bisections`` bisections, each trial ``X + t dX`` tested for positive definiteness; 0 when
+    even a tiny step fails), with the test ``t < a_max`` of :func:`max_step` (one eigenvalue
+    problem instead of a Cholesky factorisation per trial; the same answer up to round-off at
+    the boundary)."""
+    a_max = max_step(X, dX)
+    pd = a_max.__gt__
+    if pd(1.0 / gamma):
         return 1.0
     t = 1.0 / gamma
     while True:
         t *= 0.5
         if t < 1e-14:
             return 0.0
-        if _is_pd(X + t * dX):
+        if pd(t):
             break
     lo, hi = t, 2.0 * t
     for _ in range(bisections):
         mid = 0.5 * (lo + hi)
-        if _is_pd(X + mid * dX):
+        if pd(mid):
             lo = mid
         else:
             hi = mid
@@ -88,6 +96,7 @@ def ipm_reference(C, mats, b, Lg, xi: float, eta: float, tol_gap_abs: float, tol
     n, m = C.shape[0], len(b)
     Af = np.asarray(mats, dtype=float).reshape(m, n * n)
     b = np.asarray(b, dtype=float)
+    mats3 = Af.reshape(m, n, n)
     X, S, y = xi * np.eye(n), eta * np.eye(n), np.zeros(m)
     A = lambda Z: Af @ Z.ravel()  # noqa: E731
     At = lambda v: (v @ Af).reshape(n, n)  # noqa: E731
@@ -117,7 +126,7 @@ def ipm_reference(C, mats, b, Lg, xi: float, eta: float, tol_gap_abs: float, tol
             Ls = np.linalg.cholesky(S)
             Li = np.linalg.inv(Ls)
             Sinv = Li.T @ Li
-            M = Af @ np.einsum("ij,kjl,lm->kim", X, mats.reshape(m, n, n), Sinv).reshape(m, n * n).T
+            M = Af @ (X @ mats3 @ Sinv).reshape(m, n * n).T
         except np.linalg.LinAlgError:
             return X, y, S, NUMERICAL, it
         Lm = regularised_cholesky(sym(M))
