@@ -59,8 +59,11 @@ class ConstraintSet:
         return float(y[0]), lam
 
     def certificate_matrix(self, Q, y_scaled) -> np.ndarray:
-        """H = Q/q + sum_i y_i M_i in the conditioned units."""
-        return Q + np.tensordot(np.asarray(y_scaled, dtype=float), self.mats, axes=1)
+        """H = Q/q + sum_i y_i M_i in the conditioned units (one (k,) x (k, n^2) product, what
+        ``np.tensordot(y, mats, axes=1)`` computes, without its Python overhead)."""
+        k = len(self.mats)
+        return Q + np.dot(np.asarray(y_scaled, dtype=float), self.mats.reshape(k, -1)).reshape(
+            self.n, self.n)
 
 
 def q_scale_of(Q) -> float:
