@@ -154,3 +154,12 @@ def test_solver_setting_is_checked():
     assert SdpSettings().solver == "ipm"
     with pytest.raises(ValueError, match="solver"):
         SdpSettings(solver="mosek")
+
+
+@pytest.mark.skipif(not COMPILED, reason="nothing is compiled under the numpy backend")
+def test_node_warm_up_loads_the_ipm_kernels():
+    """kernels.warmup (node start, make kernels) loads both IPM entry points, so a node's first
+    SDP fallback does not compile them."""
+    from autotight_ros.kernels import sdp_ipm
+    sdp_ipm.warm_up()
+    assert sdp_ipm.ipm_solve.signatures and sdp_ipm.ipm_solve_eliminated.signatures

@@ -335,3 +335,21 @@ def ipm_solve_eliminated(Qn, s, f, ptr, ri, ci, vv, b, Lg, xi, eta0, tol_gap_abs
         for j in range(nf):
             X[f[i], f[j]] = KXK[i, j]
     return X, y, code, it
+
+
+def warm_up() -> None:
+    """Compile (or load from the kernel cache) :func:`ipm_solve` and :func:`ipm_solve_eliminated`
+    on a fixed 3x3 problem (one free coordinate), so that the first SDP of a process, e.g. the
+    first ``sdp_fallback`` of a node, does not pay the compilation. The argument types, not the
+    sizes, select the machine code, so one call covers every problem size."""
+    C = np.array([[2.0, 0.5, 0.1], [0.5, 1.0, 0.2], [0.1, 0.2, 1.0]])
+    C /= math.sqrt(np.sum(C * C))
+    ptr = np.array([0, 1, 3], dtype=np.int64)            # A_0 = e_1 e_1^T, A_1 = sym(e_0 e_1^T)
+    ri = np.array([1, 0, 1], dtype=np.int64)
+    ci = np.array([1, 1, 0], dtype=np.int64)
+    vv = np.array([1.0, math.sqrt(0.5), math.sqrt(0.5)])
+    b = np.array([1.0, 0.0])
+    Lg = np.eye(2)
+    ipm_solve(C[:2, :2].copy(), ptr, ri, ci, vv, b, Lg, START_X, START_S, 1e-9, 1e-9, 1e-9, 50)
+    ipm_solve_eliminated(C, np.array([0, 1], dtype=np.int64), np.array([2], dtype=np.int64), ptr,
+                         ri, ci, vv, b, Lg, START_X, START_S, 1e-9, 1e-9, 1e-9, 50)

@@ -5,7 +5,8 @@ call; that first call would otherwise land on the first real measurement (compil
 per install; load from cache: ~0.3-1 s per process, docs/performance.md). :func:`warm_up_wahba`
 runs an estimator on two fixed synthetic stereo problems (one below and one above
 ``BOTH_STARTS_BELOW`` landmarks, so both initial-guess paths run) and returns the seconds it took;
-the node calls it at start-up. Under the numpy backend it does nothing.
+the node calls it at start-up. It also loads the SDP interior-point kernel (``kernels.sdp_ipm``), which
+local_certify only reaches through its SDP fallback. Under the numpy backend it does nothing.
 """
 from __future__ import annotations
 
@@ -24,7 +25,9 @@ def warm_up_wahba(estimator) -> float:
     if not COMPILED:
         return 0.0
     from autotight_ros.problems.wahba import simulate_stereo
+    from autotight_ros.kernels.sdp_ipm import warm_up as warm_up_sdp
     started = time.perf_counter()
+    warm_up_sdp()  # the SDP fallback's interior-point kernel (issue 13 item 3)
     rng = np.random.default_rng(0)
     for n in WARMUP_LANDMARKS:
         _, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
