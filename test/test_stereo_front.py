@@ -91,3 +91,19 @@ def test_point_map_lookup_by_bisection():
     assert np.isnan(got[~known]).all()
     empty = PointMap(ids=np.zeros(0, dtype=np.int64), points=np.zeros((0, 3)))
     assert not empty.lookup([1, 2])[1].any()
+
+
+def test_warm_ups_load_the_front_end_and_range_kernels():
+    """The nodes' warm-ups (stereo: ``warm_up_wahba``, range: ``warm_up_range``) leave the stereo
+    front end and the range-only fix kernel compiled, so a first real message does not compile."""
+    import subprocess
+    import sys
+    code = ("from autotight_ros.kernels import range_certificate as r, stereo_front as s\n"
+            "from autotight_ros.kernels.warmup import warm_up_range, warm_up_wahba\n"
+            "from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator\n"
+            "assert not r.certified_fix.signatures and not s.triangulate_weights.signatures\n"
+            "warm_up_wahba(WahbaEstimator(EstimatorConfig()))\n"
+            "assert s.triangulate_weights.signatures\n"
+            "assert warm_up_range(RangeOnlyEstimator(EstimatorConfig())) > 0\n"
+            "assert r.certified_fix.signatures\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)

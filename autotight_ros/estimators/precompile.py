@@ -11,7 +11,7 @@ from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
 from autotight_ros.estimators.wahba import WahbaEstimator
 from autotight_ros.kernels import COMPILED
-from autotight_ros.kernels.warmup import warm_up_wahba
+from autotight_ros.kernels.warmup import warm_up_range, warm_up_wahba
 from autotight_ros.problems.range_only import RangeOnlyLifter
 
 
@@ -25,7 +25,7 @@ def main() -> int:
     _, meas = RangeOnlyLifter(n_positions=1, lifting="z", d=3).simulate(
         np.random.default_rng(0), noise=0.05, n_anchors=8)
     RangeOnlyEstimator(EstimatorConfig(constraints="primary")).estimate(meas[0])
-    seconds += time.perf_counter() - started
+    seconds += time.perf_counter() - started + warm_up_range(RangeOnlyEstimator(EstimatorConfig()))
     print(f"kernels ready in {kernel_cache_dir()} ({seconds:.1f} s)")
     return 0
 

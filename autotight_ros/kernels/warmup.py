@@ -42,3 +42,17 @@ def warm_up_stereo_front() -> None:
     px = np.array([[700.0, 400.0, 650.0, 400.0], [600.0, 300.0, 590.0, 300.0]])
     triangulate_weights(px, 480.0, 480.0, 640.0, 360.0, 0.24, np.eye(3), 0.0)
 
+
+
+def warm_up_range(estimator) -> float:
+    """Run a range-only ``estimator.estimate`` on one synthetic 8-anchor fix (compiles / loads
+    the range kernels, ``kernels/range_certificate.py`` among them); seconds spent (0 when not
+    compiled)."""
+    if not COMPILED:
+        return 0.0
+    from autotight_ros.problems.range_only import RangeOnlyLifter
+    started = time.perf_counter()
+    _, meas = RangeOnlyLifter(n_positions=1, lifting="z", d=3).simulate(
+        np.random.default_rng(0), noise=0.05, n_anchors=8)
+    estimator.estimate(meas[0])
+    return time.perf_counter() - started

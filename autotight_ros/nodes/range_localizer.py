@@ -18,6 +18,8 @@ from typing import Any, Optional
 import numpy as np
 from sensor_msgs.msg import Range
 
+from autotight_ros.kernels import BACKEND
+from autotight_ros.kernels.warmup import warm_up_range
 from autotight_ros.types import Estimate, Status
 from msg_adapters.errors import AdapterError
 from msg_adapters.maps import anchor_frames, load_yaml_file
@@ -81,13 +83,15 @@ class RangeLocalizerNode(LocalizerNode):
             raise ParameterError(str(err)) from err
         if self._estimator.provider.note:
             self.get_logger().warning(self._estimator.provider.note)
+        warm_s = warm_up_range(self._estimator)  # compile / load the kernels before the first fix
         if self.point_map is not None:
             self.on_map_changed()
         self.create_subscription(Range, "ranges", self.guarded_with_info("ranges", self._on_range),
                                  sensor_input_qos(p["qos_depth"]))
         self.create_timer(p["window_s"], self.guarded_timer("range window", self._flush_stale),
                           clock=steady_clock())  # runs under use_sim_time without /clock
-        self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s")
+        self.get_logger().info(f"ready: strategy {p['strategy']}, window {p['window_s']} s, "
+                               f"kernels {BACKEND} (warm-up {warm_s:.2f} s)")
 
     def on_params_changed(self, names) -> None:
         """New thresholds: rebuild the estimator (range_sigma is read per batch)."""
