@@ -6,7 +6,8 @@ per install; load from cache: ~0.3-1 s per process, docs/performance.md). :func:
 runs an estimator on two fixed synthetic stereo problems (one below and one above
 ``BOTH_STARTS_BELOW`` landmarks, so both initial-guess paths run; each once without and once with an
 initial pose, so both the fused and the general path load) and returns the seconds it took;
-the node calls it at start-up. Under the numpy backend it does nothing.
+the node calls it at start-up. It also loads the SDP interior-point kernel (``kernels.sdp_ipm``), which
+local_certify only reaches through its SDP fallback. Under the numpy backend it does nothing.
 """
 from __future__ import annotations
 
@@ -25,7 +26,9 @@ def warm_up_wahba(estimator) -> float:
     if not COMPILED:
         return 0.0
     from autotight_ros.problems.wahba import simulate_stereo
+    from autotight_ros.kernels.sdp_ipm import warm_up as warm_up_sdp
     started = time.perf_counter()
+    warm_up_sdp()  # the SDP fallback's interior-point kernel (issue 13 item 3)
     rng = np.random.default_rng(0)
     for n in WARMUP_LANDMARKS:
         gt, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
@@ -33,5 +36,27 @@ def warm_up_wahba(estimator) -> float:
         # with an initial pose the general path runs (the fused one, estimators/wahba_fused.py,
         # is for init=None): its kernels serve every pose the fused path hands back
         estimator.estimate(meas, init=gt)
+    warm_up_stereo_front()
     return time.perf_counter() - started
 
+
+def warm_up_stereo_front() -> None:
+    """Compile / load ``kernels.stereo_front`` (the stereo node's triangulation) on two rows."""
+    from autotight_ros.kernels.stereo_front import triangulate_weights
+    px = np.array([[700.0, 400.0, 650.0, 400.0], [600.0, 300.0, 590.0, 300.0]])
+    triangulate_weights(px, 480.0, 480.0, 640.0, 360.0, 0.24, np.eye(3), 0.0)
+
+
+
+def warm_up_range(estimator) -> float:
+    """Run a range-only ``estimator.estimate`` on one synthetic 8-anchor fix (compiles / loads
+    the range kernels, ``kernels/range_certificate.py`` among them); seconds spent (0 when not
+    compiled)."""
+    if not COMPILED:
+        return 0.0
+    from autotight_ros.problems.range_only import RangeOnlyLifter
+    started = time.perf_counter()
+    _, meas = RangeOnlyLifter(n_positions=1, lifting="z", d=3).simulate(
+        np.random.default_rng(0), noise=0.05, n_anchors=8)
+    estimator.estimate(meas[0])
+    return time.perf_counter() - started

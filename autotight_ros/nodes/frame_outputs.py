@@ -89,7 +89,8 @@ class FrameOutputs:
         self.odom_frame = params["odom_frame"]
         extrinsic = "base_T_" + sensor_param.removesuffix("_frame")
         self.base_T_sensor = Transform.from_xyz_quat(params.get(extrinsic, IDENTITY_XYZ_QUAT))
-        if not params["base_frame"] and not self.base_T_sensor.is_identity:
+        self._sensor_is_base = self.base_T_sensor.is_identity  # read-only parameter: test once
+        if not params["base_frame"] and not self._sensor_is_base:
             raise ParameterError(f"parameter '{extrinsic}' is set but 'base_frame' is empty")
         if self.odom_frame and self.odom_frame in (self.map_frame, self.base_frame):
             raise ParameterError("parameter 'odom_frame' must differ from map_frame and base_frame")
@@ -136,7 +137,7 @@ class FrameOutputs:
     # -- pose of the base -----------------------------------------------------------------------
     def to_base(self, estimate: Estimate) -> Estimate:
         """``estimate`` with the pose (and covariance) of base_frame instead of the sensor."""
-        if estimate.pose is None or self.base_T_sensor.is_identity:
+        if estimate.pose is None or self._sensor_is_base:
             return estimate
         map_T_base, cov = base_in_map(Transform.from_pose(estimate.pose), self.base_T_sensor,
                                       estimate.covariance)
@@ -162,13 +163,17 @@ class FrameOutputs:
                 if self._path_enabled:
                     self._path_poses.append(path_pose(pose))
                 self._broadcast(pose, stamp)
-        if not self._visualization_due():
+        # no serialization for nobody: a subscriber that comes later gets the next one (markers
+        # are transient local, so it still gets the latest after that)
+        want_markers = point_map is not None and self.markers_pub.get_subscription_count() > 0
+        want_path = bool(self._path_poses) and self.path_pub.get_subscription_count() > 0
+        if not (want_markers or want_path) or not self._visualization_due():
             return
-        if point_map is not None:
+        if want_markers:
             if self._markers is None or self._markers.source is not point_map:
                 self._markers = MapMarkers(point_map, self.map_frame)
             self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.trusted))
-        if self._path_poses and self.path_pub.get_subscription_count():
+        if want_path:
             self.path.header.stamp = stamp
             self.path.poses = list(self._path_poses)
             self.path_pub.publish(self.path)

@@ -5,18 +5,21 @@ or the ``map_topic`` cloud) and optionally left/right ``CameraInfo``; publishes 
 (PoseWithCovarianceStamped) and ``certificate`` (DiagnosticArray), both with the input stamp.
 Schedule: a message that arrives while the node is idle is solved at once in the keypoint
 callback. Overload (newest input wins): a message that arrived during a solve is only parked, and a
-timer (``process_period_s``, armed only while a message is parked) solves the newest parked one; a parked message replaced before it was
-solved is dropped and counted (``dropped_overload``); messages lost in the DDS queue are counted
-from publication sequence gaps (``dropped_queue``, one publisher assumed).
+timer (``process_period_s``, armed only while a message is parked) solves the newest parked one
+(under the EventsExecutor a task queued behind the waiting messages does it first); a
+parked message replaced before it was solved is dropped and counted (``dropped_overload``);
+messages lost in the DDS queue are counted from publication sequence gaps (``dropped_queue``, one
+publisher assumed).
 """
 from __future__ import annotations
 
 import sys
 import time
 from dataclasses import replace
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 from builtin_interfaces.msg import Time
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, PointCloud2
 
 from autotight_ros.estimators.config import EstimatorConfig
@@ -30,6 +33,7 @@ from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
 from .estimator_factory import EstimatorSetupError, make_stereo_localizer
+from .executors import runs_tasks_after_queued_events
 from .frame_outputs import frame_params
 from .localizer_base import LocalizerNode, common_params, steady_clock
 from .params import Param, ParameterError, positive
@@ -64,7 +68,8 @@ STEREO_PARAMS = common_params(map_topic="landmarks", min_measurements=3, qos_dep
           "time and memory per message)", at_least=1),
     positive("process_period_s", 0.001, "delay after which the newest keypoints parked during "
              "a solve are solved (idle arrivals are solved at once; the timer runs only while a "
-             "message is parked)"),
+             "message is parked; under the events executor a task solves it as soon as the "
+             "queued messages are taken, the timer is the fallback)"),
 ] + frame_params("camera_frame", "camera_left_optical", extrinsic=True)
 
 
@@ -78,7 +83,7 @@ class StereoLocalizerNode(LocalizerNode):
         self._localizer = None
         self._estimator = None
         self._setup_error = ""
-        self._pending: Optional[PointCloud2] = None
+        self._pending: Optional[Union[PointCloud2, bytes]] = None  # bytes: raw subscription
         self._idle_since_ns = 0  # wall time [ns] at which the last solve ended
         self._camera_infos: dict[str, CameraInfo] = {}
         super().__init__(node_name, STEREO_PARAMS, **node_kwargs)
@@ -107,9 +112,11 @@ class StereoLocalizerNode(LocalizerNode):
         self._estimator = probe.estimator
         warm_s = warm_up_wahba(self._estimator)  # compile / load the kernels before the first pose
         self._rebuild()
+        # raw: the executor hands over the serialized bytes; only the message that is solved is
+        # deserialized, so an input dropped under overload costs a take, not a PointCloud2
         self.create_subscription(PointCloud2, "keypoints",
                                  self.guarded_with_info("keypoints", self._on_keypoints),
-                                 sensor_input_qos(p["qos_depth"]))
+                                 sensor_input_qos(p["qos_depth"]), raw=True)
         self._process_timer = self.create_timer(
             p["process_period_s"], self.guarded_timer("keypoint processing", self._process_pending),
             clock=steady_clock())  # runs under use_sim_time without /clock
@@ -175,12 +182,15 @@ class StereoLocalizerNode(LocalizerNode):
             self._rebuild()
 
     # -- keypoints ------------------------------------------------------------------------------
-    def _on_keypoints(self, msg: PointCloud2, info: Any) -> None:
+    def _on_keypoints(self, msg: Union[PointCloud2, bytes], info: Any) -> None:
         """Newest input wins: a message that arrived while the node was idle (its DDS reception
         time is after the end of the last solve, and nothing is parked) is solved right here;
         one that arrived during a solve is parked, replacing (and counting) an older parked one,
         and the processing timer solves the newest. Without a reception time (e.g. a direct call)
-        the message is parked."""
+        the message is parked. The timer's event comes after every message that arrived before
+        it fired (the EventsExecutor queues events in arrival order), so the messages that
+        queued up during a solve are taken (and all but the newest dropped) before the next
+        solve. ``msg`` is the serialized message (raw subscription) or a PointCloud2."""
         self.count_queue_drops("keypoints", info)
         if self._pending is not None:
             self.counters["dropped_overload"] += 1
@@ -191,8 +201,13 @@ class StereoLocalizerNode(LocalizerNode):
             self._solve_now(msg)
             return
         self._pending = msg
+        executor = self.executor
+        if executor is not None and runs_tasks_after_queued_events(executor):
+            # EventsExecutor: solve right after the messages queued behind this one are taken
+            # (newest wins); its timers fire ~1 ms late behind a busy queue (docs/performance.md)
+            executor.create_task(self._process_pending)
         if self._process_timer.is_canceled():
-            self._process_timer.reset()
+            self._process_timer.reset()  # fallback: at the latest process_period_s from now
 
     def _process_pending(self) -> None:
         msg, self._pending = self._pending, None
@@ -200,8 +215,15 @@ class StereoLocalizerNode(LocalizerNode):
         if msg is not None:
             self._solve_now(msg)
 
-    def _solve_now(self, msg: PointCloud2) -> None:
+    def _solve_now(self, msg: Union[PointCloud2, bytes]) -> None:
         try:
+            if isinstance(msg, (bytes, bytearray, memoryview)):  # from the raw subscription
+                try:
+                    msg = deserialize_message(bytes(msg), PointCloud2)
+                except Exception as err:  # noqa: BLE001 - e.g. a truncated CDR buffer
+                    self.reject(f"undecodable keypoint message: {type(err).__name__}: {err}",
+                                self.get_clock().now().to_msg())
+                    return
             self.process_keypoints(msg)
         finally:
             self._idle_since_ns = time.time_ns()  # same clock as the DDS reception stamps
