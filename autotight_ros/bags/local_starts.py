@@ -26,7 +26,7 @@ from autotight_ros.estimators.wahba import WahbaEstimator
 from autotight_ros.geometry.so3 import random_rotation
 from autotight_ros.types import PointMap, Pose, RangeMeasurements, StereoCamera, WahbaMeasurements
 
-from .metrics import classify, is_global
+from .metrics import classify, cost_roundoff, is_global
 
 START_BOX_MARGIN_M = 1.0
 
@@ -91,8 +91,10 @@ def study(records, rec, opts, anchors: Optional[PointMap]) -> None:
         if not costs:
             continue
         best = min(costs)
+        atol = (cost_roundoff(meas.weights, meas.landmarks, meas.points) if opts.node == "stereo"
+                else 0.0)   # noise-free stereo costs are ~0 to round-off, of either sign
         classes: dict = {}
         for est in results:
-            c = classify(est.certified, is_global(est.cost, best))
+            c = classify(est.certified, is_global(est.cost, best, atol))
             classes[c] = classes.get(c, 0) + 1
         r.local_classes = classes

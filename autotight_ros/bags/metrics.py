@@ -104,8 +104,25 @@ def pose_errors(position, R_world, gt_position, gt_R_world) -> tuple[float, floa
     return e_p, math.degrees(rotation_angle_between(R_world, gt_R_world))
 
 
-def is_global(cost: float, sdp_cost: float) -> bool:
-    return cost <= sdp_cost + GLOBAL_COST_RTOL * abs(sdp_cost) + GLOBAL_COST_ATOL
+#: multiple of the unit round-off in :func:`cost_roundoff`
+COST_ROUNDOFF_FACTOR = 1e3
+
+
+def cost_roundoff(weights, *vectors) -> float:
+    """Absolute size of the float round-off in an evaluated cost sum_k r_k^T W_k r_k whose
+    residuals are built from the given per-measurement vectors (e.g. landmarks and points,
+    (N,3) each): ``COST_ROUNDOFF_FACTOR * eps * sum_k |W_k|_F (sum_v |v_k|)^2``. Two costs that
+    differ by less are equal to working precision (noise-free data: both are ~0 and either sign)."""
+    W = np.asarray(weights, dtype=float).reshape(-1, 3, 3)
+    mag = sum(np.linalg.norm(np.asarray(v, dtype=float).reshape(len(W), -1), axis=1) for v in vectors)
+    return float(COST_ROUNDOFF_FACTOR * np.finfo(float).eps
+                 * np.sum(np.linalg.norm(W, axis=(1, 2)) * (1.0 + mag) ** 2))
+
+
+def is_global(cost: float, sdp_cost: float, atol: float = GLOBAL_COST_ATOL) -> bool:
+    """cost within GLOBAL_COST_RTOL (relative) and ``atol`` (absolute: at least the round-off of
+    the cost evaluation, :func:`cost_roundoff`) of the best known cost."""
+    return cost <= sdp_cost + GLOBAL_COST_RTOL * abs(sdp_cost) + max(atol, GLOBAL_COST_ATOL)
 
 
 def classify(certified: bool, global_: bool) -> str:
