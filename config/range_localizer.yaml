@@ -23,7 +23,7 @@
     max_window_ranges: 64        # a window also closes when it holds this many ranges
     stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
     max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone
-    executor: events             # events (EventsExecutor) | single_threaded; ros2 run only
+    executor: single_threaded    # single_threaded | events (EventsExecutor, faster, unbounded backlog under floods); ros2 run only
     anchor_id_pattern: ""        # regex, group 1 = anchor id in Range.header.frame_id
     # Frames (REP-103/105): the position published is tag_frame's (base_frame when set).
     tag_frame: uwb_tag

@@ -36,7 +36,7 @@
     max_keypoints: 5000          # larger keypoint clouds are rejected with a reason
     stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
     max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone
-    executor: events             # events (EventsExecutor) | single_threaded; ros2 run only
+    executor: single_threaded    # single_threaded | events (EventsExecutor, faster, unbounded backlog under floods); ros2 run only
     # Frames (REP-103/105): the pose published is base_frame's (camera_frame's when empty).
     camera_frame: camera_left_optical
     base_frame: ""

@@ -106,7 +106,7 @@ def test_parameter_service_changes_a_dynamic_threshold(executor):
 
 def test_executor_parameter_picks_the_executor_and_rejects_unknown_names(capfd):
     declared = {p.name: p for p in STEREO_PARAMS}["executor"]
-    assert declared.default == "events" and set(declared.choices) == set(EXECUTORS)
+    assert declared.default == "single_threaded" and set(declared.choices) == set(EXECUTORS)
     for name in EXECUTORS:
         h = NodeHarness(StereoLocalizerNode,
                         parameter_overrides=[Parameter("executor", value=name)])

@@ -4,7 +4,7 @@ with ``AUTOTIGHT_BACKEND=numpy`` and once with ``=numba`` on the same problems (
 compares, per problem and estimator, the status and the certified flag (and the re-evaluated
 cost to 1e-6 relative). Writes a JSON summary; exit 1 on any differing decision.
 
-Usage: ``tools/compare_backends.py --n 10000 --out tools/results/backends_10k.json [--workers 2]``.
+Usage: ``tools/compare_backends.py --n 10000 --out tools/results/backends_10k.json [--workers 2] [--keep DIR]``.
 """
 from __future__ import annotations
 
@@ -55,11 +55,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each backend's soundness_at_scale --details / --out files here "
+                         "(BACKEND.jsonl, BACKEND.json; e.g. for soundness_at_scale --reuse-details)")
     args = ap.parse_args(argv)
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        ref, ref_summary = _run("numpy", args.n, args.seed, args.workers, Path(tmp))
-        got, got_summary = _run("numba", args.n, args.seed, args.workers, Path(tmp))
+        work = Path(tmp) if args.keep is None else args.keep
+        work.mkdir(parents=True, exist_ok=True)
+        ref, ref_summary = _run("numpy", args.n, args.seed, args.workers, work)
+        got, got_summary = _run("numba", args.n, args.seed, args.workers, work)
     out = {"n_problems": args.n, "seed": args.seed, **compare(ref, got),
            "false_certificates": {"numpy": ref_summary["false_certificates"],
                                   "numba": got_summary["false_certificates"]},

@@ -23,6 +23,7 @@ import numpy as np
 
 from autotight_ros.kernels.backend import njit
 from autotight_ros.kernels.certificate import certificate_matrix, preamble
+from autotight_ros.kernels.radius import all_finite as _finite
 from autotight_ros.kernels.radius import mirror_through_plane, radius_of_eigh, roundoff
 from autotight_ros.kernels.range_newton import information_z, levenberg_marquardt_range
 from autotight_ros.kernels.small import spd_solve
@@ -146,15 +147,6 @@ def _mirror_start(points, p):
     for j in range(3):
         s += (p[j] - c[j]) * normal[j]
     return p - 2.0 * s * normal
-
-
-@njit
-def _finite(A):
-    for i in range(A.shape[0]):
-        for j in range(A.shape[1]):
-            if not math.isfinite(A[i, j]):
-                return False
-    return True
 
 
 @njit

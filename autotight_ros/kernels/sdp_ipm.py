@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.small import cholesky_solve as _chol_solve
 
 SOLVED, MAX_ITER, NUMERICAL, DIVERGED, STALLED, NOT_FINITE = 0, 1, 2, 3, 4, 5
 DIVERGE_AT = 1e12
@@ -42,23 +43,6 @@ def _chol(A, L):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / d
     return True
-
-
-@njit
-def _chol_solve(L, h):
-    n = L.shape[0]
-    x = np.empty(n)
-    for i in range(n):
-        s = h[i]
-        for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-    return x
 
 
 @njit

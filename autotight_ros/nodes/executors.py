@@ -5,7 +5,8 @@ callbacks queue ready entities in C++, so a message is dispatched without rebuil
 scanning a wait set of every subscription, timer, service and guard condition in Python per
 ``spin_once`` (what ``SingleThreadedExecutor`` does; ~0.1-0.3 ms per callback with the node's
 ~20 entities, docs/performance.md "Node"). ``single_threaded``: ``rclpy.executors.
-SingleThreadedExecutor``, the classic one, kept as a fallback. Both run every callback of the
+SingleThreadedExecutor``, the classic one and the default (bounded backlog, see
+``DEFAULT_EXECUTOR``). Both run every callback of the
 node on one thread, so the node code needs no locking under either.
 """
 from __future__ import annotations
@@ -14,7 +15,13 @@ import inspect
 from typing import Any, Callable, Optional
 
 EXECUTORS = ("events", "single_threaded")
-DEFAULT_EXECUTOR = "events"
+#: single_threaded by default: under an input flood that the process cannot keep up with (measured:
+#: 10 kHz for 30 s with tracemalloc slowing Python, ``make overload``) the EventsExecutor queues
+#: every arriving message as an event in an unbounded C++ queue, so latency grew to seconds
+#: (p50 3.3 s, 39 answers in 30 s), while the SingleThreadedExecutor takes from the DDS
+#: KEEP_LAST queue, whose depth bounds the backlog. ``events`` is ~1.6x faster in the closed loop
+#: (1030-1040 vs 600-630 poses/s, docs/performance.md) where the input never outruns the node.
+DEFAULT_EXECUTOR = "single_threaded"
 
 
 def events_executor_available() -> bool:
