@@ -72,10 +72,11 @@ def test_every_reported_number_is_finite(tiny_run):
         assert set(e[1]["by_anchors"]) == {str(n) for n in RANGE_ANCHORS}
     node = results["node_throughput_hz"]
     assert isinstance(node, float) and math.isfinite(node) and node > 0, node
-    assert results["node_latency_ms"]["executor"] == "events"  # the node as shipped
+    from autotight_ros.nodes.executors import DEFAULT_EXECUTOR
+    assert results["node_latency_ms"]["executor"] == DEFAULT_EXECUTOR  # the node as shipped
     ov = results["node_overload"]  # issue 13: 10x overload, separate publisher process
     assert "missing" not in ov, ov
-    assert ov["factor"] == 10.0 and ov["executor"] == "events"
+    assert ov["factor"] == 10.0 and ov["executor"] == DEFAULT_EXECUTOR
     assert 0 < ov["p50"] <= ov["p95"] <= ov["p99"] <= ov["max"], ov
     assert ov["published"] > ov["certificates"] > 0 and ov["n_samples"] > 0, ov
     assert ov["answered_stamps_increase"], ov  # newest wins: answers never go back in time
