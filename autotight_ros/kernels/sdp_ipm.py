@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.small import cholesky_into as _chol
 from autotight_ros.kernels.small import cholesky_solve as _chol_solve
 
 SOLVED, MAX_ITER, NUMERICAL, DIVERGED, STALLED, NOT_FINITE = 0, 1, 2, 3, 4, 5
@@ -23,26 +24,6 @@ DIVERGE_AT = 1e12
 BISECTIONS = 6
 BISECTIONS_PREDICTOR = 3
 START_X, START_S = 1.0, 0.5
-
-
-@njit
-def _chol(A, L):
-    """Lower Cholesky factor of the symmetric A into L; False at the first non-positive pivot."""
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-    return True
 
 
 @njit

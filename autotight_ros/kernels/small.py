@@ -14,17 +14,17 @@ from autotight_ros.kernels.backend import njit
 
 
 @njit
-def cholesky_lower(A):
-    """(L, True) with A = L L^T for the symmetric A (lower triangle read), or (L, False) when a
-    pivot is not positive (A not numerically positive definite), as LAPACK ``dpotrf`` decides."""
+def cholesky_into(A, L):
+    """Lower Cholesky factor of the symmetric A (lower triangle read) written into the lower
+    triangle of L (the rest of L untouched; no allocation, for callers that factor repeatedly);
+    False at the first non-positive pivot, as LAPACK ``dpotrf`` decides."""
     n = A.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
         if not s > 0.0:
-            return L, False
+            return False
         d = math.sqrt(s)
         L[j, j] = d
         for i in range(j + 1, n):
@@ -32,7 +32,15 @@ def cholesky_lower(A):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / d
-    return L, True
+    return True
+
+
+@njit
+def cholesky_lower(A):
+    """(L, True) with A = L L^T for the symmetric A (lower triangle read), or (L, False) when a
+    pivot is not positive (A not numerically positive definite), as LAPACK ``dpotrf`` decides."""
+    L = np.zeros((A.shape[0], A.shape[0]))
+    return L, cholesky_into(A, L)
 
 
 @njit
