@@ -18,7 +18,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_fuzz_nodes import RSCENE, RangeUnderTest, StereoUnderTest, _values, assert_certified
 
-from autotight_ros.estimators.wahba_fused import FusedLocalCertify
 from autotight_ros.linalg.svec import svec
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
@@ -71,10 +70,7 @@ def _never_certify_locally(monkeypatch):
             cert.certified, cert.reason = False, "refused by the test"
         return cert
 
-    monkeypatch.setattr(Certifier, "certify", refuse)
-    # the fused Wahba path (estimators/wahba_fused.py) certifies without Certifier.certify:
-    # it hands every pose back, so the general path above refuses
-    monkeypatch.setattr(FusedLocalCertify, "estimate", lambda self, *args, **kwargs: None)
+    monkeypatch.setattr(Certifier, "certify", refuse)  # every route certifies through it
 
 
 def _one_certificate(rec, stamp):

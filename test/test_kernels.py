@@ -80,8 +80,8 @@ def test_frame_kernels_reproduce_the_rotation_frame_candidates():
     fr = cert._frame
     assert fr is not None
     for meas in _instances(3):
-        ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
-        x = ad.lift(ad.local_solve(None))
+        ad = _WahbaAdapter(est.lifter, None, _Checked(meas, 4), est._step)
+        x = ad.local_step(None).x
         Qn = ad.Q / q_scale_of(ad.Q)
         S0_ref, y0c, R = oracle.frame_search(fr, Qn, x)
         search = FamilySearch.from_compressed(S0_ref, fr.N0, fr.Sk_rows)
@@ -179,8 +179,8 @@ def test_radius_and_mirror_kernels_match_the_numpy_functions():
     cert = est._core.certifier
     cases = []
     for meas in _instances(2):
-        ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
-        x = ad.lift(ad.local_solve(None))
+        ad = _WahbaAdapter(est.lifter, None, _Checked(meas, 4), est._step)
+        x = ad.local_step(None).x
         Qn = ad.Q / q_scale_of(ad.Q)
         MX = (cert._mats_rows @ x).reshape(-1, len(x))  # row k = M_k x, as certify builds it
         y, _ = cert._min_norm_multipliers(MX, -Qn @ x)
@@ -243,8 +243,8 @@ def test_a_violated_lift_is_reported_not_raised_under_the_compiled_preamble():
     est = WahbaEstimator(EstimatorConfig())
     cert = est._core.certifier
     meas = _instances(1, sizes=(20,))[0]
-    ad = _WahbaAdapter(est.lifter, _Conditioned(meas, _Checked(meas, 4), shift="initial"))
-    x = ad.lift(ad.local_solve(None)).copy()
+    ad = _WahbaAdapter(est.lifter, None, _Checked(meas, 4), est._step)
+    x = ad.local_step(None).x.copy()
     x[:9] *= 1.5  # the rotation block is no longer orthogonal
     res = cert.certify(ad.Q, x, x_is_lift=True, use_sdp=False)
     assert not res.certified and res.inconsistent
@@ -290,25 +290,43 @@ def _same_estimate(a, b):
 
 def _general(config=None):
     est = WahbaEstimator(config or EstimatorConfig())
-    est._fused = None  # the general path: Certifier.certify, core.run_local_certify
+    est._step.has_frame = False  # the certifier's frame source computes the frame candidates
     return est
 
 
-def test_fused_path_gives_the_general_path_estimate():
-    """The one-call path (estimators/wahba_fused.py) against the general compiled path on the
-    same data: identical decisions and reasons, numbers to round-off; it answers the certified
-    poses and hands every other case back."""
-    fused, general = WahbaEstimator(EstimatorConfig()), _general()
-    assert fused._fused is not None
-    answered = handed_back = 0
+def _spy(monkeypatch):
+    """Counts of the compiled step's candidates: decided (a certified one judged) and handed to
+    the frame source (stop hint and verdict disagree)."""
+    from autotight_ros.sdp import candidates
+
+    counts = {"decided": 0, "handed_back": 0}
+    real = candidates.EvaluatedCandidates.search
+
+    def search(self, ctx):
+        tr = real(self, ctx)
+        counts["decided"] += bool(tr is not None and tr.certified and self.last is tr)
+        counts["handed_back"] += bool(
+            self.ev.stopped and len(self.ev.rows) and tr is not None and self.last is None
+        )
+        return tr
+
+    monkeypatch.setattr(candidates.EvaluatedCandidates, "search", search)
+    return counts
+
+
+def test_compiled_frame_candidates_give_the_frame_sources_estimate(monkeypatch):
+    """The local step's compiled frame candidates (kernels/wahba_fused.py) judged by the
+    certifier against the certifier's own frame source on the same data: identical decisions and
+    reasons, numbers to round-off; the compiled candidates decide the certified poses."""
+    counts = _spy(monkeypatch)
+    one, general = WahbaEstimator(EstimatorConfig()), _general()
+    assert one._step is not None and one._step.has_frame
+    n = 0
     for meas in _fused_problems():
-        a, b = fused.estimate(meas), general.estimate(meas)
+        a, b = one.estimate(meas), general.estimate(meas)
         _same_estimate(a, b)
-        if "fused" in a.timings:
-            answered += 1
-        else:
-            handed_back += 1
-    assert answered > 20 and handed_back > 3, (answered, handed_back)
+        n += 1
+    assert counts["decided"] > 20 and n - counts["decided"] > 3, counts
     # invalid inputs never reach the kernel (validation is shared)
     meas = _fused_problems()[0]
     bad = WahbaEstimator(EstimatorConfig()).estimate(
@@ -317,9 +335,9 @@ def test_fused_path_gives_the_general_path_estimate():
     assert bad.status == "invalid_input"
 
 
-def test_fused_path_withdraws_and_hands_back_like_the_general_path():
-    """Tight radius / rotation-std thresholds: the fused verdict rejects exactly where the
-    general path does (radius: handed back, then the SDP fallback; rotation std: withdrawn)."""
+def test_compiled_candidates_withdraw_like_the_frame_source():
+    """Tight radius / rotation-std thresholds: the compiled candidates are rejected exactly where
+    the frame source's are (radius: then the SDP fallback; rotation std: withdrawn)."""
     from dataclasses import replace
 
     from autotight_ros.sdp.settings import TightnessThresholds
@@ -335,20 +353,31 @@ def test_fused_path_withdraws_and_hands_back_like_the_general_path():
         _same_estimate(a, b)
 
 
-def test_the_python_verdict_judges_what_the_kernel_stop_hint_accepts():
+def test_the_judge_decides_what_the_kernel_stop_hint_accepts(monkeypatch):
     """A stop hint that accepts too much (rdg_max 1 inside the kernel) must not certify: the
-    Python verdict (sdp.certificate.trial_verdict) rejects and the general path decides."""
+    judge (sdp.judge.trial_verdict) rejects and the frame source computes the candidates."""
     from autotight_ros.kernels import wahba_fused as kf
 
+    counts = _spy(monkeypatch)
     est, general = WahbaEstimator(EstimatorConfig()), _general()
-    est._fused._params[kf.P_RDG_MAX] = 1.0
-    est._fused._params[kf.P_EPS_MAX] = 1e9
-    rejected = 0
+    est._step.params[kf.P_RDG_MAX] = 1.0
+    est._step.params[kf.P_EPS_MAX] = 1e9
     for meas in _fused_problems():
         a, b = est.estimate(meas), general.estimate(meas)
         _same_estimate(a, b)
-        rejected += "fused" not in a.timings and b.certified
-    assert rejected > 0
+    assert counts["handed_back"] > 0, counts
+
+
+def test_an_initial_pose_takes_the_same_route():
+    """With an initial pose the compiled step starts Newton there (as the Python conditioning
+    would: t in conditioned units before the shift): the start near the truth certifies."""
+    rng = np.random.default_rng(3)
+    est = WahbaEstimator(EstimatorConfig())
+    for n in (6, 30):
+        truth, meas = simulate_stereo(rng, noise=0.5, n_landmarks=n)
+        a, b = est.estimate(meas, init=truth), _general().estimate(meas, init=truth)
+        _same_estimate(a, b)
+        assert a.certified
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow of the 1.7e308 inputs

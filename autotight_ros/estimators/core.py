@@ -4,8 +4,11 @@ A :class:`ProblemAdapter` supplies the conditioned cost matrix, a local solver, 
 refinement, lifting/extraction and a bound ``B >= |x*|^2`` on the lifted global minimiser (used by
 the sound lower bound of ``sdp.result.certified_lower_bound``).
 
-- ``local_certify``: local solve -> least-squares certificate (-> optional eps-SDP) -> if not
-  certified and ``sdp_fallback``: the ``sdp`` strategy.
+- ``local_certify``: the problem's local step (``ProblemAdapter.local_step``: one compiled call
+  that solves locally and, where the problem has a compiled certificate step, evaluates the
+  first candidate multipliers at the solution) -> ``Certifier.certify`` (the one judge of those
+  candidates and, when none certifies, of the other sources, eps-SDP included) -> if not
+  certified and ``sdp_fallback``: the ``sdp`` strategy. One route: every pose walks it.
 - ``sdp``: fast dual SDP -> extract x from the homogenising column -> project onto the feasible set
   -> (optional) Gauss-Newton polish -> true cost of that feasible candidate vs. the SDP's certified
   lower bound. Certified iff ``RDG <= rdg_max`` (and the radius test); SVR is reported only. If
@@ -27,6 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from autotight_ros.errors import AutotightError
+from autotight_ros.sdp.candidates import Evaluated
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.conditioning import ConstraintSet
 from autotight_ros.sdp.fast import FastSdpSolver
@@ -63,14 +67,26 @@ def run_guarded(solve, config, n: int, stamp, t_start: float) -> Estimate:
     return est
 
 
+@dataclass
+class LocalStep:
+    """A local solution ``theta``, its lift ``x`` and what the step's compiled call already
+    evaluated for its certificate (``sdp.candidates.Evaluated``; None: nothing)."""
+
+    theta: Any
+    x: np.ndarray
+    evaluated: Evaluated | None = None
+
+
 @runtime_checkable
 class ProblemAdapter(Protocol):
     """Problem-specific hooks the strategies call (conditioned coordinates throughout)."""
 
-    Q: np.ndarray
+    @property
+    def Q(self) -> np.ndarray:
+        """The conditioned cost matrix (after :meth:`local_step`: at its solution)."""
 
-    def local_solve(self, init) -> Any:
-        """Local minimiser from ``init`` (None: the problem's default start)."""
+    def local_step(self, init) -> LocalStep:
+        """Local minimiser from ``init`` (None: the problem's default start), with its lift."""
 
     def refine(self, theta) -> Any:
         """Gauss-Newton polish of a feasible ``theta``."""
@@ -104,6 +120,7 @@ class CoreResult:
     fast_certificate: bool = False
     radius_pos_m: float = float("inf")  # any global optimum lies within this of the estimate
     radius_rot_deg: float = float("inf")  # (docs/certificate-radius.md); inf: nothing proved
+    from_step: bool = False  # the certificate is the local step's own last candidate
 
 
 CONSTRAINTS_WRONG = "constraints are wrong"
@@ -112,8 +129,7 @@ CONSTRAINTS_WRONG = "constraints are wrong"
 def local_certify_verdict(out: CoreResult, prob, theta, x, cert, thresholds) -> CoreResult:
     """The ``local_certify`` decision on a certificate of the local solution ``theta`` (lift
     ``x``): constraints wrong (``solver_error``), else certified iff the certificate certifies
-    and the radius is within the thresholds (``radius_verdict``); fills ``out`` (shared by
-    :meth:`SolverCore.run_local_certify` and the compiled range-only route)."""
+    and the radius is within the thresholds (``radius_verdict``); fills ``out``."""
     out.theta, out.cost, out.dual_cost, out.rdg, out.H = (
         theta,
         cert.cost,
@@ -121,6 +137,7 @@ def local_certify_verdict(out: CoreResult, prob, theta, x, cert, thresholds) -> 
         cert.rdg,
         cert.H,
     )
+    out.from_step = cert.from_step
     if cert.inconsistent:
         out.status = Status.SOLVER_ERROR
         out.reason = (
@@ -168,27 +185,26 @@ class SolverCore:
             return self.run_sdp(prob, t_start, CoreResult())
         return self.run_local_certify(prob, init, t_start)
 
-    def _certify(self, prob, theta, use_sdp: bool):
-        x = prob.lift(theta)
-        # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
-        return self.certifier.certify(
-            prob.Q,
-            x,
-            lambda: prob.x_norm_sq_bound(float(x @ prob.Q @ x)),
-            use_sdp=use_sdp,
-            x_is_lift=True,
-        )
-
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
+        """local step -> certificate -> verdict (-> ``sdp`` fallback): each stage once."""
         out = CoreResult(method=Method.LOCAL_CERTIFY)
         t0 = time.perf_counter()
-        theta = prob.local_solve(init)
+        step = prob.local_step(init)
         out.timings["local"] = (time.perf_counter() - t0) * 1e3
         self._remaining_s(t_start)
         t0 = time.perf_counter()
-        cert = self._certify(prob, theta, use_sdp=self.config.certificate_sdp)
+        x, Q = step.x, prob.Q
+        # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
+        cert = self.certifier.certify(
+            Q,
+            x,
+            lambda: prob.x_norm_sq_bound(float(x @ Q @ x)),
+            use_sdp=self.config.certificate_sdp,
+            x_is_lift=True,
+            evaluated=step.evaluated,
+        )
         out.timings["certify"] = (time.perf_counter() - t0) * 1e3
-        local_certify_verdict(out, prob, theta, prob.lift(theta), cert, self.config.thresholds)
+        local_certify_verdict(out, prob, step.theta, x, cert, self.config.thresholds)
         if out.certified or out.status == Status.SOLVER_ERROR:
             return out
         if not self.config.sdp_fallback:

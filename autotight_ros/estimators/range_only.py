@@ -22,38 +22,164 @@ from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
-from autotight_ros.estimators.core import SolverCore, run_guarded
-from autotight_ros.estimators.range_fast import CompiledRangeFix
+from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
+from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
 from autotight_ros.linalg import lapack
 from autotight_ros.linalg.finite_diff import central_jacobian
+from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
 from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
+from autotight_ros.sdp import radius
+from autotight_ros.sdp.candidates import QR_MIN_RATIO, Evaluated
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
-from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements, Status
+from autotight_ros.types import (
+    Estimate,
+    InvalidMeasurement,
+    RangeMeasurements,
+    Status,
+    Strategy,
+)
 
 DEFAULT_MIN_ANCHORS = 4
 #: the Q-based linear trilateration is used when the anchor scatter (Q's theta block, 4 sum a a^T)
 #: has lambda_min / lambda_max above this; else range_gn.linear_trilateration (coplanar anchors)
 LINEAR_INIT_RCOND = 1e-9
+#: the compiled min-norm multipliers are used only when the last pivot of the QR is this many
+#: times above the strictest cut-off of ``LocalMultipliers.min_norm_multipliers`` (QR_MIN_RATIO;
+#: the rank cut-offs are smaller): the certifier then takes the same full-rank QR branch, whose
+#: solution is unique, so both differ by round-off only; else the certifier computes them
+RANK_MARGIN = 100.0
+_EMPTY = np.zeros(0)
+
+
+class _RangeStepKernel:
+    """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
+    ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
+
+    __slots__ = ("args", "mats_rows", "norm0", "rank_min")
+
+    def __init__(self, core: SolverCore):
+        judge = core.certifier.judge
+        self.mats_rows, self.norm0 = judge.mats_rows, float(judge.constraints.norms[0])
+        self.args = (
+            judge.mats_rows,
+            judge.mats_flat,
+            float(judge.h_target),
+            self.norm0,
+            int(judge.h_index),
+            float(LINEAR_INIT_RCOND),
+            q_solvers.RANGE_MAX_ITER,
+            q_solvers.RANGE_TOL,
+            q_solvers.LM_INITIAL_DAMPING,
+            q_solvers.NEWTON_STOP,
+            q_solvers.STEP_FLOOR,
+            q_solvers.MAX_BACKTRACK,
+            radius.ROUNDOFF_TOL,
+        )
+        self.rank_min = RANK_MARGIN * QR_MIN_RATIO
+
+    @staticmethod
+    def applies(core: SolverCore | None, lifting: str) -> bool:
+        """z lifting and a fixed constraint set of the primary form (5 x 5, at most 5
+        constraints, no frame, no redundancy): what ``certified_fix`` is written for."""
+        if core is None or lifting != "z":
+            return False
+        cert = core.certifier
+        return (
+            cert.frame_source is None
+            and not cert.has_redundancy
+            and cert.constraints.n == 5
+            and len(cert.constraints.mats) <= 5
+        )
+
+    @staticmethod
+    def arrays(meas: RangeMeasurements) -> tuple | None:
+        """Contiguous float (anchors, ranges, sigmas) of one fix; None when their shapes do not
+        fit (the Python validation then reports it)."""
+        try:
+            a = np.ascontiguousarray(meas.anchors, dtype=np.float64)
+            r = np.ascontiguousarray(meas.ranges, dtype=np.float64)
+            sig = (
+                _EMPTY
+                if meas.sigmas is None
+                else np.ascontiguousarray(meas.sigmas, dtype=np.float64)
+            )
+        except (TypeError, ValueError):
+            return None
+        n = r.shape[0] if r.ndim == 1 else -1
+        if a.ndim != 2 or a.shape != (n, 3) or (meas.sigmas is not None and sig.shape != (n,)):
+            return None
+        return a, r, sig
 
 
 class _RangeAdapter:
-    """ProblemAdapter of core.py on the conditioned Q (5x5 for the z lifting: O(1) after Q)."""
+    """ProblemAdapter of core.py on the conditioned Q (5x5 for the z lifting: O(1) after Q).
 
-    def __init__(self, lifter: RangeOnlyLifter, cm: RangeMeasurements, scale: float = 1.0):
-        self.lifter, self.meas, self.scale = lifter, cm, float(scale)
+    With ``step`` (z lifting, a fixed constraint set without redundancy or frame)
+    :meth:`local_step` is one compiled call (``kernels.range_certificate.certified_fix``:
+    conditioning, Q, start, local solve, the min-norm candidate, radius, covariance
+    information, mirror twin); the Python conditioning (``cm``) is then built only where a later
+    stage needs it. ``raw``: the measurements and start in original units."""
+
+    def __init__(
+        self,
+        lifter: RangeOnlyLifter,
+        cm: RangeMeasurements | None,
+        scale: float = 1.0,
+        raw: RangeMeasurements | None = None,
+        step: _RangeStepKernel | None = None,
+        step_arrays: tuple | None = None,
+        init_raw: np.ndarray | None = None,
+    ):
+        self.lifter, self.scale, self.raw, self.init_raw = lifter, float(scale), raw, init_raw
+        self.step = step if step_arrays is not None else None
+        self.step_arrays = step_arrays
+        self.cond: RangeConditioning | None = None
+        self.step_out: tuple | None = None  # the compiled step's by-products (module docstring)
+        self._Q: np.ndarray | None = None
+        self._cm: RangeMeasurements | None = None
+        if cm is not None:
+            self._set_meas(cm)
+
+    def _set_meas(self, cm: RangeMeasurements) -> None:
+        self._cm = cm
         a = cm.anchors
         self._r2 = cm.ranges * cm.ranges
         self._anchor_norms = np.sqrt((a * a).sum(axis=1))
-        self.weights = range_weights(cm)
-        w = np.ones(len(a)) if self.weights is None else self.weights
-        self.Q = (
-            self._cost_matrix(a, self._r2, w)
-            if lifter.lifting == "z"
-            else lifter.get_Q(cm, weights=[w])
-        )
+        self._weights = range_weights(cm)
+
+    @property
+    def weights(self) -> np.ndarray | None:
+        """Weights of the conditioned squared residuals (``range_weights``; None: unweighted)."""
+        _ = self.meas
+        return self._weights
+
+    @property
+    def meas(self) -> RangeMeasurements:
+        """The conditioned measurements (built from ``raw`` on first use)."""
+        if self._cm is None:
+            if self.raw is None:
+                raise RuntimeError("range adapter without measurements")
+            cm, cond = _condition(self.raw)
+            if self.cond is None:
+                self.cond, self.scale = cond, cond.scale
+            self._set_meas(cm)
+        assert self._cm is not None
+        return self._cm
+
+    @property
+    def Q(self) -> np.ndarray:
+        if self._Q is None:
+            cm = self.meas
+            w = np.ones(len(cm.anchors)) if self.weights is None else self.weights
+            self._Q = (
+                self._cost_matrix(cm.anchors, self._r2, w)
+                if self.lifter.lifting == "z"
+                else self.lifter.get_Q(cm, weights=[w])
+            )
+        return self._Q
 
     def _cost_matrix(self, a, r2, w) -> np.ndarray:
         """Q = R^T diag(w) R with rows [d_k^2 - |m_k|^2, 2 m_k, -1] (residual_rows, z)."""
@@ -66,7 +192,7 @@ class _RangeAdapter:
     def _initial_position(self):
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
         centring of ``range_gn.linear_trilateration``); that function for coplanar anchors."""
-        if self.lifter.lifting == "z":
+        if self.lifter.lifting == "z":  # (the same test as in the compiled step)
             sol, ok = lapack.spd_solve(self.Q[1:, 1:], -self.Q[1:, 0])
             if ok and math.isfinite(float(sol.sum())):
                 d = lapack.eigvalsh(self.Q[1:4, 1:4])
@@ -79,6 +205,66 @@ class _RangeAdapter:
         if self.lifter.lifting == "z":
             return levenberg_marquardt_range_q(self.Q, start)[0]
         return gauss_newton_range(self.meas, init=start, weights=self.weights).position
+
+    def local_step(self, init) -> LocalStep:
+        """The local solution from ``init`` (original units; None: from Q) and its lift; with
+        ``step`` in one compiled call that also evaluates its min-norm certificate."""
+        if self.step is not None and self.raw is not None:
+            evaluated = self._compiled_step()
+            if evaluated is not None and self.step_out is not None:
+                theta, x = self.step_out[0], self._step_x
+                return LocalStep(theta, x, evaluated[0] if evaluated else None)
+            validate_ranges(self.raw, 3)  # its error, else the start from linear trilateration
+        _ = self.meas  # the Python conditioning (sets ``cond``)
+        assert self.cond is not None
+        init_c = None if init is None else self.cond.to_conditioned(np.asarray(init, dtype=float))
+        theta = self.local_solve(init_c)
+        return LocalStep(theta, self.lift(theta))
+
+    def _compiled_step(self) -> list | None:
+        """``certified_fix`` on ``raw``: None where its numbers do not exist; else sets the
+        conditioning, Q and ``step_out`` and returns [Evaluated] (the min-norm candidate, where
+        its QR is clearly full rank) or []."""
+        assert self.step is not None and self.raw is not None and self.step_arrays is not None
+        k, (a, r, sig) = self.step, self.step_arrays
+        out = certified_fix(
+            a,
+            r,
+            sig,
+            self.raw.sigmas is not None,
+            _EMPTY if self.init_raw is None else self.init_raw,
+            self.init_raw is not None,
+            *k.args,
+        )
+        (ok, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, round_off) = out[:14]
+        B, rad, info_ev, cov_c, twin, twin_cost, q_norm, Q = out[14:]
+        if not ok:
+            return None
+        self.cond, self.scale, self._Q = RangeConditioning(abar=abar, scale=s), s, Q
+        self.step_out = (theta, info_ev, cov_c, twin, twin_cost, q_norm)
+        self._step_x = x
+        Qs = 0.5 * (Q + Q.T)
+        if not (d[-1] > k.rank_min * d[0]):
+            return []  # the min-norm multipliers are computed by the certifier (rank cut-offs)
+        Qn = Qs / q_scale
+        MX = (k.mats_rows @ x).reshape(len(y), 5)
+        rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
+        return [
+            Evaluated(
+                q_scale,
+                Qn,
+                Qn @ x,
+                cost_n,
+                MX,
+                max_viol,
+                B,
+                rows,
+                y[None, :],
+                Hn[None, :, :],
+                "local",
+                lifted=rad,
+            )
+        ]
 
     def refine(self, theta):
         return self.local_solve(np.asarray(theta, dtype=float).reshape(-1))
@@ -100,6 +286,7 @@ class _RangeAdapter:
         """f(theta) <= f_hat implies w_k (d_k^2 - |m_k - theta|^2)^2 <= f_hat for every k, so
         |theta| <= min_k |m_k| + sqrt(d_k^2 + sqrt(f_hat / w_k)); |x|^2 = 1 + |theta|^2 + |theta|^4
         for both liftings (|vech(theta theta^T)| = |theta|^2)."""
+        _ = self.meas
         w = np.ones(len(self._r2)) if self.weights is None else self.weights
         r = float(
             np.min(self._anchor_norms + np.sqrt(self._r2 + np.sqrt(max(cost_upper, 0.0) / w)))
@@ -151,13 +338,13 @@ class RangeOnlyEstimator:
             self._core = SolverCore(
                 self.lifter.get_A0(), checked_constraints(self.provider, self.lifter), self.config
             )
-        self._fast = (
-            CompiledRangeFix(
-                self, LINEAR_INIT_RCOND, DEFAULT_MIN_ANCHORS, _RangeAdapter.radius_units
-            )
-            if CompiledRangeFix.applies(self)
-            else None
-        )
+        self._step: _RangeStepKernel | None = None
+        if (
+            self._core is not None
+            and self.config.strategy == Strategy.LOCAL_CERTIFY
+            and _RangeStepKernel.applies(self._core, self.lifter.lifting)
+        ):
+            self._step = _RangeStepKernel(self._core)
 
     @property
     def min_measurements(self) -> int:
@@ -174,43 +361,66 @@ class RangeOnlyEstimator:
         def solve() -> Estimate:
             if meas is None:
                 raise InvalidMeasurement("no measurements")
-            if self._fast is not None:  # compiled route; None: the general path decides
-                est = self._fast.estimate(meas, init)
-                if est is not None:
-                    return est
-            validate_ranges(meas, 3)
-            if n < self.min_measurements:
-                raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
-            return self._estimate(meas, init, t_start)
+            arrays = None if self._step is None else _RangeStepKernel.arrays(meas)
+            if arrays is None or len(arrays[1]) < max(self.min_measurements, 1):
+                validate_ranges(meas, 3)  # the compiled step validates its numbers itself
+                if n < self.min_measurements:
+                    raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
+            return self._estimate(meas, init, t_start, arrays)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 
-    def _estimate(self, meas, init, t_start) -> Estimate:
+    def _estimate(self, meas, init, t_start, arrays=None) -> Estimate:
         t0 = time.perf_counter()
-        cm, cond = _condition(meas)
-        prob = _RangeAdapter(self.lifter, cm, cond.scale)
         core = self._core or SolverCore(
             self.lifter.get_A0(),
             checked_constraints(self.provider, self.lifter, {"anchors": meas.anchors}),
             self.config,
         )
+        init_raw = None
+        if init is not None:
+            init_raw = np.ascontiguousarray(init, dtype=np.float64).reshape(-1)
+            if init_raw.shape != (3,):
+                raise InvalidMeasurement(f"initial position needs 3 values, got {init_raw.shape}")
+        prob = _RangeAdapter(self.lifter, None, 1.0, meas, self._step, arrays, init_raw)
         timings = {"condition": (time.perf_counter() - t0) * 1e3}
-        init_c = cond.to_conditioned(np.asarray(init, dtype=float)) if init is not None else None
-        res = core.run(prob, init_c, t_start)
+        res = core.run(prob, init_raw, t_start)
         timings.update(res.timings)
         if res.status == Status.SOLVER_ERROR or res.theta is None:
             return Estimate(
                 status=Status.SOLVER_ERROR, reason=res.reason, method=res.method, timings=timings
             )
-        weighted = prob.weights is not None
+        cond = prob.cond
+        assert cond is not None
+        weighted = meas.sigmas is not None
         est = self.result_estimate(res, cond, weighted, timings)
-        if res.H is not None:
-            est.covariance = self._covariance(res, prob, cond, len(meas))
-        if est.ok:
-            theta_c = np.asarray(res.theta, dtype=float).reshape(3)
-            found = ambiguity.range_mirror(
-                prob, theta_c, res.cost, len(meas), weighted, cond.scale, self.config.thresholds
+        found = None
+        if res.from_step and prob.step_out is not None:  # computed with this certificate's H
+            theta_c, info_ev, cov_c, twin, twin_cost, q_norm = prob.step_out
+            est.covariance = self.information_covariance(
+                info_ev, cov_c, res, weighted, cond, len(meas)
             )
+            if est.ok and np.all(np.isfinite(twin)):
+                found = ambiguity.mirror_verdict(
+                    twin,
+                    theta_c,
+                    twin_cost,
+                    res.cost,
+                    len(meas),
+                    weighted,
+                    cond.scale,
+                    q_norm,
+                    self.config.thresholds,
+                )
+        else:
+            if res.H is not None:
+                est.covariance = self._covariance(res, prob, cond, len(meas))
+            if est.ok:
+                theta_c = np.asarray(res.theta, dtype=float).reshape(3)
+                found = ambiguity.range_mirror(
+                    prob, theta_c, res.cost, len(meas), weighted, cond.scale, self.config.thresholds
+                )
+        if est.ok:
             self.check_unique(est, found, cond, len(meas))
         return est
 

@@ -98,7 +98,7 @@ def ransac_inliers(
     )
     mask = np.zeros(len(landmarks), dtype=bool)
     if ok and inliers is not None:
-        mask[np.asarray(inliers).reshape(-1)] = True
+        mask[np.asarray(inliers, dtype=np.intp).reshape(-1)] = True
     return mask
 
 
@@ -192,7 +192,8 @@ class StereoLocalizer:
         left = None
         if self.config.ransac_method == "epnp":
             rows = {int(i): k for k, i in enumerate(np.asarray(ids).reshape(-1))}
-            left = np.asarray(pixels, dtype=float)[[rows[int(i)] for i in meas.ids], :2]
+            idx = np.array([rows[int(i)] for i in np.asarray(meas.ids).reshape(-1)], dtype=np.intp)
+            left = np.asarray(pixels, dtype=float)[idx, :2]
         inl = self.robust_inliers(meas, left)
         if inl.sum() < need:
             return None, (
@@ -204,7 +205,7 @@ class StereoLocalizer:
             landmarks=meas.landmarks[inl],
             points=meas.points[inl],
             weights=meas.weights[inl],
-            ids=meas.ids[inl],
+            ids=np.asarray(meas.ids)[inl],
         ), out_ids
 
     def localize(self, ids, pixels, stamp: float | None = None) -> Estimate:

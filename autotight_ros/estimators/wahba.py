@@ -29,8 +29,7 @@ from autotight_ros.constraints.factory import make_provider
 from autotight_ros.constraints.providers import ConstraintProvider
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
-from autotight_ros.estimators.core import CoreResult, SolverCore, run_guarded
-from autotight_ros.estimators.wahba_fused import FusedLocalCertify
+from autotight_ros.estimators.core import CoreResult, LocalStep, SolverCore, run_guarded
 from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept importable here)
     FIM_RCOND,
     OBSERVABILITY_RCOND,
@@ -39,11 +38,16 @@ from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept 
     pose_checks,
     wahba_radius_units,
 )
+from autotight_ros.kernels import wahba_fused as _kf
 from autotight_ros.kernels import wahba_terms as _kw
+from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
+from autotight_ros.sdp import radius
+from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
+from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import (
     Estimate,
     InvalidMeasurement,
@@ -143,6 +147,7 @@ class _Conditioned:
         ck = checked or _Checked(meas, 1)
         s = self.scale = ck.scale
         self.mbar = ck.mbar
+        self.Q1: np.ndarray | None = None
         self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
         self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
         closed = None
@@ -154,10 +159,27 @@ class _Conditioned:
         self._starts = [(self.C0, self._t0)]
         if closed is not None and ck.n < BOTH_STARTS_BELOW and self.C0 is not closed.C:
             self._starts.append((closed.C, closed.t))
-        self.shift_to(-(closed.t if shift == "closed_form" else self._t0))
-        self._meas = None
+        self._meas: WahbaMeasurements | None = None
+        if shift == "closed_form":
+            if closed is None:  # built above for this shift
+                raise RuntimeError("closed form missing")
+            self.shift_to(-closed.t)
+        else:
+            self.shift_to(-self._t0)
+
+    @classmethod
+    def at_solution(cls, ck: _Checked, p_bar: np.ndarray, Q: np.ndarray) -> _Conditioned:
+        """The conditioning a compiled local step ended in: shifted by ``p_bar`` onto its
+        solution (t'' = 0), ``Q`` the shifted cost matrix it computed."""
+        self = cls.__new__(cls)
+        self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
+        self._m_c, self._p_c, self._W = ck.mc / ck.scale, ck.p / ck.scale, ck.W
+        self.C0, self._t0, self._starts = np.eye(3), np.zeros(3), []
+        self.p_bar, self.Q, self._meas = p_bar, Q, None
+        return self
 
     def shift_to(self, p_bar: np.ndarray) -> None:
+        assert self.Q1 is not None  # built by __init__ (at_solution does not shift again)
         self.p_bar = np.asarray(p_bar, dtype=float)
         self._meas = None
         self.Q = _kw.shifted(self.Q1, self.p_bar)  # T^T Q' T, T = [I, -p_bar e_h^T on t]
@@ -203,30 +225,125 @@ class _Conditioned:
         return Pose(C=pose.C.copy(), t=t1 + self.p_bar)
 
 
+class _LocalStepKernel:
+    """The constant arguments of ``kernels.wahba_fused.local_certify_wahba`` for one
+    ``SolverCore`` (its constraint set, certificate frame and thresholds), packed once."""
+
+    def __init__(self, core: SolverCore):
+        cert, thr = core.certifier, core.config.thresholds
+        arrays = cert.step_arrays()
+        judge = cert.judge
+        if arrays is None or cert.constraints.n != 13:  # no frame: the local solve only
+            frame = (np.zeros((1, 1)),) * 5 + (np.zeros((1, 1)), np.zeros((1, 0)))
+            h_target, norm0, h_index = judge.h_target, cert.constraints.norms[0], judge.h_index
+            mats_rows, mats_flat = judge.mats_rows, judge.mats_flat
+            self.has_frame = False
+        else:
+            frame, mats_rows, mats_flat, h_target, norm0, h_index = arrays
+            self.has_frame = True
+        self.arrays = tuple(
+            np.ascontiguousarray(a, dtype=float) for a in (*frame, mats_rows, mats_flat)
+        )
+        params = np.zeros(_kf.N_PARAMS)
+        params[_kf.P_H_TARGET], params[_kf.P_NORM0], params[_kf.P_H_INDEX] = (
+            h_target,
+            norm0,
+            h_index,
+        )
+        params[_kf.P_MAX_ITER], params[_kf.P_TOL] = q_solvers.MAX_ITER, q_solvers.TOL
+        params[_kf.P_NEWTON_STOP], params[_kf.P_STEP_FLOOR] = (
+            q_solvers.NEWTON_STOP,
+            q_solvers.STEP_FLOOR,
+        )
+        params[_kf.P_MAX_BACKTRACK] = q_solvers.MAX_BACKTRACK
+        params[_kf.P_FRAME_STEPS] = FRAME_NEWTON_STEPS if self.has_frame else -1
+        params[_kf.P_Z_RADIUS] = Z_RADIUS
+        params[_kf.P_RDG_MAX], params[_kf.P_EPS_MAX] = thr.rdg_max, thr.eps_max
+        params[_kf.P_RDG_FLOOR] = thr.rdg_floor_rel
+        params[_kf.P_ROUND] = radius.ROUNDOFF_TOL
+        params[_kf.P_FEAS] = thr.feasibility_tol
+        self.params = params
+
+
+_CLOSED_FORM_ERRORS = {
+    1: "weights must be positive definite",
+    2: "landmarks are collinear; rotation is not determined",
+}
+_EYE3, _ZERO3 = np.eye(3), np.zeros(3)
+
+
 class _WahbaAdapter:
     """ProblemAdapter of core.py on the conditioned Q'' (13x13 only). ``Q`` follows the shift of
-    the conditioning: :meth:`local_solve` re-centres it on its solution (returned with t = 0)."""
+    the conditioning: :meth:`local_step` re-centres it on its solution (returned with t = 0).
+    ``cond`` is None until :meth:`local_step` (the compiled call conditions the data itself)."""
 
-    def __init__(self, lifter: WahbaLifter, cond: _Conditioned):
-        self.lifter, self.cond = lifter, cond
-        self._bound_consts, self._bound_Q = None, None
+    def __init__(
+        self,
+        lifter: WahbaLifter,
+        cond: _Conditioned | None,
+        checked: _Checked | None = None,
+        kernel: _LocalStepKernel | None = None,
+    ):
+        self.lifter, self._cond, self.checked, self.kernel = lifter, cond, checked, kernel
+        self._bound_consts: tuple[float, float] | None = None
+        self._bound_Q: np.ndarray | None = None
+        self.step_info: tuple | None = None  # (nums, cov) of the step's last frame candidate
+
+    @property
+    def cond(self) -> _Conditioned:
+        if self._cond is None:
+            raise RuntimeError("the Wahba conditioning is set by local_step")
+        return self._cond
 
     @property
     def Q(self) -> np.ndarray:
         return self.cond.Q
 
-    def local_solve(self, init: Pose | None) -> Pose:
-        """Newton from ``init`` (or from each initial guess, keeping the lowest cost), then the
-        conditioning is re-centred on the solution, which is returned with t = 0."""
-        starts = [init] if init is not None else self.cond.initial_poses
-        best = None
-        for start in starts:
-            C, t, f, _, _ = gauss_newton_wahba_q(self.cond.Q, start.C, start.t)
-            if best is None or f < best[2]:
-                best = (C, t, f)
-        C, t, _ = best
-        self.cond.recentre(t)
-        return Pose(C=C, t=np.zeros(3))
+    def local_step(self, init: Pose | None) -> LocalStep:
+        """``kernels.wahba_fused.local_certify_wahba``: conditioning, Newton from ``init`` (in
+        original units) or from each initial guess (the lowest cost kept), re-centring (the
+        solution has t = 0) and the rotation-frame candidates at the solution."""
+        ck, k = self.checked, self.kernel
+        if ck is None or k is None:
+            raise RuntimeError("local_step needs the validated data and the step kernel")
+        params = k.params.copy()
+        params[_kf.P_SCALE], params[_kf.P_RANK] = ck.scale, ck.rank
+        params[_kf.P_BOTH] = 1.0 if ck.n < BOTH_STARTS_BELOW else 0.0
+        C_i, t_i = _EYE3, _ZERO3
+        if init is not None:  # _Conditioned.to_conditioned before the shift
+            params[_kf.P_HAS_INIT] = 1.0
+            C_i = np.ascontiguousarray(init.C, dtype=float)
+            t_i = np.ascontiguousarray((init.t - init.C @ ck.mbar) / ck.scale, dtype=float)
+        code, C, Q, nums, rows, ys, hs, Qn, Qnx, MX, cov = _kf.local_certify_wahba(
+            ck.mc, ck.p, ck.W, ck.mbar, params, C_i, t_i, *k.arrays
+        )
+        if code == _kf.CLOSED_FORM:
+            raise InvalidMeasurement(_CLOSED_FORM_ERRORS[int(nums[_kf.N_CLOSED])])
+        p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
+        self._cond = _Conditioned.at_solution(ck, p_bar, Q)
+        theta = Pose(C=C, t=np.zeros(3))
+        x = self.lift(theta)
+        evaluated = None
+        if k.has_frame and code in _kf.FRAME_COMPLETE:
+            q_scale, cost_n, B, lifted, max_viol = nums[:5].tolist()
+            evaluated = Evaluated(
+                q_scale,
+                Qn,
+                Qnx,
+                cost_n,
+                MX,
+                max_viol,
+                B,
+                rows,
+                ys,
+                hs,
+                "frame",
+                stopped=code == _kf.OK,
+                lifted=lifted if code == _kf.OK else None,
+            )
+            if code == _kf.OK:
+                self.step_info = (nums, cov)
+        return LocalStep(theta, x, evaluated)
 
     def refine(self, pose: Pose) -> Pose:
         C, t, _, _, _ = gauss_newton_wahba_q(self.cond.Q, pose.C, pose.t)
@@ -256,6 +373,8 @@ class _WahbaAdapter:
             if not ok:
                 raise np.linalg.LinAlgError("sum of the weights is not positive definite")
             self._bound_consts, self._bound_Q = (float(wsum_min), float(t_c)), Q
+        if self._bound_consts is None:  # set together with _bound_Q above
+            raise RuntimeError("bound constants missing")
         wsum_min, t_c = self._bound_consts
         t_max = math.sqrt(max(cost_upper, 0.0) / wsum_min) + t_c
         return 4.0 + t_max**2
@@ -271,10 +390,10 @@ class WahbaEstimator:
         self.lifter = WahbaLifter()
         self.provider = provider or make_provider(self.config, self.lifter)
         self._core: SolverCore | None = None
-        self._fused = None
+        self._step: _LocalStepKernel | None = None
         if not self.provider.depends_on_parameters:
             self._core = self._build_core(None)
-            self._fused = FusedLocalCertify.of(self._core, self.config)
+            self._step = _LocalStepKernel(self._core)
 
     @property
     def min_measurements(self) -> int:
@@ -328,25 +447,24 @@ class WahbaEstimator:
     def _estimate(
         self, meas: WahbaMeasurements, checked: _Checked, init: Pose | None, t_start: float
     ) -> Estimate:
-        if init is None and self._fused is not None:
-            est = self._fused.estimate(
-                checked, checked.n < BOTH_STARTS_BELOW, _near_collinear(checked)
-            )
-            if est is not None:  # certified in one compiled call; else the general path below
-                return est
         t0 = time.perf_counter()
-        shift = "closed_form" if self.config.strategy == "sdp" else "initial"
-        cond = _Conditioned(meas, checked, shift=shift)
-        prob = _WahbaAdapter(self.lifter, cond)
-        core = self._core or self._build_core({"landmarks": meas.landmarks})
+        core, step = self._core, self._step
+        if core is None or step is None:
+            core = self._build_core({"landmarks": meas.landmarks})
+            step = _LocalStepKernel(core)
+        if self.config.strategy == "sdp":
+            prob = _WahbaAdapter(self.lifter, _Conditioned(meas, checked, shift="closed_form"))
+            init_c = prob.cond.to_conditioned(init) if init is not None else None
+        else:  # local_step conditions in its compiled call (init in original units)
+            prob, init_c = _WahbaAdapter(self.lifter, None, checked, step), init
         timings = {"condition": (time.perf_counter() - t0) * 1e3}
-        init_c = cond.to_conditioned(init) if init is not None else None
         res: CoreResult = core.run(prob, init_c, t_start)
         timings.update(res.timings)
         if res.status == Status.SOLVER_ERROR or res.theta is None:
             return Estimate(
                 status=Status.SOLVER_ERROR, reason=res.reason, method=res.method, timings=timings
             )
+        cond = prob.cond
         pose = cond.to_original(res.theta)
         est = Estimate(
             status=res.status,
@@ -364,9 +482,23 @@ class WahbaEstimator:
             radius_rot_deg=res.radius_rot_deg,
         )
         t0 = time.perf_counter()
-        cov, why, observable = (
-            (None, "", False) if res.H is None else self._information(res.H, cond, pose)
+        top_variance = None
+        if res.from_step and prob.step_info is not None:  # computed with this certificate's H
+            nums, cov = prob.step_info
+            ev_c0, ev_c5, w0, w5, w_finite, top_variance = nums[5:11].tolist()
+            why, observable = information_verdict(ev_c0, ev_c5, w_finite > 0.0, w0, w5)
+        elif res.H is None:
+            cov, why, observable = None, "", False
+        else:
+            cov, why, observable = self._information(res.H, cond, pose)
+        finish_estimate(
+            est,
+            cov,
+            why,
+            observable,
+            _near_collinear(checked),
+            self.config.thresholds,
+            top_variance,
         )
-        finish_estimate(est, cov, why, observable, _near_collinear(checked), self.config.thresholds)
         timings["covariance"] = (time.perf_counter() - t0) * 1e3
         return est

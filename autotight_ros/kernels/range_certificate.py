@@ -10,10 +10,12 @@ column-pivoted Householder QR written out here: LAPACK's ``dgeqp3`` has no numba
 eigenvalues (``Judge.evaluate``), the round-off allowance, the bound B (``x_norm_sq_bound``), the
 radius, the covariance information and the mirror twin's local solve (``ambiguity.range_mirror``).
 
-Kernels, not decisions: it returns numbers and an ``ok`` flag that only says "the numbers of the
-fast route exist" (finite data, the Q start applies); every threshold and every certified / not
-decision is applied afterwards in Python by the same functions the general path uses
-(``estimators.range_fast``).
+It is the local step of ``SolverCore.run_local_certify`` for a z-lifted fix
+(``estimators.range_only._RangeAdapter.local_step``). Kernels, not decisions: it returns numbers
+and an ``ok`` flag that only says "the numbers exist" (finite data, the Q start applies); every
+threshold and every certified / not decision is taken afterwards by the one judge
+(``sdp.certificate.Certifier.certify``, the min-norm candidate as evaluated here) and the
+estimator's checks (radius, mirror twin, covariance).
 """
 
 from __future__ import annotations
@@ -189,10 +191,10 @@ def certified_fix(
     the LM constants of ``local.q_solvers``; ``tol = sdp.radius.DELTA_FACTOR * EPS``.
 
     Returns ``(ok, abar, scale, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev,
-    round_off, B, radius, info_ev, cov_c, twin, twin_cost, q_norm)``; conditioned units throughout
+    round_off, B, radius, info_ev, cov_c, twin, twin_cost, q_norm, Q)``; conditioned units throughout
     (``theta``, ``twin``; ``Hn`` and ``cost_n`` on Q / q_scale). ok False: data not finite,
     negative ranges, sigmas not > 0, or the Q start does not apply (coplanar anchors): the
-    caller then runs the general path."""
+    caller then validates the data (its error) or starts from the linear trilateration."""
     N = anchors.shape[0]
     m = mats_flat.shape[0]
     z3 = np.zeros(3)
@@ -219,6 +221,7 @@ def certified_fix(
         z3,
         np.nan,
         np.nan,
+        z5,
     )
     if N < 1 or m > 5:
         return bad
@@ -342,4 +345,5 @@ def certified_fix(
         twin,
         twin_cost,
         q_norm,
+        Q,
     )

@@ -1,31 +1,29 @@
-"""The certified Wahba ``local_certify`` pose as one compiled call (docs/performance.md "Fused
-local_certify").
+"""The local step of the Wahba ``local_certify`` strategy as one compiled call (paper 001
+Problem 18; docs/ARCHITECTURE.md "One route").
 
-:func:`local_certify_wahba` chains the kernels the numba path calls one by one from Python, in
-the same order and with the same arguments: Q of the centred, scaled data
+:func:`local_certify_wahba` is what ``SolverCore.run_local_certify`` calls for a Wahba pose
+(through ``estimators.wahba._WahbaAdapter.local_step``): Q of the centred, scaled data
 (``wahba_terms.wahba_cost_matrix``), the initial guess(es) and the shift (``q_initial_guess``,
-``closed_form``, ``shifted``), Newton from each start (``wahba_newton.gauss_newton_wahba``), the
-re-centring, the certificate preamble (``certificate.preamble``), the rotation-frame candidates
-(``frame_setup``, ``family_start``, ``family_step``, ``to_original``, ``certificate_matrix``:
-the steps of ``frame_first`` / ``frame_next``) with their round-off allowances
-(``radius.roundoff``), the bound B >= |x*|^2 (``norm_bound_constants``), the radius of the last
-candidate (``radius.radius_of_eigh``), the covariance (``information``) and the rotation
-variance (``radius.max_rotation_variance``). One difference: each candidate's H is decomposed
-once, with eigenvectors (``dsyevd``, as the radius always did), and those eigenvalues serve both
-the certificate test and the radius, where the general path calls ``eigvalsh`` for the test and
-``eigh`` again for the radius (the two LAPACK modes agree to round-off, ~1e-16 |H|).
+``closed_form``, ``shifted``), Newton from each start or from the given one
+(``wahba_newton.gauss_newton_wahba``), the re-centring, the certificate preamble
+(``certificate.preamble``), the rotation-frame candidates (``frame_setup``, ``family_start``,
+``family_step``, ``to_original``, ``certificate_matrix``) with their round-off allowances
+(``radius.roundoff``), the bound B >= |x*|^2 (``norm_bound_constants``), and for the last
+candidate the radius (``radius.radius_of_eigh``), the covariance (``information``) and the
+rotation variance (``radius.max_rotation_variance``). Each candidate's H is decomposed once,
+with eigenvectors (``dsyevd``), for the test and the radius.
 
-Arrays in, numbers out. It certifies nothing: every evaluated candidate's numbers come back and
-``estimators.wahba_fused`` judges them with the certifier's own rule (``sdp.certificate
-.trial_verdict``). The kernel only needs to know when to stop generating candidates; for that it
-calls the same rule (``kernels.certificate.gap_verdict``, a stop hint). If the hint and the
-Python verdict ever disagree, the caller discards this result and runs the general path.
+Arrays in, numbers out: it certifies nothing. Every evaluated candidate (row of ``trials``, its
+multipliers ``ys`` and matrix ``hs``) is judged afterwards by the one judge (``sdp.judge``,
+through ``sdp.certificate.Certifier.certify`` as the frame source's candidates); the kernel
+only needs to know when to stop generating candidates, and for that calls the same rule
+(``kernels.certificate.gap_verdict``, a stop hint).
 
-Return ``(code, C, t, cov, nums, trials)``: ``code`` 0 when a candidate was generated that the
-hint accepts, else why not (``FALLBACK_*``: the caller then runs the general path, which reaches
-the same case on its own); ``C, t`` the pose in original units; ``cov`` the 6x6 candidate
-covariance; ``nums`` the scalars listed in ``NUMS``; ``trials`` one row per evaluated candidate
-(``TRIAL`` columns), in the order the general path evaluates them.
+Return ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)``: ``code`` (``OK``, ...) says how
+far it got; ``C`` the conditioned rotation of the local solution (t = 0 after the re-centring)
+and ``Q`` the re-centred cost matrix; ``nums`` the scalars of ``NUMS``; the candidates in the
+order the frame source evaluates them; the certificate preamble ``Qn, Qnx, MX``; ``cov`` the
+6x6 covariance of the last candidate (code ``OK`` only).
 """
 
 from __future__ import annotations
@@ -56,14 +54,16 @@ from autotight_ros.kernels.wahba_terms import (
     wahba_cost_matrix,
 )
 
-OK = 0
-FALLBACK_CLOSED_FORM = 1  # closed form rejected the data (the general path raises its error)
-FALLBACK_NEWTON = 2  # Newton reported no iteration (not reached: kept for the codes)
-FALLBACK_NOT_FINITE = 3  # Q not finite
-FALLBACK_INFEASIBLE = 4  # candidate infeasible (the general path reports it)
-FALLBACK_FRAME = 5  # rotation frame not applicable (Q_uu not PD)
-FALLBACK_BOUND = 6  # sum of the weights not PD / B not finite (general path raises)
-FALLBACK_NO_CANDIDATE = 7  # no frame candidate passes the stop hint: the general path decides
+OK = 0  # frame candidates evaluated, the last one passes the stop hint
+CLOSED_FORM = 1  # closed form rejected the data (``nums[N_CLOSED]``: its status)
+NOT_FINITE = 3  # Q or a candidate's H not finite: the certifier computes (and reports) it
+INFEASIBLE = 4  # candidate infeasible (the certifier reports it)
+NO_FRAME = 5  # rotation frame not applicable (Q_uu not PD): the frame proposes nothing
+BOUND = 6  # sum of the weights not PD / B not finite: the certifier's own bound decides
+NO_CANDIDATE = 7  # every frame candidate evaluated, none passes the stop hint
+#: codes after which the returned frame candidates are complete (the certifier uses them as
+#: they are); after any other code past the local solve the certifier computes its own
+FRAME_COMPLETE = (OK, NO_FRAME, NO_CANDIDATE)
 
 #: layout of ``nums``
 NUMS = (
@@ -71,7 +71,7 @@ NUMS = (
     "cost_n",
     "bound",
     "radius",
-    "scale_h",
+    "max_viol",
     "ev_c0",
     "ev_c5",
     "w0",
@@ -81,7 +81,10 @@ NUMS = (
     "p_bar0",
     "p_bar1",
     "p_bar2",
+    "closed_status",
 )
+N_PBAR = 11
+N_CLOSED = 14
 #: columns of ``trials``: 0 least squares / 1 family Newton, lambda_min(H), second eigenvalue,
 #: |H x|_inf, rho = y_0 / |A0|, round-off allowance of the inconsistency test
 TRIAL = ("family", "min_eig", "second_eig", "eps", "rho", "roundoff")
@@ -98,7 +101,8 @@ P_FRAME_STEPS, P_Z_RADIUS, P_RDG_MAX, P_EPS_MAX, P_RDG_FLOOR, P_ROUND, P_FEAS = 
     16,
     17,
 )
-N_PARAMS = 18
+P_HAS_INIT = 18
+N_PARAMS = 19
 
 
 @njit
@@ -128,19 +132,41 @@ def _candidate(Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol,
 
 @njit
 def local_certify_wahba(
-    mc, p, Ws, mbar, params, Ur, P0, Mc, fmats_flat, span_pinv, Sk_rows, N0, mats_rows, mats_flat
+    mc,
+    p,
+    Ws,
+    mbar,
+    params,
+    C_init,
+    t_init,
+    Ur,
+    P0,
+    Mc,
+    fmats_flat,
+    span_pinv,
+    Sk_rows,
+    N0,
+    mats_rows,
+    mats_flat,
 ):
     """See the module docstring. ``mc``: centred landmarks, ``p`` points, ``Ws`` symmetrised
-    weights (``_Checked``); ``params`` the scalars named by ``P_*``; the frame arrays as
-    ``RotationFrame.kernel_arrays``; ``mats_rows`` / ``mats_flat`` the certifier's stacks."""
+    weights (``_Checked``); ``params`` the scalars named by ``P_*``; ``C_init``, ``t_init``: the
+    start when ``params[P_HAS_INIT]`` (t in centred, scaled units, before the shift); the frame
+    arrays as ``RotationFrame.kernel_arrays``; ``mats_rows`` / ``mats_flat`` the certifier's
+    stacks. Returns ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)``."""
     s = params[P_SCALE]
     rank = int(params[P_RANK])
     both = params[P_BOTH] > 0.0
+    has_init = params[P_HAS_INIT] > 0.0
+    n_steps = int(params[P_FRAME_STEPS])  # -1: no frame
+    nc = mats_flat.shape[0]
     nums = np.full(len(NUMS), np.nan)
-    trials = np.full((1 + int(params[P_FRAME_STEPS]), len(TRIAL)), np.nan)
-    C_out = np.eye(3)
-    t_out = np.zeros(3)
+    n_rows = max(1 + n_steps, 0)
+    trials = np.full((n_rows, len(TRIAL)), np.nan)
+    ys = np.zeros((n_rows, nc))
+    hs = np.zeros((n_rows, 13, 13))
     cov = np.zeros((6, 6))
+    Qn, Qnx, MX = np.zeros((13, 13)), np.zeros(13), np.zeros((nc, 13))
     # --- _Conditioned(shift="initial")
     m_c = mc / s
     p_c = p / s
@@ -150,7 +176,8 @@ def local_certify_wahba(
     if have_closed:
         st, Cc, tc = closed_form(m_c, p_c, Ws)
         if st != 0:
-            return FALLBACK_CLOSED_FORM, C_out, t_out, cov, nums, trials[:0]
+            nums[N_CLOSED] = st
+            return CLOSED_FORM, Cc, Q1, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     from_q = False
     C0, t0 = Cc, tc
     if rank == 3:
@@ -160,7 +187,8 @@ def local_certify_wahba(
     if not from_q and not have_closed:
         st, Cc, tc = closed_form(m_c, p_c, Ws)
         if st != 0:
-            return FALLBACK_CLOSED_FORM, C_out, t_out, cov, nums, trials[:0]
+            nums[N_CLOSED] = st
+            return CLOSED_FORM, Cc, Q1, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
         C0, t0 = Cc, tc
     p_bar = -t0
     Q = shifted(Q1, p_bar)
@@ -171,21 +199,19 @@ def local_certify_wahba(
         params[P_STEP_FLOOR],
         int(params[P_MAX_BACKTRACK]),
     )
-    C, t, f, it, _ = gauss_newton_wahba(Q, C0, t0 + p_bar, max_iter, tol, nstop, floor_step, nback)
-    if it < 0:
-        return FALLBACK_NEWTON, C_out, t_out, cov, nums, trials[:0]
-    if both and from_q:
-        C2, t2, f2, it2, _ = gauss_newton_wahba(
+    if has_init:
+        C0, t0 = C_init, t_init
+    C, t, f, _, _ = gauss_newton_wahba(Q, C0, t0 + p_bar, max_iter, tol, nstop, floor_step, nback)
+    if both and from_q and not has_init:
+        C2, t2, f2, _, _ = gauss_newton_wahba(
             Q, Cc, tc + p_bar, max_iter, tol, nstop, floor_step, nback
         )
-        if it2 < 0:
-            return FALLBACK_NEWTON, C_out, t_out, cov, nums, trials[:0]
         if f2 < f:
             C, t, f = C2, t2, f2
     p_bar = p_bar - t
     Q = shifted(Q1, p_bar)
     for i in range(3):
-        nums[11 + i] = p_bar[i]
+        nums[N_PBAR + i] = p_bar[i]
     # --- Certifier.certify at x = lift(C, 0)
     x = np.zeros(13)
     for j in range(3):
@@ -194,28 +220,29 @@ def local_certify_wahba(
     x[12] = 1.0
     h_target = params[P_H_TARGET]
     q_scale, Qn, Qnx, cost_n, MX, max_viol = preamble(Q, x, mats_rows, h_target)
-    nums[0], nums[1] = q_scale, cost_n
+    nums[0], nums[1], nums[4] = q_scale, cost_n, max_viol
     if not math.isfinite(q_scale):
-        return FALLBACK_NOT_FINITE, C_out, t_out, cov, nums, trials[:0]
+        return NOT_FINITE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     if not (max_viol <= params[P_FEAS] and math.isfinite(cost_n)):
-        return FALLBACK_INFEASIBLE, C_out, t_out, cov, nums, trials[:0]
+        return INFEASIBLE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     ok, wsum_min, t_c = norm_bound_constants(Q)
     if not ok:
-        return FALLBACK_BOUND, C_out, t_out, cov, nums, trials[:0]
+        return BOUND, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     cost_upper = x @ Q @ x
     t_max = math.sqrt(max(cost_upper, 0.0) / wsum_min) + t_c
     B = 4.0 + t_max * t_max
     nums[2] = B
     if not math.isfinite(B):
-        return FALLBACK_BOUND, C_out, t_out, cov, nums, trials[:0]
+        return BOUND, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     norm0, rnd_tol = params[P_NORM0], params[P_ROUND]
     rdg_max, eps_max, rdg_floor = params[P_RDG_MAX], params[P_EPS_MAX], params[P_RDG_FLOOR]
+    if n_steps < 0:  # no certificate frame for this constraint set
+        return NO_FRAME, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     ok, S0, y0c, R, e, V = frame_setup(Qn, x, Ur, P0, Mc)
     if not ok:
-        return FALLBACK_FRAME, C_out, t_out, cov, nums, trials[:0]
+        return NO_FRAME, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     count = 0
     done = False
-    nc = mats_flat.shape[0]
     y, H, w, Vh = np.zeros(nc), np.zeros((13, 13)), np.zeros(13), np.zeros((13, 13))
     if e[0] > 0:  # canonical min-norm multipliers (frame_first)
         y = to_original(y0c, R, fmats_flat, span_pinv)
@@ -223,15 +250,15 @@ def local_certify_wahba(
             Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol, 0.0
         )
         if not ok:
-            return FALLBACK_NOT_FINITE, C_out, t_out, cov, nums, trials[:0]
-        trials[0] = row
+            return NOT_FINITE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
+        trials[0], ys[0], hs[0] = row, y, H
         count = 1
         done = _would_certify(cost_n, row, B, rdg_max, eps_max, rdg_floor)
     k = N0.shape[1]
     if not done and k > 0:
         tt, kappa, e = family_start(S0, e)
         z = np.zeros(k)
-        for step in range(int(params[P_FRAME_STEPS])):
+        for step in range(n_steps):
             go, z, tt, kappa = family_step(
                 S0, Sk_rows, z, tt, kappa, e, V, step, params[P_Z_RADIUS]
             )
@@ -242,26 +269,25 @@ def local_certify_wahba(
                 Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol, 1.0
             )
             if not ok:
-                return FALLBACK_NOT_FINITE, C_out, t_out, cov, nums, trials[:count]
-            trials[count] = row
+                return NOT_FINITE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
+            trials[count], ys[count], hs[count] = row, y, H
             count += 1
             done = _would_certify(cost_n, row, B, rdg_max, eps_max, rdg_floor)
             if done:
                 break
+    tr, yk, hk = trials[:count], ys[:count], hs[:count]
     if not done:
-        return FALLBACK_NO_CANDIDATE, C_out, t_out, cov, nums, trials[:count]
+        return NO_CANDIDATE, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov
     # --- radius of the last candidate (Judge.lifted_radius)
     scale_h = 1.0
     for i in range(y.shape[0]):
         scale_h += abs(y[i])
-    nums[4] = scale_h
     nums[3] = radius_of_eigh(
         w, Vh, x, cost_n, y[0] / norm0, int(params[P_H_INDEX]), B, scale_h, rnd_tol
     )
     # --- _Conditioned.to_original and WahbaEstimator._information (H in the caller's units)
     t_out = s * (-p_bar) + C @ mbar
-    C_out = C.copy()
-    ev_c, w, cov = information(H * q_scale, C_out, t_out, mbar, s)
+    ev_c, w, cov = information(H * q_scale, C, t_out, mbar, s)
     nums[5], nums[6], nums[7], nums[8] = ev_c[0], ev_c[5], w[0], w[5]
     finite = True
     for i in range(6):
@@ -269,4 +295,4 @@ def local_certify_wahba(
             finite = False
     nums[9] = 1.0 if finite else 0.0
     nums[10] = max_rotation_variance(cov)
-    return OK, C_out, t_out, cov, nums, trials[:count]
+    return OK, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov

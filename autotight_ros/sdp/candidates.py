@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import clarabel
@@ -77,9 +78,12 @@ class Context:
         method: CertificateMethod,
         Hn: np.ndarray | None = None,
         eps_ev: tuple | None = None,
+        round_off: float | None = None,
     ) -> Trial:
         """The judge's verdict on multipliers y (``Judge.evaluate``)."""
-        trial = self.judge.evaluate(self.Qn, self.x, self.cost_n, y, self.bound, method, Hn, eps_ev)
+        trial = self.judge.evaluate(
+            self.Qn, self.x, self.cost_n, y, self.bound, method, Hn, eps_ev, round_off
+        )
         if trial.inconsistent and self.inconsistent is None:
             self.inconsistent = trial
         return trial
@@ -164,6 +168,61 @@ class FrameMultipliers:
             trial = ctx.evaluate(y, CertificateMethod.FAMILY_NEWTON, H, (eps, ev))
             if trial.certified:
                 return trial
+        return trial
+
+
+@dataclass
+class Evaluated:
+    """What a compiled local step already computed at its solution x (conditioned units,
+    ``||Qn||_F = 1``): the certificate preamble, the bound ``B >= |x*|^2`` and the numbers of
+    one source's candidates, each a row ``(family, lambda_min, second eigenvalue, |H x|_inf,
+    rho, round-off)`` with its multipliers ``ys[i]`` and matrix ``hs[i]``. ``frame``: every
+    candidate :class:`FrameMultipliers` evaluates (``stopped``: the list ends at the one the
+    kernel's stop hint accepted); ``local``: the min-norm candidate of :class:`LocalMultipliers`
+    (full-rank branch, no redundancy). ``lifted``: the radius of the last row, computed with it."""
+
+    q_scale: float
+    Qn: np.ndarray
+    Qnx: np.ndarray
+    cost_n: float
+    MX: np.ndarray
+    max_viol: float
+    bound: float | None
+    rows: np.ndarray
+    ys: np.ndarray
+    hs: np.ndarray
+    source: str  # "frame" | "local"
+    stopped: bool = False
+    lifted: float | None = None
+
+
+class EvaluatedCandidates:
+    """The candidates of an :class:`Evaluated` judged by the one judge in the order the source
+    (``fallback``) would evaluate them: first certified, else the last; ``fallback`` computes
+    them itself when the list ended at a candidate the judge does not certify (stop hint and
+    verdict disagree) while more would follow."""
+
+    def __init__(self, ev: Evaluated, fallback: Any, keeps_uncertified: bool):
+        self.ev, self.fallback, self.keeps_uncertified = ev, fallback, keeps_uncertified
+        self.last: Trial | None = None
+
+    def search(self, ctx: Context) -> Trial | None:
+        ev, self.last = self.ev, None
+        rows = ev.rows.tolist()
+        trial, i = None, -1
+        for i, row in enumerate(rows):
+            method = (
+                CertificateMethod.FAMILY_NEWTON if row[0] > 0.5 else CertificateMethod.LEAST_SQUARES
+            )
+            trial = ctx.evaluate(ev.ys[i], method, ev.hs[i], (row[3], row[1:3]), row[5])
+            if trial.certified:
+                break
+        if trial is None:
+            return None
+        if not trial.certified and ev.stopped:
+            return self.fallback.search(ctx)
+        if i == len(rows) - 1:
+            self.last = trial  # its radius came with the numbers (``Evaluated.lifted``)
         return trial
 
 

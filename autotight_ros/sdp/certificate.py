@@ -49,6 +49,8 @@ from autotight_ros.sdp.candidates import (
     CandidateSource,
     Context,
     EpsSdpMultipliers,
+    Evaluated,
+    EvaluatedCandidates,
     FrameMultipliers,
     LocalMultipliers,
     RepairedMultipliers,
@@ -143,6 +145,7 @@ class Certifier:
         use_sdp: bool = True,
         multipliers: tuple | None = None,
         x_is_lift: bool = False,
+        evaluated: Evaluated | None = None,
     ) -> Certificate:
         """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
         returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
@@ -150,7 +153,9 @@ class Certifier:
         candidates, the min-norm solution and (with redundant constraints) the barrier-Newton
         family search; then, if asked and still uncertified, the eps-SDP. ``x_is_lift``: x_hat
         is the lift of a valid state, so a violated constraint means the constraint set is wrong
-        (``inconsistent``), not merely that the candidate is infeasible."""
+        (``inconsistent``), not merely that the candidate is infeasible. ``evaluated``: what a
+        compiled local step already computed at x_hat (preamble, bound, the candidates of the
+        frame or min-norm source), judged here like every other candidate."""
         t0 = time.perf_counter()
         cons, thr, judge = self.constraints, self.thresholds, self.judge
         Q = as_dense(Q)
@@ -158,9 +163,22 @@ class Certifier:
         n = cons.n
         if Q.shape != (n, n) or len(x) != n:
             raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
-        q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
-            np.ascontiguousarray(Q), np.ascontiguousarray(x), judge.mats_rows, judge.h_target
-        )
+        if evaluated is None:
+            q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
+                np.ascontiguousarray(Q), np.ascontiguousarray(x), judge.mats_rows, judge.h_target
+            )
+        else:
+            ev = evaluated
+            q_scale, Qn, Qnx, cost_n, MX, max_viol = (
+                ev.q_scale,
+                ev.Qn,
+                ev.Qnx,
+                ev.cost_n,
+                ev.MX,
+                ev.max_viol,
+            )
+            if ev.bound is not None:
+                x_norm_sq_bound = ev.bound
         if not math.isfinite(q_scale):
             raise ValueError("Q has non-finite entries")
         q_scale, cost_n, max_viol = float(q_scale), float(cost_n), float(max_viol)
@@ -171,9 +189,18 @@ class Certifier:
         sources: list[CandidateSource] = []
         if multipliers is not None:
             sources.append(RepairedMultipliers(judge.conditioned_multipliers(multipliers, q_scale)))
+        step: EvaluatedCandidates | None = None
         if self.frame_source is not None:
-            sources.append(self.frame_source)
-        sources.append(self.local)
+            if evaluated is not None and evaluated.source == "frame":
+                step = EvaluatedCandidates(evaluated, self.frame_source, False)
+                sources.append(step)
+            else:
+                sources.append(self.frame_source)
+        if evaluated is not None and evaluated.source == "local" and not self.has_redundancy:
+            step = EvaluatedCandidates(evaluated, self.local, True)
+            sources.append(step)
+        else:
+            sources.append(self.local)
         if use_sdp and self.has_redundancy:
             sources.append(self.eps_sdp)
         best: Trial | None = None
@@ -188,7 +215,10 @@ class Certifier:
         assert best is not None  # LocalMultipliers always proposes
         if ctx.inconsistent is not None:  # any bound above a feasible cost: never certify
             best = ctx.inconsistent
-        cert = judge.certificate(best, q_scale, cost_n, x, bound)
+        from_step = step is not None and best is step.last and evaluated is not None
+        lifted = evaluated.lifted if (from_step and evaluated is not None) else None
+        cert = judge.certificate(best, q_scale, cost_n, x, bound, lifted=lifted)
+        cert.from_step = from_step
         cert.solve_ms = (time.perf_counter() - t0) * 1e3
         return cert
 
@@ -217,10 +247,10 @@ class Certifier:
             inconsistent=wrong,
         )
 
-    def fused_arrays(self) -> tuple | None:
+    def step_arrays(self) -> tuple | None:
         """(frame kernel arrays, mats_rows, mats_flat, h_target, |A0|, h_index) for a compiled
-        caller that runs the frame path in one call (estimators/wahba_fused.py), or None when
-        this certifier has no frame."""
+        local step that evaluates the frame candidates in its call (``kernels.wahba_fused``),
+        or None when this certifier has no frame."""
         if self._frame is None:
             return None
         judge = self.judge

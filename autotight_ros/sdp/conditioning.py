@@ -47,9 +47,9 @@ class ConstraintSet:
         if not order or order[0] != 0:
             raise ValueError("A0 must be non-zero")
         kept = np.array([i - 1 for i in order[1:]], dtype=int)
-        mats = [A0] + [dense[i] for i in kept]
-        norms = np.array([np.linalg.norm(M) for M in mats])
-        mats = np.array([M / s for M, s in zip(mats, norms)])
+        unscaled = [A0] + [dense[i] for i in kept]
+        norms = np.array([np.linalg.norm(M) for M in unscaled])
+        mats = np.array([M / s for M, s in zip(unscaled, norms)])
         return cls(n=n, mats=mats, norms=norms, kept=kept, n_input=len(dense))
 
     def multipliers(self, y, q_scale: float) -> tuple[float, np.ndarray]:

@@ -100,6 +100,7 @@ class IpmSdp:
 
     def _eliminated(self, Qn):
         d = self.block
+        assert d is not None  # built whenever there are fixed (untouched) entries
         return ipm_solve_eliminated(
             Qn,
             self.s,

@@ -53,6 +53,8 @@ class Certificate:
     radius: float = float("inf")  # |x* - x_hat| bound for every global optimum x* (lifted units,
     #                               sdp/radius.py, docs/certificate-radius.md)
     inconsistent: bool = False  # lower bound above the feasible cost: the constraints are wrong
+    from_step: bool = False  # the compiled local step's own last candidate (its by-products,
+    #                          e.g. the covariance, belong to this certificate)
 
 
 @dataclass

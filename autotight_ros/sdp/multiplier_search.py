@@ -40,9 +40,10 @@ class FamilySearch:
 
     def __init__(self, H0: np.ndarray, x: np.ndarray, N: np.ndarray, mats_flat: np.ndarray):
         n, k = len(x), N.shape[1]
-        self.U = orthonormal_complement(x)
+        U = orthonormal_complement(x)
+        self.U: np.ndarray | None = U  # None: built from compressed data
         # symmetric to round-off (eigh reads one triangle)
-        self._setup(self.U.T @ H0 @ self.U, N, (N.T @ mats_flat).reshape(k * n, n), self.U)
+        self._setup(U.T @ H0 @ U, N, (N.T @ mats_flat).reshape(k * n, n), U)
 
     @classmethod
     def from_compressed(cls, S0: np.ndarray, N: np.ndarray, Sk_rows: np.ndarray) -> FamilySearch:
@@ -130,10 +131,13 @@ def search_multipliers(
 ) -> np.ndarray | None:
     """First change of multipliers ``N z`` with ``lambda_min(U^T H(y0 + N z) U) > 0``, or None."""
     search = FamilySearch(H0, x, N, mats_flat)
+    U = search.U
+    if U is None:  # built from x above, so never None here
+        raise RuntimeError("FamilySearch without its basis")
     n = len(x)
     for dz in search.candidates(max_newton):
         H = H0 + (dz @ mats_flat).reshape(n, n)
-        S = search.U.T @ H @ search.U
+        S = U.T @ H @ U
         if lapack.eigvalsh(0.5 * (S + S.T))[0] > 0:
             return dz
     return None

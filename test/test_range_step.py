@@ -1,12 +1,14 @@
-"""The compiled route of a certified range-only fix (estimators/range_fast.py,
-kernels/range_certificate.py) against the general path it short-cuts."""
+"""The compiled local step of a range-only fix (kernels/range_certificate.py, called by
+estimators/range_only._RangeAdapter.local_step) against the Python stages it replaces (numpy Q,
+start and Levenberg-Marquardt from Python, the certifier's own min-norm multipliers)."""
 
 import numpy as np
 import pytest
 from scipy.linalg import lapack as scipy_lapack
 
 from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator
-from autotight_ros.types import RangeMeasurements, Status
+from autotight_ros.estimators.range_only import _RangeAdapter, _RangeStepKernel
+from autotight_ros.types import InvalidMeasurement, RangeMeasurements, Status
 
 
 def _cases(seed=5):
@@ -35,11 +37,25 @@ def _cases(seed=5):
 
 
 def _general(est, meas, init):
-    fast, est._fast = est._fast, None
+    step, est._step = est._step, None
     try:
         return est.estimate(meas, init=init)
     finally:
-        est._fast = fast
+        est._step = step
+
+
+def _evaluated(est, meas, init):
+    """The compiled step's min-norm candidate (None: the certifier computes its own, or the
+    Python start ran; "invalid": the data were refused)."""
+    arrays = _RangeStepKernel.arrays(meas)
+    if arrays is None:
+        return "invalid"
+    ini = None if init is None else np.asarray(init, dtype=float).reshape(-1)
+    prob = _RangeAdapter(est.lifter, None, 1.0, meas, est._step, arrays, ini)
+    try:
+        return prob.local_step(ini).evaluated
+    except InvalidMeasurement:
+        return "invalid"
 
 
 def test_pivoted_qr_kernel_matches_lapack_and_lstsq():
@@ -57,32 +73,26 @@ def test_pivoted_qr_kernel_matches_lapack_and_lstsq():
             assert np.allclose(y, np.linalg.lstsq(MX.T, b, rcond=None)[0], rtol=1e-8, atol=1e-10)
 
 
-def test_compiled_route_takes_the_general_paths_decisions():
+def test_compiled_step_takes_the_python_stages_decisions():
     est = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify"))
-    assert est._fast is not None
+    assert est._step is not None
     answered = rejected = 0
     kinds = set()
     for meas, init, kind in _cases():
         ref = _general(est, meas, init)
-        got = est._fast.estimate(meas, init)
-        full = est.estimate(meas, init=init)
-        if meas.sigmas is None and abs(ref.cost) < 1e-8 and "mirror" in ref.reason + full.reason:
+        got = est.estimate(meas, init=init)
+        if meas.sigmas is None and abs(ref.cost) < 1e-8 and "mirror" in ref.reason + got.reason:
             # noise-free, unweighted: the mirror test divides by the residual variance
             # cost / (N - 3), a round-off-sized number of either sign; any two implementations
-            # may differ there (the numpy and numba backends too)
+            # may differ there
             continue
-        assert (full.status, full.certified, full.method) == (ref.status, ref.certified, ref.method)
-        if got is None:
+        assert (got.status, got.certified, got.method) == (ref.status, ref.certified, ref.method)
+        if _evaluated(est, meas, init) is None or not (got.certified or "mirror" in got.reason):
             continue
         answered += 1
         kinds.add(kind)
         rejected += not got.certified
-        assert (got.status, got.certified, got.method, got.reason) == (
-            ref.status,
-            ref.certified,
-            ref.method,
-            ref.reason,
-        )
+        assert got.reason == ref.reason
         assert np.allclose(got.position, ref.position, atol=1e-9)
         assert got.cost == pytest.approx(ref.cost, rel=1e-8, abs=1e-8)  # noise-free: round-off
         assert got.dual_cost == pytest.approx(ref.dual_cost, rel=1e-6, abs=1e-8)
@@ -93,25 +103,20 @@ def test_compiled_route_takes_the_general_paths_decisions():
         if got.covariance is not None and (meas.sigmas is not None or ref.cost > 1e-6):
             # (unweighted, noise-free: scaled by cost / (N - 3), a round-off-sized number)
             assert np.allclose(got.covariance, ref.covariance, rtol=1e-6, atol=1e-12)
-        assert "fused" in got.timings
     # certified fixes and mirror ambiguities; flat anchors (linear_trilateration start) and the
-    # far fixes (radius above the threshold) go to the general path
+    # far fixes (radius above the threshold) are decided by the later stages
     assert answered > 35 and rejected > 5
     assert {"generic", "nearly_flat"} <= kinds
 
 
-def test_compiled_route_leaves_everything_unusual_to_the_general_path():
+def test_compiled_step_refuses_bad_data_and_leaves_the_coplanar_start_to_python():
     est = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify"))
     for meas, init, kind in _cases(seed=11):
         ref = _general(est, meas, init)
-        if (
-            ref.reason.startswith("local solution")
-            or ref.status != Status.CERTIFIED
-            and ("mirror" not in ref.reason)
-        ):
-            assert est._fast.estimate(meas, init) is None, ref.reason  # not certified: general
+        got = est.estimate(meas, init=init)
+        assert (got.status, got.certified, got.method) == (ref.status, ref.certified, ref.method)
         if kind == "flat" and init is None:
-            assert est._fast.estimate(meas, init) is None  # coplanar: linear_trilateration start
+            assert _evaluated(est, meas, init) is None  # coplanar: linear_trilateration start
     rng = np.random.default_rng(2)
     a = rng.uniform(-5, 5, (6, 3))
     d = np.linalg.norm(a - 1.0, axis=1)
@@ -120,22 +125,21 @@ def test_compiled_route_leaves_everything_unusual_to_the_general_path():
         RangeMeasurements(a, np.where(np.arange(6) == 2, -1.0, d)),
         RangeMeasurements(a, d, sigmas=np.array([0.1, 0.1, 0.0, 0.1, 0.1, 0.1])),
         RangeMeasurements(a, d, sigmas=np.ones(5)),
-        RangeMeasurements(a[:3], d[:3]),
         RangeMeasurements(a[:, :2], d),
     ):
-        assert est._fast.estimate(meas, None) is None
+        assert _evaluated(est, meas, None) == "invalid"
         assert est.estimate(meas).status == Status.INVALID_INPUT
-    assert est._fast.estimate(RangeMeasurements(a, d), np.ones(2)) is None
+    assert est.estimate(RangeMeasurements(a[:3], d[:3])).status == Status.INVALID_INPUT
+    assert est.estimate(RangeMeasurements(a, d), init=np.ones(2)).status == Status.INVALID_INPUT
     three = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify", min_measurements=3))
-    assert three._fast.estimate(RangeMeasurements(a[:3], d[:3]), None) is None
     e = three.estimate(RangeMeasurements(a[:3], d[:3]))
     assert not e.certified and "only 3 ranges" in e.reason
 
 
-def test_compiled_route_is_not_built_where_it_does_not_apply():
-    assert RangeOnlyEstimator(EstimatorConfig(strategy="sdp"))._fast is None
-    assert RangeOnlyEstimator(EstimatorConfig(range_lifting="y"))._fast is None
-    assert RangeOnlyEstimator(EstimatorConfig(max_solve_ms=50.0))._fast is None
+def test_compiled_step_is_not_built_where_it_does_not_apply():
+    assert RangeOnlyEstimator(EstimatorConfig(strategy="sdp"))._step is None
+    assert RangeOnlyEstimator(EstimatorConfig(range_lifting="y"))._step is None
+    assert RangeOnlyEstimator(EstimatorConfig())._step is not None
 
 
 def test_cheap_start_and_mirror_tests_agree_with_lapack():
