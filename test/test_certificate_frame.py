@@ -52,9 +52,11 @@ def test_frame_detected_only_where_its_assumptions_hold():
 
 @pytest.mark.parametrize("seed", range(3))
 def test_frame_multipliers_solve_the_same_system(seed):
-    est, prob, _ = _problem(seed)
+    _, meas = simulate_stereo(np.random.default_rng(seed), noise=1.0, n_landmarks=20)
+    est = WahbaEstimator(EstimatorConfig())
+    prob = _WahbaAdapter(est.lifter, None, _Checked(meas, 4), est._step)
     cert = est._core.certifier
-    x = prob.lift(prob.local_solve(None))
+    x = prob.local_step(None).x
     Q = as_dense(prob.Q)
     Qn = Q / q_scale_of(Q)
     m = len(cert.constraints.mats)

@@ -157,9 +157,8 @@ def _certificate_inputs(seed):
     est = WahbaEstimator(EstimatorConfig())
     cert = est._core.certifier
     _, meas = _stereo(seed)
-    cond = _Conditioned(meas, _Checked(meas, 4), shift="initial")
-    prob = _WahbaAdapter(est.lifter, cond)
-    x = prob.lift(prob.local_solve(None))
+    prob = _WahbaAdapter(est.lifter, None, _Checked(meas, 4), est._step)
+    x = prob.local_step(None).x
     Q = as_dense(prob.Q)
     Qn = Q / q_scale_of(Q)
     m = len(cert.constraints.mats)

@@ -87,7 +87,10 @@ def test_compiled_step_takes_the_python_stages_decisions():
             # may differ there
             continue
         assert (got.status, got.certified, got.method) == (ref.status, ref.certified, ref.method)
-        if _evaluated(est, meas, init) is None or not (got.certified or "mirror" in got.reason):
+        decided_locally = got.method not in ("local_certify/sdp_fallback", "sdp")
+        if _evaluated(est, meas, init) is None or not decided_locally:
+            continue  # the SDP's numbers follow from Q to round-off (the decisions above)
+        if not (got.certified or "mirror" in got.reason):
             continue
         answered += 1
         kinds.add(kind)

@@ -58,9 +58,10 @@ class _RangeStepKernel:
     """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
     ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
 
-    __slots__ = ("args", "mats_rows", "norm0", "rank_min")
+    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min")
 
     def __init__(self, core: SolverCore):
+        self.core = core
         judge = core.certifier.judge
         self.mats_rows, self.norm0 = judge.mats_rows, float(judge.constraints.norms[0])
         self.args = (
@@ -251,6 +252,7 @@ class _RangeAdapter:
         rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
         return [
             Evaluated(
+                k.core.certifier.judge,
                 q_scale,
                 Qn,
                 Qn @ x,
@@ -361,16 +363,20 @@ class RangeOnlyEstimator:
         def solve() -> Estimate:
             if meas is None:
                 raise InvalidMeasurement("no measurements")
-            arrays = None if self._step is None else _RangeStepKernel.arrays(meas)
+            step = self._step
+            if step is not None and step.core is not self._core:
+                step = None  # built for another constraint set
+            arrays = None if step is None else _RangeStepKernel.arrays(meas)
             if arrays is None or len(arrays[1]) < max(self.min_measurements, 1):
                 validate_ranges(meas, 3)  # the compiled step validates its numbers itself
                 if n < self.min_measurements:
                     raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
-            return self._estimate(meas, init, t_start, arrays)
+                step = arrays = None
+            return self._estimate(meas, init, t_start, arrays, step)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 
-    def _estimate(self, meas, init, t_start, arrays=None) -> Estimate:
+    def _estimate(self, meas, init, t_start, arrays=None, step=None) -> Estimate:
         t0 = time.perf_counter()
         core = self._core or SolverCore(
             self.lifter.get_A0(),
@@ -382,7 +388,7 @@ class RangeOnlyEstimator:
             init_raw = np.ascontiguousarray(init, dtype=np.float64).reshape(-1)
             if init_raw.shape != (3,):
                 raise InvalidMeasurement(f"initial position needs 3 values, got {init_raw.shape}")
-        prob = _RangeAdapter(self.lifter, None, 1.0, meas, self._step, arrays, init_raw)
+        prob = _RangeAdapter(self.lifter, None, 1.0, meas, step, arrays, init_raw)
         timings = {"condition": (time.perf_counter() - t0) * 1e3}
         res = core.run(prob, init_raw, t_start)
         timings.update(res.timings)

@@ -230,6 +230,7 @@ class _LocalStepKernel:
     ``SolverCore`` (its constraint set, certificate frame and thresholds), packed once."""
 
     def __init__(self, core: SolverCore):
+        self.core = core
         cert, thr = core.certifier, core.config.thresholds
         arrays = cert.step_arrays()
         judge = cert.judge
@@ -327,6 +328,7 @@ class _WahbaAdapter:
         if k.has_frame and code in _kf.FRAME_COMPLETE:
             q_scale, cost_n, B, lifted, max_viol = nums[:5].tolist()
             evaluated = Evaluated(
+                k.core.certifier.judge,
                 q_scale,
                 Qn,
                 Qnx,
@@ -449,8 +451,9 @@ class WahbaEstimator:
     ) -> Estimate:
         t0 = time.perf_counter()
         core, step = self._core, self._step
-        if core is None or step is None:
+        if core is None:
             core = self._build_core({"landmarks": meas.landmarks})
+        if step is None or step.core is not core:
             step = _LocalStepKernel(core)
         if self.config.strategy == "sdp":
             prob = _WahbaAdapter(self.lifter, _Conditioned(meas, checked, shift="closed_form"))

@@ -1,5 +1,5 @@
-"""Decisions on a certified Wahba pose shared by the general path (estimators/wahba.py) and the
-fused compiled path (estimators/wahba_fused.py): covariance / observability of the information
+"""Decisions on a certified Wahba pose (estimators/wahba.py, after ``SolverCore``; numbers from
+the compiled local step or the certificate's H): covariance / observability of the information
 L^T H L (paper 001 Lemma 1), the rotation-std and observability withdrawals and the units of
 the certificate radius (docs/certificate-radius.md)."""
 

@@ -31,8 +31,7 @@ def warm_up_wahba(estimator) -> float:
     for n in WARMUP_LANDMARKS:
         gt, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
         estimator.estimate(meas)
-        # with an initial pose the general path runs (the fused one, estimators/wahba_fused.py,
-        # is for init=None): its kernels serve every pose the fused path hands back
+        # with an initial pose too: the compiled local step specialises on it
         estimator.estimate(meas, init=gt)
     warm_up_stereo_front()
     return time.perf_counter() - started

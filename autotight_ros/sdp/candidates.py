@@ -179,8 +179,11 @@ class Evaluated:
     rho, round-off)`` with its multipliers ``ys[i]`` and matrix ``hs[i]``. ``frame``: every
     candidate :class:`FrameMultipliers` evaluates (``stopped``: the list ends at the one the
     kernel's stop hint accepted); ``local``: the min-norm candidate of :class:`LocalMultipliers`
-    (full-rank branch, no redundancy). ``lifted``: the radius of the last row, computed with it."""
+    (full-rank branch, no redundancy). ``lifted``: the radius of the last row, computed with it.
+    ``judge``: the judge whose constraint stacks the kernel used (a certifier with another
+    constraint set ignores these numbers)."""
 
+    judge: Judge
     q_scale: float
     Qn: np.ndarray
     Qnx: np.ndarray

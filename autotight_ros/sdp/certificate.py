@@ -163,6 +163,8 @@ class Certifier:
         n = cons.n
         if Q.shape != (n, n) or len(x) != n:
             raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
+        if evaluated is not None and evaluated.judge is not judge:
+            evaluated = None  # computed for another constraint set: not this certifier's numbers
         if evaluated is None:
             q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
                 np.ascontiguousarray(Q), np.ascontiguousarray(x), judge.mats_rows, judge.h_target
