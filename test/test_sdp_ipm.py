@@ -7,9 +7,11 @@ range-only relaxations."""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from ipm_oracle import ipm_reference_eliminated
 
 from autotight_ros.estimators.wahba import _Conditioned
+from autotight_ros.kernels.sdp_ipm import MAX_ITER
 from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges
 from autotight_ros.problems.wahba import WahbaLifter, simulate_stereo
 from autotight_ros.sdp import FastSdpSolver, SdpSettings
@@ -145,19 +147,56 @@ def test_bad_problems_give_a_failure_status_not_a_crash(case):
 
 
 def test_a_failing_ipm_falls_back_to_clarabel_visibly(monkeypatch):
+    """Both IPM routes of FastSdpSolver.solve (the fused kernel for a dense float Q, IpmSdp for
+    any other Q) report an IPM failure and let Clarabel solve the pose."""
+    from autotight_ros.kernels import sdp_post
+
     Q = _wahba(7)
     solver = FastSdpSolver(WAHBA.get_A0(), WAHBA_TIGHT, IPM)
-    monkeypatch.setattr(IpmSdp, "solve", lambda self, Qn: (None, None, "ipm_max_iter", 100))
-    res = solver.solve(Q)
-    assert res.ok and res.info["solver"] == "clarabel" and res.info["ipm_status"] == "ipm_max_iter"
-    assert solver.ipm_fallbacks == 1
+    fused = sdp_post.solve_and_assemble
 
-    def boom(self, Qn):
+    def max_iter(Qc, *args):
+        out = list(fused(Qc, *args))
+        out[0] = MAX_ITER
+        return tuple(out)
+
+    monkeypatch.setattr(sdp_post, "solve_and_assemble", max_iter)
+    monkeypatch.setattr(IpmSdp, "solve", lambda self, Qn: (None, None, "ipm_max_iter", 100))
+    for cost in (Q, sp.csr_matrix(Q)):
+        res = solver.solve(cost)
+        assert res.ok and res.info["solver"] == "clarabel"
+        assert res.info["ipm_status"] == "ipm_max_iter"
+    assert solver.ipm_fallbacks == 2
+
+    def boom(*args):
         raise ArithmeticError("kernel trouble")
 
+    monkeypatch.setattr(sdp_post, "solve_and_assemble", boom)
     monkeypatch.setattr(IpmSdp, "solve", boom)
-    res = solver.solve(Q)
-    assert res.ok and "kernel trouble" in res.info["ipm_status"] and solver.ipm_fallbacks == 2
+    for cost in (Q, sp.csr_matrix(Q)):
+        res = solver.solve(cost)
+        assert res.ok and "kernel trouble" in res.info["ipm_status"]
+    assert solver.ipm_fallbacks == 4
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_fused_route_agrees_with_the_python_route(seed):
+    """kernels.sdp_post (one compiled call) against IpmSdp + numpy assembly (a sparse Q takes
+    that route): same status and iterations, same primal, multipliers, H, cost and extraction."""
+    Q = _wahba(seed)
+    solver = FastSdpSolver(WAHBA.get_A0(), WAHBA_TIGHT, IPM)
+    a, b = solver.solve(Q), solver.solve(sp.csr_matrix(Q))
+    assert a.info["solver"] == b.info["solver"] == "ipm" and a.status == b.status == "optimal"
+    assert a.iterations == b.iterations
+    scale = np.linalg.norm(Q)
+    np.testing.assert_allclose(a.X, b.X, atol=1e-9)
+    np.testing.assert_allclose(a.H / scale, b.H / scale, atol=1e-8)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-8)
+    assert abs(a.cost - b.cost) <= 1e-9 * scale and abs(a.rho - b.rho) <= 1e-9 * scale
+    assert a.lam.shape == b.lam.shape and np.all((a.lam == 0) == (b.lam == 0))
+    assert a.svr > 1e6 and b.svr > 1e6
+    with pytest.raises(ValueError, match="non-finite"):
+        solver.solve(np.full_like(Q, np.nan))
 
 
 def test_solver_setting_is_checked():
@@ -173,3 +212,6 @@ def test_node_warm_up_loads_the_ipm_kernels():
 
     sdp_ipm.warm_up()
     assert sdp_ipm.ipm_solve.signatures and sdp_ipm.ipm_solve_eliminated.signatures
+    from autotight_ros.kernels import sdp_post
+
+    assert sdp_post.solve_and_assemble.signatures

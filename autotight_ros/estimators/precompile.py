@@ -53,8 +53,10 @@ def compile_group(group: str) -> tuple[str, float, float]:
         warm_up_robust()  # the consensus subset fits (kernels/range_consensus.py)
     elif group == "sdp":
         from autotight_ros.kernels.sdp_ipm import warm_up as warm_up_sdp
+        from autotight_ros.kernels.sdp_post import warm_up as warm_up_sdp_post
 
         warm_up_sdp()
+        warm_up_sdp_post()  # the fused per-pose call of sdp.fast
     else:
         raise ValueError(f"unknown kernel group {group!r}; one of {sorted(_all_groups())}")
     return group, time.perf_counter() - wall, time.process_time() - cpu

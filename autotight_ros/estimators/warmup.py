@@ -23,10 +23,12 @@ def warm_up_wahba(estimator) -> float:
     """Run ``estimator.estimate`` once per size of ``WARMUP_LANDMARKS``; seconds spent. The
     estimates are discarded; nothing is cached besides the kernels."""
     from autotight_ros.kernels.sdp_ipm import warm_up as warm_up_sdp
+    from autotight_ros.kernels.sdp_post import warm_up as warm_up_sdp_post
     from autotight_ros.problems.wahba import simulate_stereo
 
     started = time.perf_counter()
     warm_up_sdp()  # the SDP fallback's interior-point kernel
+    warm_up_sdp_post()  # and its fused per-pose call (sdp.fast)
     rng = np.random.default_rng(0)
     for n in WARMUP_LANDMARKS:
         gt, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)

@@ -21,9 +21,10 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from autotight_ros.kernels import sdp_post
 from autotight_ros.linalg.svec import smat, svec, svec_layout
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
-from autotight_ros.sdp.ipm import IpmSdp
+from autotight_ros.sdp.ipm import STATUS_NAMES, IpmSdp
 from autotight_ros.sdp.result import SdpResult, extract_solution, svr
 from autotight_ros.sdp.settings import SdpSettings
 
@@ -84,6 +85,40 @@ class FastSdpSolver:
             IpmSdp(self.constraints, self.settings) if self.settings.solver == "ipm" else None
         )
         self.ipm_fallbacks = 0  # poses the IPM did not solve (Clarabel solved them instead)
+        self._fused = self._fused_arguments() if self._ipm is not None else None
+
+    def _fused_arguments(self) -> tuple:
+        """The pose-independent arguments of ``kernels.sdp_post.solve_and_assemble``."""
+        ipm, st = self._ipm, self.settings
+        assert ipm is not None
+        full = ipm.full
+        block = ipm.block if ipm.block is not None else full
+        k = len(self.constraints.mats)
+        return (
+            ipm.block is not None,
+            ipm.s,
+            ipm.f,
+            block.ptr,
+            block.ri,
+            block.ci,
+            block.vv,
+            block.Lg,
+            full.ptr,
+            full.ri,
+            full.ci,
+            full.vv,
+            full.Lg,
+            ipm.b,
+            np.ascontiguousarray(self.constraints.mats.reshape(k, -1), dtype=float),
+            np.ascontiguousarray(self.constraints.norms, dtype=float),
+            int(self.h_index),
+            1.0,  # kernels.sdp_ipm.START_X
+            0.5,  # kernels.sdp_ipm.START_S
+            float(st.tol_gap_abs),
+            float(st.tol_gap_rel),
+            float(st.tol_feas),
+            int(st.max_iter),
+        )
 
     @property
     def n_constraints(self) -> int:
@@ -109,6 +144,13 @@ class FastSdpSolver:
     def solve(self, Q, time_limit_s: float | None = None) -> SdpResult:
         """Solve eq 7/8 for cost Q; never raises for solver trouble (status says what happened)."""
         t0 = time.perf_counter()
+        fused = self._fused
+        if fused is not None and isinstance(Q, np.ndarray) and Q.dtype == np.float64:
+            if Q.shape != (self.n, self.n):
+                raise ValueError(
+                    f"Q has shape {Q.shape}, the constraint set needs {(self.n, self.n)}"
+                )
+            return self._solve_fused(np.ascontiguousarray(Q), fused, time_limit_s, t0)
         Q = as_dense(Q)
         if Q.shape != (self.n, self.n):
             raise ValueError(f"Q has shape {Q.shape}, the constraint set needs {(self.n, self.n)}")
@@ -129,6 +171,43 @@ class FastSdpSolver:
         res = self._solve_clarabel(Q, Qn, q_scale, time_limit_s, t0)
         if ipm_status is not None:
             res.info["ipm_status"] = ipm_status
+        return res
+
+    def _solve_fused(self, Q: np.ndarray, fused: tuple, time_limit_s, t0: float) -> SdpResult:
+        """The IPM route in one compiled call (``kernels.sdp_post``): conditioning, solve and
+        result assembly; Clarabel when the IPM does not report success."""
+        try:
+            out = sdp_post.solve_and_assemble(Q, *fused)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, SystemError) as exc:
+            Qs = as_dense(Q)
+            q_scale = q_scale_of(Qs)
+            ipm_status = f"ipm_exception: {type(exc).__name__}: {exc}"
+        else:
+            code, iterations, q_scale, Qs, X, H, cost, rho, lam_kept, ratio, x, x_ok = out
+            if code == sdp_post.Q_NOT_FINITE:
+                raise ValueError("Q has non-finite entries")
+            if code == 0:
+                lam = np.zeros(self.constraints.n_input)
+                lam[self.constraints.kept] = lam_kept
+                res = SdpResult(
+                    X=X,
+                    cost=float(cost),
+                    dual_cost=-float(rho),
+                    H=H,
+                    rho=float(rho),
+                    lam=lam,
+                    status="optimal",
+                    svr=float(ratio),
+                    iterations=int(iterations),
+                )
+                res.x = x if x_ok else None
+                res.info = {"q_scale": float(q_scale), "solver": "ipm"}
+                res.solve_ms = (time.perf_counter() - t0) * 1e3
+                return res
+            ipm_status = STATUS_NAMES[int(code)]
+        self.ipm_fallbacks += 1
+        res = self._solve_clarabel(Qs, Qs / q_scale, q_scale, time_limit_s, t0)
+        res.info["ipm_status"] = ipm_status
         return res
 
     def _solve_clarabel(self, Q, Qn, q_scale, time_limit_s, t0) -> SdpResult:
