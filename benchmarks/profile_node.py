@@ -7,7 +7,7 @@ inside it the cloud parsing, the estimator, the certificate / pose messages and 
 and the driver's own callbacks. What is left of the round trip is the executor (wait, take =
 DDS read + deserialisation, dispatch) and the transport; ``serialization_us`` gives the pure
 (de)serialisation cost of the messages (``rclpy.serialization``) for scale. Prints microseconds
-per round trip; ``--executor events|single_threaded`` picks the executor (default: both).
+per round trip; ``--executor events|single_threaded|waitset`` picks the executor (default: all).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import time
 from collections import defaultdict
 from collections.abc import Callable
 from contextlib import contextmanager
+
+from autotight_ros.nodes.executors import EXECUTORS
 
 from .config import SuiteConfig
 
@@ -178,10 +180,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.profile_node", description=__doc__.split("\n")[0]
     )
-    ap.add_argument("--executor", choices=("events", "single_threaded"), action="append")
+    ap.add_argument("--executor", choices=EXECUTORS, action="append")
     ap.add_argument("--seconds", type=float, default=5.0)
     args = ap.parse_args(argv)
-    for ex in args.executor or ("events", "single_threaded"):
+    for ex in args.executor or EXECUTORS:
         print(profile(ex, args.seconds))
     print("pure (de)serialisation, us:")
     for name, us in serialization_us().items():

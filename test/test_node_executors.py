@@ -1,4 +1,4 @@
-"""The node works end to end over DDS under both executors (keypoints in, pose
+"""The node works end to end over DDS under every executor (keypoints in, pose
 and certificate out, the processing timer, run-time parameter changes through the parameter
 service), the ``executor`` parameter picks the one ``ros2 run`` spins, the message-info callback
 adapter takes both call forms, and visualisation outputs are built only for subscribers."""
@@ -124,7 +124,8 @@ def test_executor_parameter_picks_the_executor_and_rejects_unknown_names(capfd):
         try:
             ex = node_executor(h.node)
             kind = type(ex).__name__
-            assert kind == ("EventsExecutor" if name == "events" else "SingleThreadedExecutor")
+            expected = {"events": "EventsExecutor", "waitset": "WaitSetExecutor"}
+            assert kind == expected.get(name, "SingleThreadedExecutor")
             ex.shutdown()
         finally:
             h.close()

@@ -6,8 +6,11 @@ scanning a wait set of every subscription, timer, service and guard condition in
 ``spin_once`` (what ``SingleThreadedExecutor`` does; ~0.1-0.3 ms per callback with the node's
 ~20 entities, docs/performance.md "Node"). ``single_threaded``: ``rclpy.executors.
 SingleThreadedExecutor``, the classic one and the default (bounded backlog, see
-``DEFAULT_EXECUTOR``). Both run every callback of the
-node on one thread, so the node code needs no locking under either.
+``DEFAULT_EXECUTOR``). ``waitset``: ``nodes.waitset_executor.WaitSetExecutor``, the
+single-threaded model (messages taken from the KEEP_LAST queue, so the backlog stays bounded)
+with its wait set built once and every ready entity served per wait, without rclpy's per-message
+``Task``. All three run every callback of the node on one thread, so the node code needs no
+locking under any.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
-EXECUTORS = ("events", "single_threaded")
+EXECUTORS = ("events", "single_threaded", "waitset")
 #: single_threaded by default: under an input flood that the process cannot keep up with (measured:
 #: 10 kHz for 30 s with tracemalloc slowing Python, ``make overload``) the EventsExecutor queues
 #: every arriving message as an event in an unbounded C++ queue, so latency grew to seconds
@@ -41,6 +44,10 @@ def make_executor(name: str, context: object | None = None):
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor(context=context)
+    if name == "waitset":
+        from .waitset_executor import WaitSetExecutor
+
+        return WaitSetExecutor(context=context)
     if name == "events":
         try:
             from rclpy.experimental import EventsExecutor

@@ -212,7 +212,8 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
             DEFAULT_EXECUTOR,
             "rclpy executor that spins the node under ros2 run: "
             "events (rclpy.experimental.EventsExecutor, low dispatch overhead) or "
-            "single_threaded (SingleThreadedExecutor); read at start",
+            "single_threaded (SingleThreadedExecutor) or waitset (single-threaded with a "
+            "cached wait set, bounded backlog, lower per-message cost); read at start",
             choices=EXECUTORS,
         ),
     ]
