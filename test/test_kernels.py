@@ -372,3 +372,20 @@ def test_validation_sum_comes_with_the_terms_and_stops_before_lapack():
     huge[0, 0], huge[1, 0] = 1.7e308, 1.7e308  # finite entries, the sum overflows
     e = est.estimate(type(meas)(m, huge, W))
     assert "non-finite" not in e.reason and e.status != "certified"
+
+
+def test_a_kernel_cache_entry_is_stamped_with_the_kernels_it_calls():
+    """The fused SDP call compiles the IPM and the small Cholesky helpers into its own machine
+    code: its cache stamp carries their SHA-256 (computed here independently), so editing
+    kernels/sdp_ipm.py or kernels/small.py recompiles it instead of loading stale code."""
+    import hashlib
+    from pathlib import Path
+
+    from autotight_ros.kernels import sdp_post
+    from autotight_ros.kernels.backend import kernel_dependencies
+
+    deps = kernel_dependencies(sdp_post.__file__)
+    folder = Path(sdp_post.__file__).parent
+    for name in ("sdp_ipm", "small"):
+        assert deps[name] == hashlib.sha256((folder / f"{name}.py").read_bytes()).hexdigest()
+    assert "sdp_post" not in deps and "wahba_fused" not in deps

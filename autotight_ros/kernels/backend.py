@@ -10,7 +10,9 @@ error, not a silent fallback.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import sys
 
 import numba
@@ -40,12 +42,46 @@ def kernel_cache_dir() -> str:
     )
 
 
+_KERNEL_IMPORT = re.compile(
+    r"^[ \t]*from autotight_ros\.kernels(?:\.(\w+))? import[ \t]+(\([^)]*\)|[^\n]*)",
+    re.MULTILINE,
+)
+
+
+def kernel_dependencies(py_file: str) -> dict[str, str]:
+    """SHA-256 of every kernel module that ``py_file`` imports, directly or through another
+    kernel module (by name: ``from autotight_ros.kernels[.m] import ...``). A compiled kernel
+    holds the machine code of the kernels it calls, so its cache entry is stale when any of
+    these change, not only when its own file does."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    out: dict[str, str] = {}
+    todo = [os.path.abspath(py_file)]
+    while todo:
+        path = todo.pop()
+        try:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError:
+            continue
+        for module, names in _KERNEL_IMPORT.findall(text):
+            candidates = [module] if module else re.findall(r"\w+", names)
+            for name in candidates:
+                dep = os.path.join(here, f"{name}.py")
+                if name in out or not os.path.isfile(dep):
+                    continue
+                with open(dep, "rb") as fh:
+                    out[name] = hashlib.sha256(fh.read()).hexdigest()
+                todo.append(dep)
+    return out
+
+
 def _install_cache_locator() -> None:
     """Cache the kernels of this package by *content*, not by file location: numba's own
     locators key the cache directory on the source path, so an installed copy (colcon) would
-    compile everything again (minutes on a loaded 2-core machine). numba already stamps a cache
-    entry with the SHA-256 of the source file; this locator only fixes the directory. Falls back to
-    numba's defaults when that directory is not writable."""
+    compile everything again (minutes on a loaded 2-core machine). numba stamps a cache entry with
+    the SHA-256 of the source file; this locator fixes the directory and adds the SHA-256 of every
+    kernel module the file calls into (:func:`kernel_dependencies`). Falls back to numba's
+    defaults when that directory is not writable."""
     from numba.core import caching
 
     here = os.path.dirname(os.path.abspath(__file__))
@@ -54,6 +90,11 @@ def _install_cache_locator() -> None:
         def __init__(self, py_func, py_file):
             super().__init__(py_func, py_file)
             self._cache_path = kernel_cache_dir()
+
+        def get_source_stamp(self):
+            """numba's stamp of the file (SHA-256) plus those of the kernels it calls."""
+            deps = tuple(sorted(kernel_dependencies(self._py_file).items()))
+            return (super().get_source_stamp(), deps)
 
         @classmethod
         def from_function(cls, py_func, py_file):

@@ -96,7 +96,8 @@ def _adjoint(ptr, ri, ci, vv, y, n):
 def _schur(ptr, ri, ci, vv, X, Sinv):
     """M_ij = <A_i, P_j>, P_j = (X A_j) S^-1: the m blocks X A_j (sparse columns
     v_b X[:, r_b] at column c_b) stacked into one (m n, n) matrix times S^-1 (one GEMM), then
-    gathered at the non-zeros of each A_i; symmetrised."""
+    gathered at the non-zeros of each A_i for i >= j (M is symmetric: <A_i, X A_j S^-1> =
+    <A_j, X A_i S^-1> for symmetric A, X, S), the upper triangle copied."""
     m, n = ptr.shape[0] - 1, X.shape[0]
     Z = np.zeros((m * n, n))
     for j in range(m):
@@ -107,16 +108,15 @@ def _schur(ptr, ri, ci, vv, X, Sinv):
     P = np.dot(Z, Sinv)
     M = np.empty((m, m))
     for j in range(m):
-        for i in range(m):
+        base = j * n
+        for i in range(j, m):
             s = 0.0
             for a in range(ptr[i], ptr[i + 1]):
-                s += vv[a] * P[j * n + ri[a], ci[a]]
+                s += vv[a] * P[base + ri[a], ci[a]]
             M[i, j] = s
-    for i in range(m):
-        for j in range(i):
-            v = 0.5 * (M[i, j] + M[j, i])
-            M[i, j] = v
-            M[j, i] = v
+    for j in range(m):
+        for i in range(j + 1, m):
+            M[j, i] = M[i, j]
     return M
 
 
