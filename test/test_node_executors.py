@@ -116,7 +116,7 @@ def test_parameter_service_changes_a_dynamic_threshold(executor):
 
 def test_executor_parameter_picks_the_executor_and_rejects_unknown_names(capfd):
     declared = {p.name: p for p in STEREO_PARAMS}["executor"]
-    assert declared.default == "single_threaded" and set(declared.choices) == set(EXECUTORS)
+    assert declared.default == "waitset" and set(declared.choices) == set(EXECUTORS)
     for name in EXECUTORS:
         h = NodeHarness(
             StereoLocalizerNode, parameter_overrides=[Parameter("executor", value=name)]
@@ -188,7 +188,7 @@ def test_events_executor_solves_a_parked_message_after_the_queue_without_the_tim
     """EventsExecutor: the parked message is solved by a task queued behind the messages that
     arrived meanwhile, not by the (here: hour-long) timer; SingleThreadedExecutor waits for the
     timer, taking newer messages off the DDS queue meanwhile."""
-    for executor, solved in (("events", True), ("single_threaded", False)):
+    for executor, solved in (("events", True), ("single_threaded", False), ("waitset", False)):
         h, kp = _rig(executor, process_period_s=3600.0)
         try:
             node = h.node

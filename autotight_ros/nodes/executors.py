@@ -5,8 +5,8 @@ callbacks queue ready entities in C++, so a message is dispatched without rebuil
 scanning a wait set of every subscription, timer, service and guard condition in Python per
 ``spin_once`` (what ``SingleThreadedExecutor`` does; ~0.1-0.3 ms per callback with the node's
 ~20 entities, docs/performance.md "Node"). ``single_threaded``: ``rclpy.executors.
-SingleThreadedExecutor``, the classic one and the default (bounded backlog, see
-``DEFAULT_EXECUTOR``). ``waitset``: ``nodes.waitset_executor.WaitSetExecutor``, the
+SingleThreadedExecutor``, the classic one (bounded backlog). ``waitset`` (the default, see
+``DEFAULT_EXECUTOR``): ``nodes.waitset_executor.WaitSetExecutor``, the
 single-threaded model (messages taken from the KEEP_LAST queue, so the backlog stays bounded)
 with its wait set built once and every ready entity served per wait, without rclpy's per-message
 ``Task``. All three run every callback of the node on one thread, so the node code needs no
@@ -20,13 +20,14 @@ from collections.abc import Callable
 from typing import Any
 
 EXECUTORS = ("events", "single_threaded", "waitset")
-#: single_threaded by default: under an input flood that the process cannot keep up with (measured:
-#: 10 kHz for 30 s with tracemalloc slowing Python, ``make overload``) the EventsExecutor queues
-#: every arriving message as an event in an unbounded C++ queue, so latency grew to seconds
-#: (p50 3.3 s, 39 answers in 30 s), while the SingleThreadedExecutor takes from the DDS
-#: KEEP_LAST queue, whose depth bounds the backlog. ``events`` is ~1.6x faster in the closed loop
-#: (1030-1040 vs 600-630 poses/s, docs/performance.md) where the input never outruns the node.
-DEFAULT_EXECUTOR = "single_threaded"
+#: waitset by default: under an input flood that the process cannot keep up with the
+#: EventsExecutor queues every arriving message as an event in an unbounded C++ queue (measured:
+#: 10 kHz for 30 s with tracemalloc, latency grew to seconds, p50 3.3 s), while the
+#: single-threaded executors take from the DDS KEEP_LAST queue, whose depth bounds the backlog.
+#: Of those two, waitset serves every ready entity per wait from a cached wait set, without
+#: rclpy's per-message Task (docs/performance.md, "Node": a lower executor share of the round
+#: trip and, under a 10x flood, answers at the solve rate where single_threaded falls behind).
+DEFAULT_EXECUTOR = "waitset"
 
 
 def events_executor_available() -> bool:
