@@ -3,6 +3,12 @@
 Runs ``cProfile`` over repeated solves of the benchmark instances (20 landmarks / 8 anchors) and
 prints the functions by cumulative time, plus how often each estimator path was taken
 (``Estimate.method``) and the mean of each ``Estimate.timings`` stage.
+
+``--floor`` (Wahba ``local_certify``) instead times, interleaved in one run, one pose end to end,
+the one compiled call of the fused path (``kernels.wahba_fused.local_certify_wahba``) within it,
+and the arithmetic it cannot avoid, each primitive in a compiled loop: the cost matrix of the
+landmarks, one 13x13 symmetric eigen-decomposition (the certificate and the radius share it),
+one 3x3 SVD (the closed-form start), one 10x10 Cholesky solve (a Newton step).
 """
 
 from __future__ import annotations
@@ -52,6 +58,149 @@ def profile(
     return "\n".join(lines) + "\n" + buf.getvalue()
 
 
+def _floor_kernels():
+    """Compiled loops over the primitives of one certified pose (not cached: benchmark only)."""
+    import numba
+
+    from autotight_ros.kernels.small import cholesky_lower, cholesky_solve
+    from autotight_ros.kernels.wahba_terms import wahba_cost_matrix
+
+    @numba.njit
+    def eigh_loop(n, H):
+        s = 0.0
+        for _ in range(n):
+            s += np.linalg.eigh(H)[0][0]
+        return s
+
+    @numba.njit
+    def svd_loop(n, A):
+        s = 0.0
+        for _ in range(n):
+            s += np.linalg.svd(A)[1][0]
+        return s
+
+    @numba.njit
+    def newton_loop(n, A, b):
+        s = 0.0
+        for _ in range(n):
+            L, _ok = cholesky_lower(A)
+            s += cholesky_solve(L, b)[0]
+        return s
+
+    @numba.njit
+    def cost_loop(n, m, p, W):
+        s = 0.0
+        for _ in range(n):
+            s += wahba_cost_matrix(m, p, W)[0, 0]
+        return s
+
+    return eigh_loop, svd_loop, newton_loop, cost_loop
+
+
+def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
+    """Median per pose [us]: the estimate, its fused kernel call, and the primitives (``--floor``)."""
+    import time
+
+    from autotight_ros.estimators import wahba_fused as _ef
+
+    solve = ours.make_ours_wahba("local_certify")
+    insts = stereo_instances(1, 20, n_landmarks)
+    kernel_us: list[float] = []
+    inner = _ef._kf.local_certify_wahba
+
+    def timed(*args):
+        t0 = time.perf_counter()
+        try:
+            return inner(*args)
+        finally:
+            kernel_us.append((time.perf_counter() - t0) * 1e6)
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((13, 13))
+    H = A @ A.T
+    B = rng.standard_normal((10, 10))
+    spd, b = B @ B.T + 10 * np.eye(10), rng.standard_normal(10)
+    m = rng.standard_normal((n_landmarks, 3))
+    W = np.tile(np.eye(3), (n_landmarks, 1, 1))
+    eigh_loop, svd_loop, newton_loop, cost_loop = _floor_kernels()
+    prims = {
+        "eigh 13x13": lambda k: eigh_loop(k, H),
+        "svd 3x3": lambda k: svd_loop(k, A[:3, :3].copy()),
+        "cholesky solve 10x10": lambda k: newton_loop(k, spd, b),
+        f"cost matrix Q ({n_landmarks} landmarks)": lambda k: cost_loop(k, m, m + 0.1, W),
+    }
+    for fn in prims.values():
+        fn(2)
+    for inst in insts[:5]:
+        solve(inst)
+    per: dict[str, list[float]] = {name: [] for name in prims}
+    total_us: list[float] = []
+    _ef._kf.local_certify_wahba = timed
+    try:
+        for k in range(calls):
+            t0 = time.perf_counter()
+            solve(insts[k % len(insts)])
+            total_us.append((time.perf_counter() - t0) * 1e6)
+            if k % 10 == 0:  # the primitives interleaved with the poses (same load)
+                for name, fn in prims.items():
+                    t0 = time.perf_counter()
+                    fn(200)
+                    per[name].append((time.perf_counter() - t0) * 1e6 / 200)
+    finally:
+        _ef._kf.local_certify_wahba = inner
+    total, kern = float(np.median(total_us)), float(np.median(kernel_us))
+    lines = [
+        f"wahba / local_certify, {n_landmarks} landmarks, {calls} poses: median us per pose",
+        f"  estimate (WahbaEstimator.estimate)          {total:8.1f}",
+        f"  compiled call local_certify_wahba           {kern:8.1f}",
+        f"  Python around it (verdict, Estimate)        {total - kern:8.1f}",
+        "arithmetic primitives, median us per call (compiled loop):",
+    ]
+    lines += [f"  {name:<42s}{float(np.median(v)):8.2f}" for name, v in per.items()]
+    return "\n".join(lines)
+
+
+def sdp_route_ab(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
+    """Wahba ``sdp`` per pose with the one compiled SDP call of ``sdp.fast`` against the Python
+    route (``IpmSdp`` + numpy assembly), interleaved pose by pose (``--sdp-ab``)."""
+    import time
+
+    from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
+    from autotight_ros.sdp import fast
+
+    made: list = []
+    init = fast.FastSdpSolver.__init__
+
+    def record(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        made.append((self, self._fused))
+
+    fast.FastSdpSolver.__init__ = record
+    try:
+        est = WahbaEstimator(EstimatorConfig(strategy="sdp"))
+        insts = stereo_instances(1, 20, n_landmarks)
+        for inst in insts[:5]:
+            est.estimate(inst.meas)
+    finally:
+        fast.FastSdpSolver.__init__ = init
+    times: dict[str, list[float]] = {"fused": [], "python": []}
+    for k in range(calls):
+        for route in ("fused", "python") if k % 2 == 0 else ("python", "fused"):
+            for solver, fused in made:
+                solver._fused = fused if route == "fused" else None
+            t0 = time.perf_counter()
+            est.estimate(insts[k % len(insts)].meas)
+            times[route].append((time.perf_counter() - t0) * 1e3)
+    for solver, fused in made:
+        solver._fused = fused
+    f, p = float(np.median(times["fused"])), float(np.median(times["python"]))
+    return (
+        f"wahba / sdp, {n_landmarks} landmarks, {calls} poses per route, interleaved: "
+        f"p50 {f:.3f} ms with the compiled SDP call, {p:.3f} ms with the Python route "
+        f"(ratio {f / p:.2f})"
+    )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.profile_ours", description=__doc__.split("\n")[0]
@@ -63,7 +212,19 @@ def main(argv=None) -> int:
     parser.add_argument("--calls", type=int, default=300)
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--landmarks", type=int, default=WAHBA_LANDMARKS)
+    parser.add_argument(
+        "--floor", action="store_true", help="local_certify against its arithmetic (Wahba)"
+    )
+    parser.add_argument(
+        "--sdp-ab", action="store_true", help="Wahba sdp: compiled SDP call vs Python route"
+    )
     args = parser.parse_args(argv)
+    if args.sdp_ab:
+        print(sdp_route_ab(args.calls, args.landmarks))
+        return 0
+    if args.floor:
+        print(floor_profile(args.calls, args.landmarks))
+        return 0
     print(profile(args.case, args.strategy, args.calls, args.top, args.landmarks))
     return 0
 
