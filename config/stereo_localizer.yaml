@@ -41,7 +41,7 @@
     stamp_reset_s: 10.0          # s; a stamp this far before the newest restarts the ordering
     max_stamp_ahead_s: 60.0      # s; a stamp this far after the node clock is rejected alone
     max_stamp_jump_s: 1.0        # s; a larger forward jump sets the ordering only once the next input confirms it
-    executor: single_threaded    # single_threaded | events (EventsExecutor, faster, unbounded backlog under floods); ros2 run only
+    executor: waitset    # waitset | single_threaded | events (unbounded backlog); ros2 run only
     # Frames (REP-103/105): the pose published is base_frame's (camera_frame's when empty).
     camera_frame: camera_left_optical
     base_frame: ""
