@@ -27,6 +27,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.task import Task
@@ -103,6 +104,25 @@ class WaitSetExecutor(Executor):
             return
         if self._dirty or self._wait_set is None:
             self._rebuild()
+        try:
+            ws = self._filled()
+        except InvalidHandle:  # destroyed since the last rebuild without a wake: rebuild now
+            self._rebuild()
+            ws = self._filled()
+        ws.wait(timeout_sec_to_nsec(timeout_sec))
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        try:
+            self._dispatch(ws)
+        except InvalidHandle:
+            # an entity was destroyed by a callback of this dispatch (the executor was woken, so
+            # the next spin rebuilds the wait set without it); what is still ready is served then
+            self._dirty = True
+
+    def _filled(self) -> Any:
+        """The cached wait set with every entity added again (rcl clears it after a wait)."""
         ws = self._wait_set
         ws.clear_entities()
         for sub in self._subs:
@@ -119,12 +139,7 @@ class WaitSetExecutor(Executor):
         ws.add_guard_condition(self._sigint_gc.handle)
         for wt in self._waitables:
             wt.add_to_wait_set(ws)
-        ws.wait(timeout_sec_to_nsec(timeout_sec))
-        if self._is_shutdown:
-            return
-        if not self._context.ok():
-            raise ExternalShutdownException()
-        self._dispatch(ws)
+        return ws
 
     def spin_once_until_future_complete(self, future: Any, timeout_sec: Any = None) -> None:
         future.add_done_callback(lambda _: self.wake())
