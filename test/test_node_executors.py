@@ -1,4 +1,4 @@
-"""The node works end to end over DDS under both executors (keypoints in, pose
+"""The node works end to end over DDS under every executor (keypoints in, pose
 and certificate out, the processing timer, run-time parameter changes through the parameter
 service), the ``executor`` parameter picks the one ``ros2 run`` spins, the message-info callback
 adapter takes both call forms, and visualisation outputs are built only for subscribers."""
@@ -116,7 +116,7 @@ def test_parameter_service_changes_a_dynamic_threshold(executor):
 
 def test_executor_parameter_picks_the_executor_and_rejects_unknown_names(capfd):
     declared = {p.name: p for p in STEREO_PARAMS}["executor"]
-    assert declared.default == "single_threaded" and set(declared.choices) == set(EXECUTORS)
+    assert declared.default == "waitset" and set(declared.choices) == set(EXECUTORS)
     for name in EXECUTORS:
         h = NodeHarness(
             StereoLocalizerNode, parameter_overrides=[Parameter("executor", value=name)]
@@ -124,7 +124,8 @@ def test_executor_parameter_picks_the_executor_and_rejects_unknown_names(capfd):
         try:
             ex = node_executor(h.node)
             kind = type(ex).__name__
-            assert kind == ("EventsExecutor" if name == "events" else "SingleThreadedExecutor")
+            expected = {"events": "EventsExecutor", "waitset": "WaitSetExecutor"}
+            assert kind == expected.get(name, "SingleThreadedExecutor")
             ex.shutdown()
         finally:
             h.close()
@@ -187,7 +188,7 @@ def test_events_executor_solves_a_parked_message_after_the_queue_without_the_tim
     """EventsExecutor: the parked message is solved by a task queued behind the messages that
     arrived meanwhile, not by the (here: hour-long) timer; SingleThreadedExecutor waits for the
     timer, taking newer messages off the DDS queue meanwhile."""
-    for executor, solved in (("events", True), ("single_threaded", False)):
+    for executor, solved in (("events", True), ("single_threaded", False), ("waitset", False)):
         h, kp = _rig(executor, process_period_s=3600.0)
         try:
             node = h.node
