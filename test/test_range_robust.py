@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -194,6 +195,16 @@ def test_calibrate_cli_writes_a_loadable_calibration_file(tmp_path):
     est = np.array([cal.bias[a] for a in bias]) - np.array(list(bias.values()))
     assert np.ptp(est) < 0.05
     assert all(0 < v < 0.1 for v in cal.sigma.values())
+    # the bag carries the true tag position: the floor was fitted, and it is small here (no
+    # position-level error was simulated)
+    assert cal.position_sigma is None or cal.position_sigma < 0.03
+    # a mocap that is 8 cm off the antenna: the floor grows to cover it
+    moved = [dataclasses.replace(s, gt_position=s.gt_position + [0.08, 0.0, 0.0]) for s in samples]
+    bag = tmp_path / "moved.mcap"
+    write_recording(Recording(name="r", source="test", anchors=amap, ranges=moved), bag)
+    assert calibrate_cli.main([str(bag), "--node", "range", "--out", str(out)]) == 0
+    params = yaml.safe_load(out.read_text())["range_localizer"]["ros__parameters"]
+    assert load_range_calibration(params["calibration_file"]).position_sigma > 0.03
 
 
 def test_variance_factor_widens_never_shrinks():
@@ -282,3 +293,45 @@ def test_compiled_subset_fits_match_the_numpy_oracle():
         x_o, c_o, e_o = oracle.fit_subsets(A, r, s, masks, start)
         assert np.allclose(x_k, x_o, atol=1e-7) and np.allclose(c_k, c_o, rtol=1e-7, atol=1e-9)
         assert np.allclose(e_k, e_o, atol=1e-6)
+
+
+def test_position_floor_fit_recovers_a_known_floor_and_is_zero_without_one():
+    from autotight_ros.calibration.range_position_floor import fit_position_floor
+
+    rng = np.random.default_rng(5)
+    n = 4000
+    L = rng.uniform(0.02, 0.1, size=(n, 3))
+    covs = np.einsum("ni,ij->nij", L * L, np.eye(3))
+    clean = rng.normal(size=(n, 3)) * L
+    zero = fit_position_floor(clean, covs)
+    assert zero.sigma_m < 0.01 and zero.coverage99_after > 0.98
+    p0 = 0.06
+    shifted = clean + p0 * rng.normal(size=(n, 3))  # a position error the covariance misses
+    f = fit_position_floor(shifted, covs)
+    assert f.sigma_m == pytest.approx(p0, rel=0.15)
+    assert f.coverage99_before < 0.9 < 0.98 < f.coverage99_after
+    with pytest.raises(ValueError):
+        fit_position_floor(clean[:5], covs[:5])
+
+
+def test_position_floor_in_file_and_covariance(tmp_path):
+    cal = calibration_from_data({**GOOD, "position_sigma_m": 0.05})
+    back = load_range_calibration(write_range_calibration(tmp_path / "c.yaml", cal))
+    assert back.position_sigma == pytest.approx(0.05)
+    assert calibration_from_data(GOOD).position_sigma is None
+    for bad in (0.0, -0.1, float("nan"), "x", 11.0):
+        with pytest.raises(CalibrationFileError, match="position_sigma_m"):
+            calibration_from_data({**GOOD, "position_sigma_m": bad})
+    with pytest.raises(ValueError):
+        RobustRangeConfig(position_sigma_m=-1.0)
+    rng = np.random.default_rng(2)
+    amap, x = _scene(rng, 8)
+    sig = np.full(8, 0.05)
+    r = np.linalg.norm(amap.points - x, axis=1) + sig * rng.normal(size=8)
+    base = RobustRangeLocalizer(RangeLocalizer(amap, EstimatorConfig()))
+    floor = RobustRangeLocalizer(
+        RangeLocalizer(amap, EstimatorConfig()), RobustRangeConfig(position_sigma_m=0.1)
+    )
+    e0, e1 = base.localize(amap.ids, r, sigmas=sig), floor.localize(amap.ids, r, sigmas=sig)
+    assert e0.trusted == e1.trusted and np.allclose(e0.position, e1.position)
+    np.testing.assert_allclose(e1.covariance - e0.covariance, 0.01 * np.eye(3), atol=1e-12)

@@ -8,12 +8,15 @@ pixel_correlation, ransac}``) that the node (``--ros-args --params-file``) and `
 ``calibration/range_noise.py``; writes the per-anchor calibration file
 (``calibration/range_calibration_file.py``: bias and sigma per anchor; ``--calibration-out``,
 default ``<out stem>.calibration.yaml`` beside ``--out``) and a params YAML that sets
-``range_localizer.range_sigma`` and ``range_localizer.calibration_file`` (absolute path).
+``range_localizer.range_sigma`` and ``range_localizer.calibration_file`` (absolute path). When the
+bag carries a ground-truth tag position (a mocap run), the file also gets ``position_sigma_m``, the
+position-level error floor of ``calibration/range_position_floor.py``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -103,8 +106,32 @@ def _range(rec, args) -> tuple[dict, dict]:
     )
     from autotight_ros.calibration.range_calibration_file import write_range_calibration
 
+    cal, floor = noise.calibration(), None
+    if any(r.gt_position is not None for r in rec.ranges):  # a mocap run: fit the position floor
+        import numpy as np
+
+        from autotight_ros.calibration.range_position_floor import measure_position_floor
+
+        gt = np.array(
+            [np.nan * np.ones(3) if r.gt_position is None else r.gt_position for r in rec.ranges],
+            dtype=float,
+        )
+        var = np.array([r.variance for r in rec.ranges], dtype=float)
+        try:
+            floor = measure_position_floor(
+                rec.anchors,
+                [r.anchor_id for r in rec.ranges],
+                [r.range for r in rec.ranges],
+                np.sqrt(np.where(var > 0, var, noise.sigma**2)),
+                gt,
+                cal,
+            )
+        except ValueError as err:
+            print(f"autotight-calibrate: no position floor: {err}", file=sys.stderr)
+        if floor is not None and floor.sigma_m > 0:
+            cal = dataclasses.replace(cal, position_sigma=floor.sigma_m)
     cal_path = args.calibration_out or args.out.with_name(args.out.stem + ".calibration.yaml")
-    cal_path = write_range_calibration(cal_path, noise.calibration()).resolve()
+    cal_path = write_range_calibration(cal_path, cal).resolve()
     params = {"range_sigma": float(noise.sigma), "calibration_file": str(cal_path)}
     report = {
         "node": "range",
@@ -113,6 +140,7 @@ def _range(rec, args) -> tuple[dict, dict]:
         "sigma_m": {str(k): v for k, v in noise.sigma_by_anchor.items()},
         "n_windows": noise.n_windows,
         "converged": noise.converged,
+        "position_floor": None if floor is None else dataclasses.asdict(floor),
     }
     return params, report
 

@@ -71,8 +71,10 @@ def _package(anchor_map, robust: bool, calibration):
         RobustRangeLocalizer,
     )
 
+    floor = 0.0 if calibration is None else float(calibration.position_sigma or 0.0)
     loc = RobustRangeLocalizer(
-        RangeLocalizer(anchor_map, EstimatorConfig()), RobustRangeConfig(enabled=robust)
+        RangeLocalizer(anchor_map, EstimatorConfig()),
+        RobustRangeConfig(enabled=robust, position_sigma_m=floor),
     )
 
     def solve(ids, r, s):
@@ -172,6 +174,31 @@ def summarise(out: list[tuple]) -> dict:
     }
 
 
+def with_position_floor(rec, readings, cal):
+    """``cal`` with the position floor (calibration/range_position_floor.py) fitted on
+    ``readings`` (those with a ground-truth tag position) of ``rec``."""
+    import dataclasses
+
+    from autotight_ros.calibration.range_position_floor import measure_position_floor
+
+    gt = np.array(
+        [r.gt_position if r.gt_position is not None else (math.nan,) * 3 for r in readings], float
+    )
+    try:
+        floor = measure_position_floor(
+            rec.anchors,
+            [r.anchor_id for r in readings],
+            [r.range for r in readings],
+            _sigmas([r.variance for r in readings], 0.1),
+            gt,
+            cal,
+        )
+    except ValueError as err:  # too few trusted fixes with truth: no floor, said so
+        print(f"range_robust_eval: {rec.name}: no position floor ({err})", file=sys.stderr)
+        return cal
+    return dataclasses.replace(cal, position_sigma=floor.sigma_m if floor.sigma_m > 0 else None)
+
+
 def evaluate_run(
     root: Path,
     run: str,
@@ -179,6 +206,7 @@ def evaluate_run(
     calib_split: float = 0.5,
     max_windows: int | None = None,
     methods=None,
+    position_floor: bool = True,
 ) -> list[dict]:
     """Rows (one per protocol x method x half) for one STAR-loc UWB run."""
     from autotight_ros.bags.convert_starloc import convert_starloc
@@ -192,6 +220,8 @@ def evaluate_run(
     first = [s for s in rec.ranges if s.stamp_ns <= t_split]
     noise = calibrate_ranges(rec.anchors, [s.anchor_id for s in first], [s.range for s in first])
     cal = noise.calibration()
+    if position_floor:  # fitted against the mocap tag position of the first half only
+        cal = with_position_floor(rec, first, cal)
     rng = np.random.default_rng(seed)
     protocols = {"all": np.array(heard)}
     if len(heard) > 4:
@@ -239,6 +269,7 @@ def evaluate_run(
                     "anchors": len(ids),
                     "part": half,
                     "method": name,
+                    "position_floor_m": float(cal.position_sigma or 0.0) if "calib" in name else 0.0,
                 }
                 row.update(summarise(out))
                 rows.append(row)
@@ -261,6 +292,7 @@ COLS = (
     "ellipse99_coverage",
     "p50_ms",
     "percent_consensus_outliers",
+    "position_floor_m",
 )
 
 

@@ -6,6 +6,7 @@ Written by ``autotight-calibrate BAG --node range`` and read by the range node (
     format: autotight_range_calibration
     version: 1
     default_sigma_m: 0.08          # anchors absent from ``anchors`` (optional, > 0)
+    position_sigma_m: 0.045        # position-level error floor (optional, > 0; see below)
     anchors:
       - {id: 4, bias_m: 0.031, sigma_m: 0.07}
       - {id: 5, bias_m: -0.012, sigma_m: 0.09}
@@ -14,6 +15,12 @@ Applied per range before solving: ``r' = r - bias_m`` and sigma ``sigma_m`` (the
 calibration, ``calibration/range_noise.py``: ``r = |x - a| + b_a + N(0, sigma_a^2)``). Every value
 is checked: integer ids >= 0 without repeats, finite numbers, ``0 < sigma_m <= MAX_SIGMA_M``,
 ``|bias_m| <= MAX_ABS_BIAS_M``; anything else raises :class:`CalibrationFileError` naming the entry.
+
+``position_sigma_m`` (optional): the sigma of a position-level error that no range residual shows
+(anchor survey, antenna phase centres, the frame of the map): the node adds
+``position_sigma_m^2 I`` to the covariance of every fix (``RobustRangeConfig.position_sigma_m``).
+``autotight-calibrate`` estimates it when the bag carries a ground-truth tag position
+(``calibration/range_position_floor.py``).
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ class RangeCalibration:
     sigma: Mapping[int, float] = field(default_factory=dict)
     default_sigma: float | None = None
     source: str = ""
+    position_sigma: float | None = None  # position-level error floor [m] (module docstring)
 
     def apply(self, anchor_ids, ranges, sigmas) -> tuple[np.ndarray, np.ndarray]:
         """(ranges - bias, per-anchor sigmas); unknown anchors keep their range and the given
@@ -70,6 +78,8 @@ class RangeCalibration:
         data: dict[str, Any] = {"format": FORMAT, "version": VERSION}
         if self.default_sigma is not None:
             data["default_sigma_m"] = float(self.default_sigma)
+        if self.position_sigma is not None:
+            data["position_sigma_m"] = float(self.position_sigma)
         data["anchors"] = [
             {
                 "id": int(a),
@@ -101,7 +111,7 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
     """Validated :class:`RangeCalibration` of parsed YAML ``data`` (module docstring)."""
     if not isinstance(data, dict):
         raise CalibrationFileError(f"{source}: top level must be a mapping")
-    unknown = set(data) - {"format", "version", "default_sigma_m", "anchors"}
+    unknown = set(data) - {"format", "version", "default_sigma_m", "position_sigma_m", "anchors"}
     if unknown:
         raise CalibrationFileError(f"{source}: unknown keys {sorted(map(str, unknown))}")
     if data.get("format") != FORMAT:
@@ -114,6 +124,11 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
         None
         if data.get("default_sigma_m") is None
         else _sigma(data["default_sigma_m"], f"{source}: default_sigma_m")
+    )
+    floor = (
+        None
+        if data.get("position_sigma_m") is None
+        else _sigma(data["position_sigma_m"], f"{source}: position_sigma_m")
     )
     entries = data.get("anchors")
     if not isinstance(entries, list) or not entries:
@@ -139,7 +154,9 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
         bias[a] = b
         if "sigma_m" in e:
             sigma[a] = _sigma(e["sigma_m"], f"{where} (anchor {a}) sigma_m")
-    return RangeCalibration(bias=bias, sigma=sigma, default_sigma=default, source=source)
+    return RangeCalibration(
+        bias=bias, sigma=sigma, default_sigma=default, source=source, position_sigma=floor
+    )
 
 
 def load_range_calibration(path) -> RangeCalibration:

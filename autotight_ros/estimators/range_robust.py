@@ -66,6 +66,7 @@ class RobustRangeConfig:
     unique_m: float = 1.0  # a consistent leave-one-out fix this far away: ambiguous
     nlos_only: bool = True  # reject only ranges that are too long (NLOS), never short ones
     seed: int = 0
+    position_sigma_m: float = 0.0  # position-level error floor added to every covariance
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -74,6 +75,8 @@ class RobustRangeConfig:
             raise ValueError("min_inliers must be >= 4 (a unique 3-D fix)")
         if not 0.0 < self.range_gate_level < 1.0:
             raise ValueError("range_gate_level must lie in (0, 1)")
+        if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m >= 0.0):
+            raise ValueError("position_sigma_m must be finite and >= 0")
         if self.max_subsets < 1 or self.ransac_iterations < 1 or self.max_certify < 1:
             raise ValueError("max_subsets, ransac_iterations and max_certify must be >= 1")
 
@@ -149,6 +152,7 @@ class RobustRangeLocalizer:
         est = self._localize(anchor_ids, ranges, stamp, sigmas)
         if self.config.enabled:
             variance_factor(est)
+        add_position_floor(est, self.config.position_sigma_m)
         return est
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
@@ -343,6 +347,14 @@ def variance_factor(est: Estimate) -> float:
     f = max(1.0, float(est.chi2) / float(est.chi2_dof))
     est.covariance = np.asarray(est.covariance, float) * f
     return f
+
+
+def add_position_floor(est: Estimate, sigma_m: float) -> None:
+    """Covariance + sigma_m^2 I: a position-level error (anchor survey, antenna phase centres,
+    map frame) that shifts the fix without showing in any range residual, so neither the chi-square
+    nor the variance factor can see it (calibration/range_position_floor.py measures it)."""
+    if est.covariance is not None and sigma_m > 0.0:
+        est.covariance = np.asarray(est.covariance, float) + sigma_m * sigma_m * np.eye(3)
 
 
 def _note(est: Estimate, text: str) -> None:

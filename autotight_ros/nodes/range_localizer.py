@@ -202,6 +202,9 @@ class RangeLocalizerNode(LocalizerNode):
                 RobustRangeConfig(
                     enabled=bool(self.params["robust"]),
                     max_outlier_fraction=float(self.params["max_outlier_fraction"]),
+                    position_sigma_m=float(
+                        getattr(self._calibration, "position_sigma", None) or 0.0
+                    ),
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
