@@ -335,3 +335,33 @@ def test_position_floor_in_file_and_covariance(tmp_path):
     e0, e1 = base.localize(amap.ids, r, sigmas=sig), floor.localize(amap.ids, r, sigmas=sig)
     assert e0.trusted == e1.trusted and np.allclose(e0.position, e1.position)
     np.testing.assert_allclose(e1.covariance - e0.covariance, 0.01 * np.eye(3), atol=1e-12)
+
+
+def test_uncalibrated_gate_refuses_fixes_an_unknown_common_offset_leaves_open():
+    from autotight_ros.estimators.range_robust import offset_free_semi_axis
+
+    rng = np.random.default_rng(4)
+    spread = np.column_stack(
+        [rng.uniform(-4, 4, 8), rng.uniform(-4, 4, 8), [0.2, 3.0, 0.4, 2.8, 0.3, 2.9, 1.5, 0.1]]
+    )
+    high = spread.copy()
+    high[:, 2] = [2.0, 3.0, 2.2, 2.8, 2.4, 2.9, 2.5, 2.1]  # all above the tag: z trades with b
+    x = np.array([0.3, -0.4, 0.3])
+    sig = np.full(8, 0.2)
+    s1 = offset_free_semi_axis(spread, sig, x)
+    assert np.isfinite(s1) and offset_free_semi_axis(spread, 2 * sig, x) == pytest.approx(2 * s1)
+    assert offset_free_semi_axis(spread[:4], sig[:4], x) == np.inf  # x and b need 5 ranges
+    for pts, trusted in ((spread, True), (high, False)):
+        amap = PointMap(ids=np.arange(8), points=pts)
+        r = np.linalg.norm(pts - x, axis=1) + 0.01 * rng.normal(size=8)
+        gated = RobustRangeLocalizer(
+            RangeLocalizer(amap, EstimatorConfig()), RobustRangeConfig(offset_free_max_m=1.0)
+        ).localize(amap.ids, r, sigmas=sig)
+        plain = RobustRangeLocalizer(RangeLocalizer(amap, EstimatorConfig())).localize(
+            amap.ids, r, sigmas=sig
+        )
+        assert plain.trusted
+        assert gated.trusted == trusted
+        if not trusted:
+            assert gated.certified and gated.confident is False
+            assert "uncalibrated" in gated.reason

@@ -29,6 +29,7 @@ import numpy as np
 
 RUNS = ("loop-2d-fast_s1", "loop-2d_s5", "loop-3d_s5")
 ELLIPSE_99 = 11.344866730144373  # chi2.ppf(0.99, 3)
+UNCALIBRATED_MAX_M = 1.0  # the range node's uncalibrated_max_error_m default
 PEERS = ("scipy_linear", "scipy_soft_l1", "scipy_cauchy", "ransac_anchors")
 
 
@@ -74,7 +75,11 @@ def _package(anchor_map, robust: bool, calibration):
     floor = 0.0 if calibration is None else float(calibration.position_sigma or 0.0)
     loc = RobustRangeLocalizer(
         RangeLocalizer(anchor_map, EstimatorConfig()),
-        RobustRangeConfig(enabled=robust, position_sigma_m=floor),
+        RobustRangeConfig(
+            enabled=robust,
+            position_sigma_m=floor,
+            offset_free_max_m=UNCALIBRATED_MAX_M if calibration is None else 0.0,
+        ),
     )
 
     def solve(ids, r, s):

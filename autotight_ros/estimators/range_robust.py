@@ -49,6 +49,7 @@ from autotight_ros.types import Estimate, Status
 ROBUST_TLS = "tls-certified"
 ROBUST_CONSENSUS = "consensus"
 ROBUST_NONE = "none"
+CHI2_3_99 = 11.344866730144373  # chi2(3) 0.99 quantile: the published 99 % ellipse
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,9 @@ class RobustRangeConfig:
     nlos_only: bool = True  # reject only ranges that are too long (NLOS), never short ones
     seed: int = 0
     position_sigma_m: float = 0.0  # position-level error floor added to every covariance
+    # uncalibrated ranges: the 99 % ellipse of the fix with an unknown common range offset must
+    # lie within this many metres, else not trusted (0: no such gate; see offset_free_semi_axis)
+    offset_free_max_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -75,8 +79,10 @@ class RobustRangeConfig:
             raise ValueError("min_inliers must be >= 4 (a unique 3-D fix)")
         if not 0.0 < self.range_gate_level < 1.0:
             raise ValueError("range_gate_level must lie in (0, 1)")
-        if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m >= 0.0):
-            raise ValueError("position_sigma_m must be finite and >= 0")
+        for name in ("position_sigma_m", "offset_free_max_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0")
         if self.max_subsets < 1 or self.ransac_iterations < 1 or self.max_certify < 1:
             raise ValueError("max_subsets, ransac_iterations and max_certify must be >= 1")
 
@@ -153,7 +159,27 @@ class RobustRangeLocalizer:
         if self.config.enabled:
             variance_factor(est)
         add_position_floor(est, self.config.position_sigma_m)
+        if self.config.offset_free_max_m > 0.0 and est.trusted:
+            self._offset_gate(est, anchor_ids, ranges, sigmas)
         return est
+
+    def _offset_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
+        """Not trusted (``confident = False``, reason) when the fix of the inliers is not
+        determined to ``offset_free_max_m`` once a common range offset is unknown."""
+        data = self._clean(anchor_ids, ranges, sigmas)
+        if data is None:
+            return
+        ids, A, _, s = data
+        keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+        semi = offset_free_semi_axis(A[keep], s[keep], np.asarray(est.position, float))
+        limit = self.config.offset_free_max_m
+        if not semi <= limit:
+            est.confident = False
+            _note(
+                est,
+                f"uncalibrated: with a common range offset unknown (no calibration file) the "
+                f"99 % ellipse reaches {semi:.2f} m > {limit:g} m; not trusted",
+            )
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
@@ -347,6 +373,27 @@ def variance_factor(est: Estimate) -> float:
     f = max(1.0, float(est.chi2) / float(est.chi2_dof))
     est.covariance = np.asarray(est.covariance, float) * f
     return f
+
+
+def offset_free_semi_axis(anchors, sigmas, position) -> float:
+    """Largest semi-axis [m] of the 99 % ellipse of a range fix whose ranges share one unknown
+    offset b (``r_k = |x - a_k| + b + e_k``: an uncalibrated antenna delay, the usual UWB bias):
+    the position block of the inverse Gauss-Newton information of (x, b) (paper 000 eq 26 with
+    b a nuisance); inf when (x, b) is not determined."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    x = np.asarray(position, float).reshape(1, 3)
+    d = np.linalg.norm(x - A, axis=1, keepdims=True)
+    if len(A) < 5 or not np.all(d > 0):
+        return math.inf
+    J = np.hstack([(x - A) / d, np.ones((len(A), 1))])
+    w = 1.0 / np.asarray(sigmas, float).reshape(-1) ** 2
+    info = (J * w[:, None]).T @ J
+    try:
+        cov = np.linalg.inv(info)[:3, :3]
+    except np.linalg.LinAlgError:
+        return math.inf
+    lam = float(np.max(np.linalg.eigvalsh(0.5 * (cov + cov.T))))
+    return math.sqrt(CHI2_3_99 * lam) if lam > 0 and math.isfinite(lam) else math.inf
 
 
 def add_position_floor(est: Estimate, sigma_m: float) -> None:

@@ -97,6 +97,14 @@ RANGE_PARAMS = (
             at_least=0.0,
             at_most=0.49,
         ),
+        Param(
+            "uncalibrated_max_error_m",
+            1.0,
+            "without calibration_file: a fix is trusted only when its 99 % ellipse, with a "
+            "common range offset unknown, lies within this many m (0: no such gate)",
+            at_least=0.0,
+            at_most=1e3,
+        ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 )
@@ -204,6 +212,11 @@ class RangeLocalizerNode(LocalizerNode):
                     max_outlier_fraction=float(self.params["max_outlier_fraction"]),
                     position_sigma_m=float(
                         getattr(self._calibration, "position_sigma", None) or 0.0
+                    ),
+                    offset_free_max_m=(
+                        0.0
+                        if self._calibration is not None
+                        else float(self.params["uncalibrated_max_error_m"])
                     ),
                 ),
             )
