@@ -11,6 +11,10 @@ its 8 best cells (numpy / scipy only, nothing of the package). A *false certific
 fix whose cost the oracle beats by more than 1e-6 (1 + cost) at a point farther than the published
 radius (and 1 cm) away. Also reported: trusted fixes farther than 1 m from the truth, and trusted
 fixes that kept an NLOS range among their inliers.
+
+Half the instances take the node's uncalibrated route: every range also carries one common
+offset (0..0.25 m, an uncalibrated antenna delay) and the gate ``offset_free_max_m = 1`` of the
+range node without a calibration file is on (family name ``uncal``).
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ def oracle_min(A, r, s):
 
 def run(n: int, seed: int) -> dict:
     from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
-    from autotight_ros.estimators.range_robust import RobustRangeLocalizer
+    from autotight_ros.estimators.range_robust import RobustRangeConfig, RobustRangeLocalizer
     from autotight_ros.types import PointMap
 
     rng = np.random.default_rng(seed)
@@ -81,10 +85,16 @@ def run(n: int, seed: int) -> dict:
         k = int(np.floor(frac * na))
         bad = rng.choice(na, k, replace=False)
         r[bad] += rng.uniform(0.3, 2.5, k)
+        uncal = bool(rng.integers(0, 2))
+        if uncal:
+            r += rng.uniform(0.0, 0.25)
         ids = np.arange(na)
-        loc = RobustRangeLocalizer(RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig()))
+        loc = RobustRangeLocalizer(
+            RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig()),
+            RobustRangeConfig(offset_free_max_m=1.0 if uncal else 0.0),
+        )
         e = loc.localize(ids, r, sigmas=s)
-        fam = f"N={na} out={int(100 * frac)}%"
+        fam = f"N={na} out={int(100 * frac)}%" + (" uncal" if uncal else "")
         fr = rows["by_family"].setdefault(fam, {"instances": 0, "trusted": 0, "false": 0})
         rows["instances"] += 1
         fr["instances"] += 1

@@ -33,6 +33,7 @@ sizes measured, docs/range-robust.md).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -122,6 +123,16 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
+@functools.lru_cache(maxsize=256)
+def leave_k_out(n: int, k: int) -> np.ndarray:
+    """(C(n, k), n) read-only masks, every way of leaving k of n out (itertools order)."""
+    masks = np.ones((math.comb(n, k), n), dtype=bool)
+    for row, drop in enumerate(itertools.combinations(range(n), k)):
+        masks[row, list(drop)] = False
+    masks.setflags(write=False)
+    return masks
+
+
 def tls_cost(anchors, ranges, sigmas, position, cbar2: float) -> float:
     """Paper 000 eq (36) for ranges: sum_k min(((r_k - |x - a_k|) / sigma_k)^2, cbar^2)."""
     e = (
@@ -182,34 +193,47 @@ class RobustRangeLocalizer:
             )
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
-        est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
         cfg = self.config
-        if not cfg.enabled:
-            est.robust = ROBUST_NONE
-            return est
-        if not est.ok:
-            est.robust = ROBUST_NONE
-            return est
-        data = self._clean(anchor_ids, ranges, sigmas)
-        if est.consistent is None or data is None:
-            est.robust = ROBUST_NONE
-            _note(est, "robust: no range sigmas, the consensus cannot gate")
-            return est
-        ids, A, r, s = data
-        e_all = (r - np.linalg.norm(A - np.asarray(est.position, float).reshape(1, 3), axis=1)) / s
-        if est.consistent and float(np.max(e_all * e_all)) <= self.gate1:
-            # every range within its gate: nothing to reject; the fix stands as it is
-            est.robust = ROBUST_CONSENSUS if est.trusted else ROBUST_NONE
-            self._mirror_note(est, anchor_ids, ranges, sigmas)
-            return est
-        best = self._search(A, r, s, np.asarray(est.position, float))
+        data = self._clean(anchor_ids, ranges, sigmas) if cfg.enabled else None
+        est = None
+        if data is not None and len(data[2]) > cfg.min_inliers:
+            # pre-screen by the compiled fit of every anchor: a window whose fit fails the
+            # chi-square or a one-range gate goes to the search at once, and the certified
+            # all-anchor fix is solved only if a fallback below needs it
+            ids, A, r, s = data
+            X, chi2, res = fit_subsets(A, r, s, np.ones((1, len(r)), dtype=bool))
+            clean = chi2[0] <= chi2_bound(len(r) - 3, self.level)
+            start = X[0]
+            if clean and float(np.max(res[0] * res[0])) <= self.gate1:
+                start = None
+        else:
+            start = None
+        if start is None:
+            est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            if not cfg.enabled or not est.ok:
+                est.robust = ROBUST_NONE
+                return est
+            if est.consistent is None or data is None:
+                est.robust = ROBUST_NONE
+                _note(est, "robust: no range sigmas, the consensus cannot gate")
+                return est
+            ids, A, r, s = data
+            start = np.asarray(est.position, float).reshape(3)
+            e_all = (r - np.linalg.norm(A - start.reshape(1, 3), axis=1)) / s
+            if est.consistent and float(np.max(e_all * e_all)) <= self.gate1:
+                # every range within its gate: nothing to reject; the fix stands as it is
+                est.robust = ROBUST_CONSENSUS if est.trusted else ROBUST_NONE
+                self._mirror_note(est, anchor_ids, ranges, sigmas)
+                return est
+        n_rej = len(np.asarray(anchor_ids).reshape(-1)) - len(ids)
+        best = self._search(A, r, s, start)
         first = None
         for mask, res in best[: cfg.max_certify]:
             e = self.base.localize(ids[mask], r[mask], stamp=stamp, sigmas=s[mask])
             drop = ~mask
             e.robust = ROBUST_CONSENSUS
             e.outlier_ids = [int(i) for i in ids[drop]]
-            e.n_rejected = est.n_rejected
+            e.n_rejected = n_rej
             extra = ", ".join(
                 f"{int(i)}: {res[k] * s[k]:+.2f} m" for k, i in zip(np.flatnonzero(drop), ids[drop])
             )
@@ -235,6 +259,11 @@ class RobustRangeLocalizer:
         if first is not None and first.ok:  # inliers found, their fix is not trusted: say why
             self._mirror_note(first, ids[best[0][0]], r[best[0][0]], s[best[0][0]])
             return first
+        if est is None:  # the pre-screen skipped it: the certified fix of every anchor now
+            est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            if not est.ok or est.consistent is None:
+                est.robust = ROBUST_NONE
+                return est
         if est.trusted:  # consistent; no subset explains the large range better
             est.robust = ROBUST_CONSENSUS
             self._mirror_note(est, anchor_ids, ranges, sigmas)
@@ -296,9 +325,7 @@ class RobustRangeLocalizer:
             return self._ransac(A, r, s, kmax)
         found = []  # (TLS cost: inlier chi2 + k cbar^2, not NLOS-like, chi2, mask, residuals)
         for k in range(1, kmax + 1):
-            masks = np.ones((math.comb(n, k), n), dtype=bool)
-            for row, drop in enumerate(itertools.combinations(range(n), k)):
-                masks[row, list(drop)] = False
+            masks = leave_k_out(n, k)
             _, chi2, res = fit_subsets(A, r, s, masks, start)
             sq = res * res
             inl_ok = np.all(np.where(masks, sq, 0.0) <= self.gate1, axis=1)
