@@ -33,7 +33,7 @@
     calibration_file: ""         # per-anchor bias/sigma YAML (autotight-calibrate --node range)
     robust: true                 # NLOS-robust consensus over anchors (docs/range-robust.md)
     max_outlier_fraction: 0.4    # robust: at most this fraction of a window's ranges rejected
-    uncalibrated_max_error_m: 1.0  # no calibration_file: trusted only if the 99 % ellipse (common range offset unknown) is within this [m]
+    max_error_m: 1.0             # trusted only if the 99 % ellipse is within this [m] (no calibration_file: common range offset unknown)
     # Frames (REP-103/105): the position published is tag_frame's (base_frame when set).
     tag_frame: uwb_tag
     base_frame: ""

@@ -355,7 +355,7 @@ def test_uncalibrated_gate_refuses_fixes_an_unknown_common_offset_leaves_open():
         amap = PointMap(ids=np.arange(8), points=pts)
         r = np.linalg.norm(pts - x, axis=1) + 0.01 * rng.normal(size=8)
         gated = RobustRangeLocalizer(
-            RangeLocalizer(amap, EstimatorConfig()), RobustRangeConfig(offset_free_max_m=1.0)
+            RangeLocalizer(amap, EstimatorConfig()), RobustRangeConfig(max_error_m=1.0, uncalibrated=True)
         ).localize(amap.ids, r, sigmas=sig)
         plain = RobustRangeLocalizer(RangeLocalizer(amap, EstimatorConfig())).localize(
             amap.ids, r, sigmas=sig
@@ -364,4 +364,22 @@ def test_uncalibrated_gate_refuses_fixes_an_unknown_common_offset_leaves_open():
         assert gated.trusted == trusted
         if not trusted:
             assert gated.certified and gated.confident is False
-            assert "uncalibrated" in gated.reason
+            assert "common range offset unknown" in gated.reason
+
+
+def test_error_gate_refuses_a_fix_whose_own_ellipse_exceeds_the_limit():
+    from autotight_ros.estimators.range_robust import ellipse_semi_axis
+
+    assert ellipse_semi_axis(np.diag([0.01, 0.04, 0.09])) == pytest.approx(np.sqrt(11.344866730144373 * 0.09))
+    assert ellipse_semi_axis(None) == np.inf
+    rng = np.random.default_rng(2)
+    amap, x = _scene(rng, 8)
+    sig = np.full(8, 0.05)
+    r = np.linalg.norm(amap.points - x, axis=1) + sig * rng.normal(size=8)
+    for floor, trusted in ((0.1, True), (0.5, False)):  # semi-axis ~0.35 m / ~1.7 m
+        e = RobustRangeLocalizer(
+            RangeLocalizer(amap, EstimatorConfig()),
+            RobustRangeConfig(position_sigma_m=floor, max_error_m=1.0),
+        ).localize(amap.ids, r, sigmas=sig)
+        assert e.trusted == trusted and e.certified
+        assert trusted or "99 % ellipse of the covariance" in e.reason

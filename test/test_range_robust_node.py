@@ -89,22 +89,22 @@ def test_position_floor_and_uncalibrated_gate_reach_the_topics(tmp_path):
     cal = write_range_calibration(
         tmp_path / "cal.yaml",
         RangeCalibration(
-            bias={int(a): 0.0 for a in ids}, sigma={int(a): 0.01 for a in ids}, position_sigma=0.3
+            bias={int(a): 0.0 for a in ids}, sigma={int(a): 0.01 for a in ids}, position_sigma=0.2
         ),
     )
     rig = RangeRig(scene, tmp_path, calibration_file=str(cal))
     try:
         cert, pose = rig.wait(rig.send_window(50.0))
-        assert _values(cert)["trusted"] is True
+        assert _values(cert)["trusted"] is True, _values(cert)["reason"]
         cov = np.array(pose.pose.covariance).reshape(6, 6)[:3, :3]
-        assert np.all(np.diag(cov) >= 0.09) and np.all(np.diag(cov) < 0.1)
+        assert np.all(np.diag(cov) >= 0.04) and np.all(np.diag(cov) < 0.05)
     finally:
         rig.h.close()
-    rig = RangeRig(scene, tmp_path, range_sigma=0.01, uncalibrated_max_error_m=1e-3)
+    rig = RangeRig(scene, tmp_path, range_sigma=0.01, max_error_m=1e-3)
     try:  # no calibration file: a gate tighter than any fix refuses it, and says why
         cert, _ = rig.wait(rig.send_window(50.0))
         v = _values(cert)
         assert v["trusted"] is False and v["certified"] is True
-        assert "uncalibrated" in str(v["reason"])
+        assert "common range offset unknown" in str(v["reason"])
     finally:
         rig.h.close()

@@ -13,8 +13,8 @@ radius (and 1 cm) away. Also reported: trusted fixes farther than 1 m from the t
 fixes that kept an NLOS range among their inliers.
 
 Half the instances take the node's uncalibrated route: every range also carries one common
-offset (0..0.25 m, an uncalibrated antenna delay) and the gate ``offset_free_max_m = 1`` of the
-range node without a calibration file is on (family name ``uncal``).
+offset (0..0.25 m, an uncalibrated antenna delay) and the gate of the range node without a
+calibration file is on (``max_error_m = 1``, ``uncalibrated``; family name ``uncal``).
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def run(n: int, seed: int) -> dict:
         ids = np.arange(na)
         loc = RobustRangeLocalizer(
             RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig()),
-            RobustRangeConfig(offset_free_max_m=1.0 if uncal else 0.0),
+            RobustRangeConfig(max_error_m=1.0 if uncal else 0.0, uncalibrated=uncal),
         )
         e = loc.localize(ids, r, sigmas=s)
         fam = f"N={na} out={int(100 * frac)}%" + (" uncal" if uncal else "")

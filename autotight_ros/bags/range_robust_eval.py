@@ -29,7 +29,7 @@ import numpy as np
 
 RUNS = ("loop-2d-fast_s1", "loop-2d_s5", "loop-3d_s5")
 ELLIPSE_99 = 11.344866730144373  # chi2.ppf(0.99, 3)
-UNCALIBRATED_MAX_M = 1.0  # the range node's uncalibrated_max_error_m default
+MAX_ERROR_M = 1.0  # the range node's max_error_m default
 PEERS = ("scipy_linear", "scipy_soft_l1", "scipy_cauchy", "ransac_anchors")
 
 
@@ -78,7 +78,8 @@ def _package(anchor_map, robust: bool, calibration):
         RobustRangeConfig(
             enabled=robust,
             position_sigma_m=floor,
-            offset_free_max_m=UNCALIBRATED_MAX_M if calibration is None else 0.0,
+            max_error_m=MAX_ERROR_M,
+            uncalibrated=calibration is None,
         ),
     )
 
@@ -212,6 +213,7 @@ def evaluate_run(
     max_windows: int | None = None,
     methods=None,
     position_floor: bool = True,
+    calib_half: str = "first",
 ) -> list[dict]:
     """Rows (one per protocol x method x half) for one STAR-loc UWB run."""
     from autotight_ros.bags.convert_starloc import convert_starloc
@@ -222,11 +224,16 @@ def evaluate_run(
     heard = sorted({r.anchor_id for r in rec.ranges} & set(rec.anchors.ids.tolist()))
     t0, t1 = rec.ranges[0].stamp_ns, rec.ranges[-1].stamp_ns
     t_split = t0 + calib_split * (t1 - t0)
-    first = [s for s in rec.ranges if s.stamp_ns <= t_split]
+    if calib_half not in ("first", "second"):
+        raise ValueError(f"calib_half must be 'first' or 'second', got {calib_half!r}")
+    second = calib_half == "second"  # calibrate on the second half, score the first
+    first = [s for s in rec.ranges if (s.stamp_ns > t_split) == second]
+    unseen = "1st half (unseen)" if second else "2nd half (unseen)"
     noise = calibrate_ranges(rec.anchors, [s.anchor_id for s in first], [s.range for s in first])
     cal = noise.calibration()
     if position_floor:  # fitted against the mocap tag position of the first half only
         cal = with_position_floor(rec, first, cal)
+    floor_m = float(cal.position_sigma or 0.0)
     rng = np.random.default_rng(seed)
     protocols = {"all": np.array(heard)}
     if len(heard) > 4:
@@ -249,7 +256,7 @@ def evaluate_run(
         wins = [w for w in wins if rec.gt_tag_position_at(w[0]) is not None]
         for name, make in makers.items():
             solve = make()
-            halves: dict[str, list] = {"whole run": [], "2nd half (unseen)": []}
+            halves: dict[str, list] = {"whole run": [], unseen: []}
             for stamp, wid, r, var in wins:
                 gt = rec.gt_tag_position_at(stamp)
                 x, cov, cert, trusted, ms, e = solve(wid, r, _sigmas(var, 0.1))
@@ -264,8 +271,8 @@ def evaluate_run(
                 n_out = len(e.outlier_ids) if e is not None else 0
                 o = (err, cert, trusted, inside, ms, getattr(e, "robust", ""), n_out)
                 halves["whole run"].append(o)
-                if stamp > t_split:
-                    halves["2nd half (unseen)"].append(o)
+                if (stamp > t_split) != second:
+                    halves[unseen].append(o)
             for half, out in halves.items():
                 row = {
                     "run": run,
@@ -274,7 +281,7 @@ def evaluate_run(
                     "anchors": len(ids),
                     "part": half,
                     "method": name,
-                    "position_floor_m": float(cal.position_sigma or 0.0) if "calib" in name else 0.0,
+                    "position_floor_m": floor_m if "calib" in name else 0.0,
                 }
                 row.update(summarise(out))
                 rows.append(row)
@@ -316,6 +323,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", nargs="*", default=list(RUNS))
     p.add_argument("--max-windows", type=int, default=None)
     p.add_argument("--methods", nargs="*", default=None)
+    p.add_argument(
+        "--calib-half",
+        choices=("first", "second"),
+        default="first",
+        help="half of each run the calibration (and position floor) is fitted on",
+    )
+    p.add_argument(
+        "--no-position-floor", action="store_true", help="no position floor (main's covariance)"
+    )
     args = p.parse_args(argv)
     root = args.datasets / "starloc"
     if not root.is_dir():
@@ -323,7 +339,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     rows = []
     for run in args.runs:
-        rows += evaluate_run(root, run, max_windows=args.max_windows, methods=args.methods)
+        rows += evaluate_run(
+            root,
+            run,
+            max_windows=args.max_windows,
+            methods=args.methods,
+            position_floor=not args.no_position_floor,
+            calib_half=args.calib_half,
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     with (args.out / "range_robust.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))

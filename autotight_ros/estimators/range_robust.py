@@ -69,9 +69,11 @@ class RobustRangeConfig:
     nlos_only: bool = True  # reject only ranges that are too long (NLOS), never short ones
     seed: int = 0
     position_sigma_m: float = 0.0  # position-level error floor added to every covariance
-    # uncalibrated ranges: the 99 % ellipse of the fix with an unknown common range offset must
-    # lie within this many metres, else not trusted (0: no such gate; see offset_free_semi_axis)
-    offset_free_max_m: float = 0.0
+    # a trusted fix's 99 % ellipse must lie within this many metres (0: no such gate); with
+    # ``uncalibrated`` the ellipse of the fix with one common range offset unknown
+    # (offset_free_semi_axis: no per-anchor calibration removed the antenna delay)
+    max_error_m: float = 0.0
+    uncalibrated: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -80,7 +82,7 @@ class RobustRangeConfig:
             raise ValueError("min_inliers must be >= 4 (a unique 3-D fix)")
         if not 0.0 < self.range_gate_level < 1.0:
             raise ValueError("range_gate_level must lie in (0, 1)")
-        for name in ("position_sigma_m", "offset_free_max_m"):
+        for name in ("position_sigma_m", "max_error_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0")
@@ -170,27 +172,29 @@ class RobustRangeLocalizer:
         if self.config.enabled:
             variance_factor(est)
         add_position_floor(est, self.config.position_sigma_m)
-        if self.config.offset_free_max_m > 0.0 and est.trusted:
-            self._offset_gate(est, anchor_ids, ranges, sigmas)
+        if self.config.max_error_m > 0.0 and est.trusted:
+            self._error_gate(est, anchor_ids, ranges, sigmas)
         return est
 
-    def _offset_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
-        """Not trusted (``confident = False``, reason) when the fix of the inliers is not
-        determined to ``offset_free_max_m`` once a common range offset is unknown."""
-        data = self._clean(anchor_ids, ranges, sigmas)
-        if data is None:
-            return
-        ids, A, _, s = data
-        keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
-        semi = offset_free_semi_axis(A[keep], s[keep], np.asarray(est.position, float))
-        limit = self.config.offset_free_max_m
+    def _error_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
+        """Not trusted (``confident = False``, reason) when the fix's 99 % ellipse (published
+        covariance; uncalibrated: with a common range offset unknown) reaches beyond
+        ``max_error_m``."""
+        limit = self.config.max_error_m
+        if self.config.uncalibrated:
+            data = self._clean(anchor_ids, ranges, sigmas)
+            if data is None:
+                return
+            ids, A, _, s = data
+            keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+            semi = offset_free_semi_axis(A[keep], s[keep], np.asarray(est.position, float))
+            what = "with a common range offset unknown (no calibration file) the 99 % ellipse"
+        else:
+            semi = ellipse_semi_axis(est.covariance)
+            what = "the 99 % ellipse of the covariance"
         if not semi <= limit:
             est.confident = False
-            _note(
-                est,
-                f"uncalibrated: with a common range offset unknown (no calibration file) the "
-                f"99 % ellipse reaches {semi:.2f} m > {limit:g} m; not trusted",
-            )
+            _note(est, f"{what} reaches {semi:.2f} m > max_error_m {limit:g} m; not trusted")
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         cfg = self.config
@@ -402,6 +406,17 @@ def variance_factor(est: Estimate) -> float:
     return f
 
 
+def ellipse_semi_axis(covariance) -> float:
+    """Largest semi-axis [m] of the 99 % ellipse of a 3x3 position covariance (inf: none)."""
+    if covariance is None:
+        return math.inf
+    c = np.asarray(covariance, float)[:3, :3]
+    if not np.all(np.isfinite(c)):
+        return math.inf
+    lam = float(np.max(np.linalg.eigvalsh(0.5 * (c + c.T))))
+    return math.sqrt(CHI2_3_99 * lam) if lam >= 0 else math.inf
+
+
 def offset_free_semi_axis(anchors, sigmas, position) -> float:
     """Largest semi-axis [m] of the 99 % ellipse of a range fix whose ranges share one unknown
     offset b (``r_k = |x - a_k| + b + e_k``: an uncalibrated antenna delay, the usual UWB bias):
@@ -416,11 +431,10 @@ def offset_free_semi_axis(anchors, sigmas, position) -> float:
     w = 1.0 / np.asarray(sigmas, float).reshape(-1) ** 2
     info = (J * w[:, None]).T @ J
     try:
-        cov = np.linalg.inv(info)[:3, :3]
+        cov = np.linalg.inv(info)
     except np.linalg.LinAlgError:
         return math.inf
-    lam = float(np.max(np.linalg.eigvalsh(0.5 * (cov + cov.T))))
-    return math.sqrt(CHI2_3_99 * lam) if lam > 0 and math.isfinite(lam) else math.inf
+    return ellipse_semi_axis(cov)
 
 
 def add_position_floor(est: Estimate, sigma_m: float) -> None:

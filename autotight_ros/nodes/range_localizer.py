@@ -98,10 +98,10 @@ RANGE_PARAMS = (
             at_most=0.49,
         ),
         Param(
-            "uncalibrated_max_error_m",
+            "max_error_m",
             1.0,
-            "without calibration_file: a fix is trusted only when its 99 % ellipse, with a "
-            "common range offset unknown, lies within this many m (0: no such gate)",
+            "a fix is trusted only when its 99 % ellipse lies within this many m (without "
+            "calibration_file: the ellipse with a common range offset unknown); 0: no such gate",
             at_least=0.0,
             at_most=1e3,
         ),
@@ -213,11 +213,8 @@ class RangeLocalizerNode(LocalizerNode):
                     position_sigma_m=float(
                         getattr(self._calibration, "position_sigma", None) or 0.0
                     ),
-                    offset_free_max_m=(
-                        0.0
-                        if self._calibration is not None
-                        else float(self.params["uncalibrated_max_error_m"])
-                    ),
+                    max_error_m=float(self.params["max_error_m"]),
+                    uncalibrated=self._calibration is None,
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
