@@ -102,6 +102,7 @@ templates: $(STAMP)
 
 soundness: $(STAMP)
 	$(PY) tools/soundness_at_scale.py --n 10000 --node-n 1000 --out tools/results/soundness_10k.json --readme docs/results.md
+	$(PY) tools/range_robust_soundness.py --n 300 --out tools/results/range_robust_soundness.json
 
 overload: $(STAMP)
 	$(PY) tools/overload.py --seconds 30 --out tools/results/overload_30s.json

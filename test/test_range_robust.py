@@ -355,7 +355,8 @@ def test_uncalibrated_gate_refuses_fixes_an_unknown_common_offset_leaves_open():
         amap = PointMap(ids=np.arange(8), points=pts)
         r = np.linalg.norm(pts - x, axis=1) + 0.01 * rng.normal(size=8)
         gated = RobustRangeLocalizer(
-            RangeLocalizer(amap, EstimatorConfig()), RobustRangeConfig(max_error_m=1.0, uncalibrated=True)
+            RangeLocalizer(amap, EstimatorConfig()),
+            RobustRangeConfig(max_error_m=1.0, uncalibrated=True),
         ).localize(amap.ids, r, sigmas=sig)
         plain = RobustRangeLocalizer(RangeLocalizer(amap, EstimatorConfig())).localize(
             amap.ids, r, sigmas=sig
@@ -370,7 +371,9 @@ def test_uncalibrated_gate_refuses_fixes_an_unknown_common_offset_leaves_open():
 def test_error_gate_refuses_a_fix_whose_own_ellipse_exceeds_the_limit():
     from autotight_ros.estimators.range_robust import ellipse_semi_axis
 
-    assert ellipse_semi_axis(np.diag([0.01, 0.04, 0.09])) == pytest.approx(np.sqrt(11.344866730144373 * 0.09))
+    assert ellipse_semi_axis(np.diag([0.01, 0.04, 0.09])) == pytest.approx(
+        np.sqrt(11.344866730144373 * 0.09)
+    )
     assert ellipse_semi_axis(None) == np.inf
     rng = np.random.default_rng(2)
     amap, x = _scene(rng, 8)
