@@ -33,6 +33,7 @@ sizes measured, docs/range-robust.md).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -49,6 +50,7 @@ from autotight_ros.types import Estimate, Status
 ROBUST_TLS = "tls-certified"
 ROBUST_CONSENSUS = "consensus"
 ROBUST_NONE = "none"
+CHI2_3_99 = 11.344866730144373  # chi2(3) 0.99 quantile: the published 99 % ellipse
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,12 @@ class RobustRangeConfig:
     unique_m: float = 1.0  # a consistent leave-one-out fix this far away: ambiguous
     nlos_only: bool = True  # reject only ranges that are too long (NLOS), never short ones
     seed: int = 0
+    position_sigma_m: float = 0.0  # position-level error floor added to every covariance
+    # a trusted fix's 99 % ellipse must lie within this many metres (0: no such gate); with
+    # ``uncalibrated`` the ellipse of the fix with one common range offset unknown
+    # (offset_free_semi_axis: no per-anchor calibration removed the antenna delay)
+    max_error_m: float = 0.0
+    uncalibrated: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -74,6 +82,10 @@ class RobustRangeConfig:
             raise ValueError("min_inliers must be >= 4 (a unique 3-D fix)")
         if not 0.0 < self.range_gate_level < 1.0:
             raise ValueError("range_gate_level must lie in (0, 1)")
+        for name in ("position_sigma_m", "max_error_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0")
         if self.max_subsets < 1 or self.ransac_iterations < 1 or self.max_certify < 1:
             raise ValueError("max_subsets, ransac_iterations and max_certify must be >= 1")
 
@@ -113,6 +125,16 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
+@functools.lru_cache(maxsize=256)
+def leave_k_out(n: int, k: int) -> np.ndarray:
+    """(C(n, k), n) read-only masks, every way of leaving k of n out (itertools order)."""
+    masks = np.ones((math.comb(n, k), n), dtype=bool)
+    for row, drop in enumerate(itertools.combinations(range(n), k)):
+        masks[row, list(drop)] = False
+    masks.setflags(write=False)
+    return masks
+
+
 def tls_cost(anchors, ranges, sigmas, position, cbar2: float) -> float:
     """Paper 000 eq (36) for ranges: sum_k min(((r_k - |x - a_k|) / sigma_k)^2, cbar^2)."""
     e = (
@@ -149,37 +171,73 @@ class RobustRangeLocalizer:
         est = self._localize(anchor_ids, ranges, stamp, sigmas)
         if self.config.enabled:
             variance_factor(est)
+        add_position_floor(est, self.config.position_sigma_m)
+        if self.config.max_error_m > 0.0 and est.trusted:
+            self._error_gate(est, anchor_ids, ranges, sigmas)
         return est
 
+    def _error_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
+        """Not trusted (``confident = False``, reason) when the fix's 99 % ellipse (published
+        covariance; uncalibrated: with a common range offset unknown) reaches beyond
+        ``max_error_m``."""
+        limit = self.config.max_error_m
+        if self.config.uncalibrated:
+            data = self._clean(anchor_ids, ranges, sigmas)
+            if data is None:
+                return
+            ids, A, _, s = data
+            keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+            semi = offset_free_semi_axis(A[keep], s[keep], np.asarray(est.position, float))
+            what = "with a common range offset unknown (no calibration file) the 99 % ellipse"
+        else:
+            semi = ellipse_semi_axis(est.covariance)
+            what = "the 99 % ellipse of the covariance"
+        if not semi <= limit:
+            est.confident = False
+            _note(est, f"{what} reaches {semi:.2f} m > max_error_m {limit:g} m; not trusted")
+
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
-        est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
         cfg = self.config
-        if not cfg.enabled:
-            est.robust = ROBUST_NONE
-            return est
-        if not est.ok:
-            est.robust = ROBUST_NONE
-            return est
-        data = self._clean(anchor_ids, ranges, sigmas)
-        if est.consistent is None or data is None:
-            est.robust = ROBUST_NONE
-            _note(est, "robust: no range sigmas, the consensus cannot gate")
-            return est
-        ids, A, r, s = data
-        e_all = (r - np.linalg.norm(A - np.asarray(est.position, float).reshape(1, 3), axis=1)) / s
-        if est.consistent and float(np.max(e_all * e_all)) <= self.gate1:
-            # every range within its gate: nothing to reject; the fix stands as it is
-            est.robust = ROBUST_CONSENSUS if est.trusted else ROBUST_NONE
-            self._mirror_note(est, anchor_ids, ranges, sigmas)
-            return est
-        best = self._search(A, r, s, np.asarray(est.position, float))
+        data = self._clean(anchor_ids, ranges, sigmas) if cfg.enabled else None
+        est = None
+        if data is not None and len(data[2]) > cfg.min_inliers:
+            # pre-screen by the compiled fit of every anchor: a window whose fit fails the
+            # chi-square or a one-range gate goes to the search at once, and the certified
+            # all-anchor fix is solved only if a fallback below needs it
+            ids, A, r, s = data
+            X, chi2, res = fit_subsets(A, r, s, np.ones((1, len(r)), dtype=bool))
+            clean = chi2[0] <= chi2_bound(len(r) - 3, self.level)
+            start = X[0]
+            if clean and float(np.max(res[0] * res[0])) <= self.gate1:
+                start = None
+        else:
+            start = None
+        if start is None:
+            est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            if not cfg.enabled or not est.ok:
+                est.robust = ROBUST_NONE
+                return est
+            if est.consistent is None or data is None:
+                est.robust = ROBUST_NONE
+                _note(est, "robust: no range sigmas, the consensus cannot gate")
+                return est
+            ids, A, r, s = data
+            start = np.asarray(est.position, float).reshape(3)
+            e_all = (r - np.linalg.norm(A - start.reshape(1, 3), axis=1)) / s
+            if est.consistent and float(np.max(e_all * e_all)) <= self.gate1:
+                # every range within its gate: nothing to reject; the fix stands as it is
+                est.robust = ROBUST_CONSENSUS if est.trusted else ROBUST_NONE
+                self._mirror_note(est, anchor_ids, ranges, sigmas)
+                return est
+        n_rej = len(np.asarray(anchor_ids).reshape(-1)) - len(ids)
+        best = self._search(A, r, s, start)
         first = None
         for mask, res in best[: cfg.max_certify]:
             e = self.base.localize(ids[mask], r[mask], stamp=stamp, sigmas=s[mask])
             drop = ~mask
             e.robust = ROBUST_CONSENSUS
             e.outlier_ids = [int(i) for i in ids[drop]]
-            e.n_rejected = est.n_rejected
+            e.n_rejected = n_rej
             extra = ", ".join(
                 f"{int(i)}: {res[k] * s[k]:+.2f} m" for k, i in zip(np.flatnonzero(drop), ids[drop])
             )
@@ -205,6 +263,11 @@ class RobustRangeLocalizer:
         if first is not None and first.ok:  # inliers found, their fix is not trusted: say why
             self._mirror_note(first, ids[best[0][0]], r[best[0][0]], s[best[0][0]])
             return first
+        if est is None:  # the pre-screen skipped it: the certified fix of every anchor now
+            est = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            if not est.ok or est.consistent is None:
+                est.robust = ROBUST_NONE
+                return est
         if est.trusted:  # consistent; no subset explains the large range better
             est.robust = ROBUST_CONSENSUS
             self._mirror_note(est, anchor_ids, ranges, sigmas)
@@ -266,9 +329,7 @@ class RobustRangeLocalizer:
             return self._ransac(A, r, s, kmax)
         found = []  # (TLS cost: inlier chi2 + k cbar^2, not NLOS-like, chi2, mask, residuals)
         for k in range(1, kmax + 1):
-            masks = np.ones((math.comb(n, k), n), dtype=bool)
-            for row, drop in enumerate(itertools.combinations(range(n), k)):
-                masks[row, list(drop)] = False
+            masks = leave_k_out(n, k)
             _, chi2, res = fit_subsets(A, r, s, masks, start)
             sq = res * res
             inl_ok = np.all(np.where(masks, sq, 0.0) <= self.gate1, axis=1)
@@ -343,6 +404,45 @@ def variance_factor(est: Estimate) -> float:
     f = max(1.0, float(est.chi2) / float(est.chi2_dof))
     est.covariance = np.asarray(est.covariance, float) * f
     return f
+
+
+def ellipse_semi_axis(covariance) -> float:
+    """Largest semi-axis [m] of the 99 % ellipse of a 3x3 position covariance (inf: none)."""
+    if covariance is None:
+        return math.inf
+    c = np.asarray(covariance, float)[:3, :3]
+    if not np.all(np.isfinite(c)):
+        return math.inf
+    lam = float(np.max(np.linalg.eigvalsh(0.5 * (c + c.T))))
+    return math.sqrt(CHI2_3_99 * lam) if lam >= 0 else math.inf
+
+
+def offset_free_semi_axis(anchors, sigmas, position) -> float:
+    """Largest semi-axis [m] of the 99 % ellipse of a range fix whose ranges share one unknown
+    offset b (``r_k = |x - a_k| + b + e_k``: an uncalibrated antenna delay, the usual UWB bias):
+    the position block of the inverse Gauss-Newton information of (x, b) (paper 000 eq 26 with
+    b a nuisance); inf when (x, b) is not determined."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    x = np.asarray(position, float).reshape(1, 3)
+    d = np.linalg.norm(x - A, axis=1, keepdims=True)
+    if len(A) < 5 or not np.all(d > 0):
+        return math.inf
+    J = np.hstack([(x - A) / d, np.ones((len(A), 1))])
+    w = 1.0 / np.asarray(sigmas, float).reshape(-1) ** 2
+    info = (J * w[:, None]).T @ J
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return math.inf
+    return ellipse_semi_axis(cov)
+
+
+def add_position_floor(est: Estimate, sigma_m: float) -> None:
+    """Covariance + sigma_m^2 I: a position-level error (anchor survey, antenna phase centres,
+    map frame) that shifts the fix without showing in any range residual, so neither the chi-square
+    nor the variance factor can see it (calibration/range_position_floor.py measures it)."""
+    if est.covariance is not None and sigma_m > 0.0:
+        est.covariance = np.asarray(est.covariance, float) + sigma_m * sigma_m * np.eye(3)
 
 
 def _note(est: Estimate, text: str) -> None:

@@ -97,6 +97,14 @@ RANGE_PARAMS = (
             at_least=0.0,
             at_most=0.49,
         ),
+        Param(
+            "max_error_m",
+            1.0,
+            "a fix is trusted only when its 99 % ellipse lies within this many m (without "
+            "calibration_file: the ellipse with a common range offset unknown); 0: no such gate",
+            at_least=0.0,
+            at_most=1e3,
+        ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 )
@@ -202,6 +210,11 @@ class RangeLocalizerNode(LocalizerNode):
                 RobustRangeConfig(
                     enabled=bool(self.params["robust"]),
                     max_outlier_fraction=float(self.params["max_outlier_fraction"]),
+                    position_sigma_m=float(
+                        getattr(self._calibration, "position_sigma", None) or 0.0
+                    ),
+                    max_error_m=float(self.params["max_error_m"]),
+                    uncalibrated=self._calibration is None,
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
