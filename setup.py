@@ -58,7 +58,11 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/templates", glob("config/templates/*")),
-        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # the launch files and the helper they load from their own directory
+        (
+            f"share/{PACKAGE}/launch",
+            glob("launch/*.launch.py") + ["launch/autotight_launch_common.py"],
+        ),
     ],
     python_requires=">=3.10",
     install_requires=CORE,

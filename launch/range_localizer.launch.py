@@ -7,21 +7,27 @@ The node runs in /<namespace> and subscribes <ranges> (default ``ranges``, relat
 map_file it takes the anchors from its map topic (``anchors``).
 """
 
+import sys
+from pathlib import Path
+
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
 
-CONFIG = [FindPackageShare("autotight_ros"), "config"]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # autotight_launch_common.py
+from autotight_launch_common import (
+    common_arguments,
+    log_arguments,
+    map_description,
+    runtime_overrides,
+    shipped_params,
+)
 
 
 def _nodes(context):
-    overrides = {"use_sim_time": LaunchConfiguration("use_sim_time")}
-    map_file = LaunchConfiguration("map_file").perform(context)
-    if map_file:  # empty: keep the params file's map_file (or the map topic)
-        overrides["map_file"] = map_file
+    overrides = runtime_overrides(context)
     return [
         Node(
             package="autotight_ros",
@@ -31,7 +37,7 @@ def _nodes(context):
             output="screen",
             parameters=[LaunchConfiguration("params_file"), overrides],
             remappings=[("ranges", LaunchConfiguration("ranges"))],
-            ros_arguments=["--log-level", LaunchConfiguration("log_level")],
+            ros_arguments=log_arguments(),
         )
     ]
 
@@ -39,34 +45,17 @@ def _nodes(context):
 def generate_launch_description():
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                "namespace", default_value="uwb", description="namespace of the node and its topics"
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=PathJoinSubstitution(CONFIG + ["range_localizer.yaml"]),
-                description="parameters of range_localizer (the shipped file by default)",
+            *common_arguments(
+                namespace="uwb",
+                namespace_description="namespace of the node and its topics",
+                params_default=shipped_params("range_localizer.yaml"),
+                params_description="parameters of range_localizer (the shipped file by default)",
+                map_description=map_description("anchor", "anchors"),
             ),
             DeclareLaunchArgument(
                 "ranges",
                 default_value="ranges",
                 description="sensor_msgs/Range input topic (relative to <namespace>, or absolute)",
-            ),
-            DeclareLaunchArgument(
-                "map_file",
-                default_value="",
-                description="YAML anchor map ({id, xyz}); empty: the params file's "
-                "map_file, else the map topic (map_topic, default 'anchors')",
-            ),
-            DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="true: node clock from /clock (ros2 bag play --clock)",
-            ),
-            DeclareLaunchArgument(
-                "log_level",
-                default_value="info",
-                description="node log level: debug, info, warn, error or fatal",
             ),
             OpaqueFunction(function=_nodes),
         ]

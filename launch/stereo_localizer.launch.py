@@ -8,21 +8,27 @@ The node runs in /<namespace> and subscribes <keypoints> (default ``keypoints``,
 map_file it takes the landmarks from its map topic (``landmarks``).
 """
 
+import sys
+from pathlib import Path
+
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
 
-CONFIG = [FindPackageShare("autotight_ros"), "config"]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # autotight_launch_common.py
+from autotight_launch_common import (
+    common_arguments,
+    log_arguments,
+    map_description,
+    runtime_overrides,
+    shipped_params,
+)
 
 
 def _nodes(context):
-    overrides = {"use_sim_time": LaunchConfiguration("use_sim_time")}
-    map_file = LaunchConfiguration("map_file").perform(context)
-    if map_file:  # empty: keep the params file's map_file (or the map topic)
-        overrides["map_file"] = map_file
+    overrides = runtime_overrides(context)
     return [
         Node(
             package="autotight_ros",
@@ -32,7 +38,7 @@ def _nodes(context):
             output="screen",
             parameters=[LaunchConfiguration("params_file"), overrides],
             remappings=[("keypoints", LaunchConfiguration("keypoints"))],
-            ros_arguments=["--log-level", LaunchConfiguration("log_level")],
+            ros_arguments=log_arguments(),
         )
     ]
 
@@ -40,38 +46,18 @@ def _nodes(context):
 def generate_launch_description():
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                "namespace",
-                default_value="stereo",
-                description="namespace of the node and its topics",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=PathJoinSubstitution(CONFIG + ["stereo_localizer.yaml"]),
-                description="parameters of stereo_localizer (the shipped file by default)",
+            *common_arguments(
+                namespace="stereo",
+                namespace_description="namespace of the node and its topics",
+                params_default=shipped_params("stereo_localizer.yaml"),
+                params_description="parameters of stereo_localizer (the shipped file by default)",
+                map_description=map_description("landmark", "landmarks"),
             ),
             DeclareLaunchArgument(
                 "keypoints",
                 default_value="keypoints",
                 description="PointCloud2 keypoint input topic (id, u_l, v_l, u_r, "
                 "v_r; relative to <namespace>, or absolute)",
-            ),
-            DeclareLaunchArgument(
-                "map_file",
-                default_value="",
-                description="YAML landmark map ({id, xyz}); empty: the params "
-                "file's map_file, else the map topic (map_topic, default "
-                "'landmarks')",
-            ),
-            DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="true: node clock from /clock (ros2 bag play --clock)",
-            ),
-            DeclareLaunchArgument(
-                "log_level",
-                default_value="info",
-                description="node log level: debug, info, warn, error or fatal",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -10,14 +10,28 @@ the intrinsics from the CameraInfo topics. Without map_file it takes the tags fr
 ``corners: true`` in the detector params file). Rectified images: stereo_image_proc (docs/robot.md).
 """
 
+import sys
+from pathlib import Path
+
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
 
-CONFIG = [FindPackageShare("autotight_ros"), "config"]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # autotight_launch_common.py
+from autotight_launch_common import (
+    common_arguments,
+    log_arguments,
+    map_description,
+    nested_namespace,
+    resolve_topic,
+    runtime_overrides,
+    shipped_params,
+    sim_time_override,
+    topic_arguments,
+)
+
 CAMERA_TOPICS = {
     "left_image": "camera/left/image_rect",
     "right_image": "camera/right/image_rect",
@@ -32,36 +46,15 @@ def _camera_doc(name: str) -> str:
     return f"{kind} topic of the {side} camera (relative to <namespace>, or absolute)"
 
 
-def _topic(context, name: str) -> str:
-    """Topic argument ``name`` resolved against <namespace> (kept when absolute)."""
-    value = LaunchConfiguration(name).perform(context)
-    namespace = LaunchConfiguration("namespace").perform(context).strip("/")
-    if value.startswith("/"):
-        return value
-    return "/" + "/".join(p for p in (namespace, value) if p)
-
-
-def _namespace(context) -> str:
-    """/<namespace>/<node_namespace> without empty parts."""
-    parts = (
-        LaunchConfiguration(n).perform(context).strip("/") for n in ("namespace", "node_namespace")
-    )
-    return "/" + "/".join(p for p in parts if p)
-
-
 def _nodes(context):
-    namespace = _namespace(context)
+    namespace = nested_namespace(context)
     extra = LaunchConfiguration("params_file").perform(context)
-    common = {"use_sim_time": LaunchConfiguration("use_sim_time")}
+    common = sim_time_override()
     localizer = {
-        "camera_info_left_topic": _topic(context, "left_camera_info"),
-        "camera_info_right_topic": _topic(context, "right_camera_info"),
-        **common,
+        "camera_info_left_topic": resolve_topic(context, "left_camera_info"),
+        "camera_info_right_topic": resolve_topic(context, "right_camera_info"),
+        **runtime_overrides(context),
     }
-    map_file = LaunchConfiguration("map_file").perform(context)
-    if map_file:  # empty: keep the params file's map_file (or the map topic)
-        localizer["map_file"] = map_file
-    log = ["--log-level", LaunchConfiguration("log_level")]
     return [
         Node(
             package="autotight_ros",
@@ -72,12 +65,12 @@ def _nodes(context):
             parameters=[LaunchConfiguration("detector_params_file"), common]
             + ([extra] if extra else []),
             remappings=[
-                ("left/image_rect", _topic(context, "left_image")),
-                ("right/image_rect", _topic(context, "right_image")),
-                ("left/camera_info", _topic(context, "left_camera_info")),
-                ("right/camera_info", _topic(context, "right_camera_info")),
+                ("left/image_rect", resolve_topic(context, "left_image")),
+                ("right/image_rect", resolve_topic(context, "right_image")),
+                ("left/camera_info", resolve_topic(context, "left_camera_info")),
+                ("right/camera_info", resolve_topic(context, "right_camera_info")),
             ],
-            ros_arguments=log,
+            ros_arguments=log_arguments(),
         ),
         Node(
             package="autotight_ros",
@@ -87,7 +80,7 @@ def _nodes(context):
             output="screen",
             parameters=[LaunchConfiguration("localizer_params_file"), localizer]
             + ([extra] if extra else []),
-            ros_arguments=log,
+            ros_arguments=log_arguments(),
         ),
     ]
 
@@ -95,54 +88,33 @@ def _nodes(context):
 def generate_launch_description():
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                "namespace",
-                default_value="",
-                description="robot namespace: the nodes run in "
+            *common_arguments(
+                namespace="",
+                namespace_description="robot namespace: the nodes run in "
                 "/<namespace>/<node_namespace>; relative topic arguments resolve "
                 "in /<namespace>",
+                params_default="",
+                params_description="optional extra parameters file applied to both nodes "
+                "after their own (key sections by node name: stereo_tag_detector:, "
+                "stereo_localizer:); empty: none",
+                map_description=map_description("tag", "landmarks"),
+                nodes="both nodes",
             ),
             DeclareLaunchArgument(
                 "node_namespace",
                 default_value="stereo",
                 description="namespace of both nodes (and their outputs) inside <namespace>",
             ),
-            *[
-                DeclareLaunchArgument(name, default_value=topic, description=_camera_doc(name))
-                for name, topic in CAMERA_TOPICS.items()
-            ],
-            DeclareLaunchArgument(
-                "map_file",
-                default_value="",
-                description="YAML tag map ({id, xyz}); empty: the params file's "
-                "map_file, else the map topic (map_topic, default 'landmarks')",
-            ),
+            *topic_arguments(CAMERA_TOPICS, _camera_doc),
             DeclareLaunchArgument(
                 "detector_params_file",
-                default_value=PathJoinSubstitution(CONFIG + ["stereo_tag_detector.yaml"]),
+                default_value=shipped_params("stereo_tag_detector.yaml"),
                 description="parameters of stereo_tag_detector (the shipped file by default)",
             ),
             DeclareLaunchArgument(
                 "localizer_params_file",
-                default_value=PathJoinSubstitution(CONFIG + ["stereo_localizer.yaml"]),
+                default_value=shipped_params("stereo_localizer.yaml"),
                 description="parameters of stereo_localizer (the shipped file by default)",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value="",
-                description="optional extra parameters file applied to both nodes "
-                "after their own (key sections by node name: stereo_tag_detector:, "
-                "stereo_localizer:); empty: none",
-            ),
-            DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="true: node clocks from /clock (ros2 bag play --clock)",
-            ),
-            DeclareLaunchArgument(
-                "log_level",
-                default_value="info",
-                description="log level of both nodes: debug, info, warn, error or fatal",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -7,14 +7,24 @@ Inputs: the rectified images (+ camera_info), relative to <namespace> by default
 ``map_file`` is accepted for a uniform command line and must stay empty.
 """
 
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+import sys
+from pathlib import Path
+
+from launch.actions import OpaqueFunction
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
 
-CONFIG = [FindPackageShare("autotight_ros"), "config"]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # autotight_launch_common.py
+from autotight_launch_common import (
+    common_arguments,
+    log_arguments,
+    shipped_params,
+    sim_time_override,
+    topic_arguments,
+)
+
 TOPICS = {
     "left_image": "left/image_rect",
     "right_image": "right/image_rect",
@@ -29,6 +39,7 @@ def _nodes(context):
             "stereo_tag_detector takes no map: give map_file to stereo_localizer "
             "(stereo_localizer.launch.py or stereo_pipeline.launch.py)"
         )
+    overrides = sim_time_override()
     return [
         Node(
             package="autotight_ros",
@@ -36,17 +47,14 @@ def _nodes(context):
             name="stereo_tag_detector",
             namespace=LaunchConfiguration("namespace"),
             output="screen",
-            parameters=[
-                LaunchConfiguration("params_file"),
-                {"use_sim_time": LaunchConfiguration("use_sim_time")},
-            ],
+            parameters=[LaunchConfiguration("params_file"), overrides],
             remappings=[
                 ("left/image_rect", LaunchConfiguration("left_image")),
                 ("right/image_rect", LaunchConfiguration("right_image")),
                 ("left/camera_info", LaunchConfiguration("left_camera_info")),
                 ("right/camera_info", LaunchConfiguration("right_camera_info")),
             ],
-            ros_arguments=["--log-level", LaunchConfiguration("log_level")],
+            ros_arguments=log_arguments(),
         )
     ]
 
@@ -54,40 +62,20 @@ def _nodes(context):
 def generate_launch_description():
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                "namespace",
-                default_value="stereo",
-                description="namespace of the node and its topics",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=PathJoinSubstitution(CONFIG + ["stereo_tag_detector.yaml"]),
-                description="parameters of stereo_tag_detector (the shipped file by default)",
-            ),
-            *[
-                DeclareLaunchArgument(
-                    name,
-                    default_value=topic,
-                    description=f"{name.replace('_', ' ')} topic (relative to "
-                    "<namespace>, or absolute)",
-                )
-                for name, topic in TOPICS.items()
-            ],
-            DeclareLaunchArgument(
-                "map_file",
-                default_value="",
-                description="must stay empty: the detector takes no map (uniform "
+            *common_arguments(
+                namespace="stereo",
+                namespace_description="namespace of the node and its topics",
+                params_default=shipped_params("stereo_tag_detector.yaml"),
+                params_description="parameters of stereo_tag_detector (the shipped file by "
+                "default)",
+                map_description="must stay empty: the detector takes no map (uniform "
                 "command line with the localizer files)",
             ),
-            DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="true: node clock from /clock (ros2 bag play --clock)",
-            ),
-            DeclareLaunchArgument(
-                "log_level",
-                default_value="info",
-                description="node log level: debug, info, warn, error or fatal",
+            *topic_arguments(
+                TOPICS,
+                lambda name: (
+                    f"{name.replace('_', ' ')} topic (relative to <namespace>, or absolute)"
+                ),
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -61,6 +61,58 @@ def node_topics():
     return topics
 
 
+HELPER = REPO / "launch" / "autotight_launch_common.py"
+HELPER_MODULE = HELPER.stem
+
+
+def _helper_functions() -> dict[str, ast.FunctionDef]:
+    """Top-level functions of the helper the launch files load from their directory."""
+    tree = ast.parse(HELPER.read_text())
+    return {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+
+
+def _constant_args(tree, func: str, index: int = 0) -> set:
+    """Constant argument ``index`` of every call of ``func`` (a name) in ``tree``."""
+    return {
+        ast.literal_eval(c.args[index])
+        for c in ast.walk(tree)
+        if isinstance(c, ast.Call)
+        and getattr(c.func, "id", "") == func
+        and len(c.args) > index
+        and isinstance(c.args[index], ast.Constant)
+    }
+
+
+def _helper_calls(tree) -> set:
+    """Names of the helper's functions that ``tree`` calls."""
+    helpers = _helper_functions()
+    return {
+        c.func.id
+        for c in ast.walk(tree)
+        if isinstance(c, ast.Call) and getattr(c.func, "id", "") in helpers
+    }
+
+
+def _dict_keys(tree, name: str | None = None) -> set:
+    """Literal keys of the ``{...}`` dicts in ``tree`` (assigned to ``name`` when given, else also
+    returned ones) and of its ``name["key"] = ...`` items."""
+    keys: set = set()
+    for node in ast.walk(tree):
+        if name is None and isinstance(node, ast.Return) and isinstance(node.value, ast.Dict):
+            keys |= {ast.literal_eval(k) for k in node.value.keys if k is not None}
+        if isinstance(node, (ast.Assign, ast.AnnAssign)) and node.value is not None:
+            target = node.targets[0] if isinstance(node, ast.Assign) else node.target
+            if isinstance(node.value, ast.Dict) and (
+                name is None or (isinstance(target, ast.Name) and target.id == name)
+            ):
+                keys |= {ast.literal_eval(k) for k in node.value.keys if k is not None}
+            if isinstance(target, ast.Subscript) and (
+                name is None or getattr(target.value, "id", "") == name
+            ):
+                keys.add(ast.literal_eval(target.slice))
+    return keys
+
+
 def _nodes(tree):
     return [
         n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "Node"
@@ -69,23 +121,36 @@ def _nodes(tree):
 
 def _override_keys(tree, item) -> set:
     """Keys of an inline parameter dict: a literal, or a variable built from literals (its
-    ``{...}`` assignment and ``name["key"] = ...`` items) in the launch file."""
+    ``{...}`` assignment and ``name["key"] = ...`` items) or from a helper function's dict (an
+    assignment ``name = helper(...)`` or a ``**helper(...)`` entry) in the launch file."""
+    helpers = _helper_functions()
+
+    def from_helpers(value) -> set:  # the helper functions called, and those they call
+        calls = [c for c in ast.walk(value) if isinstance(c, ast.Call)]
+        names = [c.func.id for c in calls if getattr(c.func, "id", "") in helpers]
+        return set().union(*(_dict_keys(helpers[n]) | from_helpers(helpers[n]) for n in names))
+
     if isinstance(item, ast.Dict):
-        return {ast.literal_eval(k) for k in item.keys if k is not None}
-    keys: set = set()
+        keys = {ast.literal_eval(k) for k in item.keys if k is not None}
+        return keys | {k for v in item.values for k in from_helpers(v)}
+    keys = _dict_keys(tree, item.id)
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign):
-            target = node.targets[0]
-            if (
-                isinstance(target, ast.Name)
-                and target.id == item.id
-                and isinstance(node.value, ast.Dict)
-            ):
-                keys |= {ast.literal_eval(k) for k in node.value.keys if k is not None}
-            if isinstance(target, ast.Subscript) and getattr(target.value, "id", "") == item.id:
-                keys.add(ast.literal_eval(target.slice))
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == item.id:
+            keys |= from_helpers(node.value)
     assert keys, f"no parameter keys found for {item.id}"
     return keys
+
+
+def test_the_helper_imports_only_launch_and_is_installed():
+    tree = ast.parse(HELPER.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+            assert node.module.split(".")[0] in ("launch", "launch_ros", "typing"), node.module
+        if isinstance(node, ast.Import):
+            assert all(a.name.split(".")[0] in ("launch", "launch_ros") for a in node.names)
+    _, data_files = _setup_py()
+    assert f"launch/{HELPER.name}" in data_files
+    assert not list((REPO / "autotight_ros").rglob(HELPER.name))
 
 
 def test_there_is_a_launch_file_per_node_and_two_pipelines():
@@ -101,11 +166,14 @@ def test_there_is_a_launch_file_per_node_and_two_pipelines():
 @pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
 def test_launch_file_matches_setup_py_and_the_nodes(path, node_topics):
     tree = ast.parse(path.read_text())
+    allowed = ("launch", "launch_ros", HELPER_MODULE, "sys", "pathlib")
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            assert all(a.name.split(".")[0] in ("launch", "launch_ros") for a in node.names)
+            assert all(a.name.split(".")[0] in allowed for a in node.names)
         if isinstance(node, ast.ImportFrom):
-            assert node.module.split(".")[0] in ("launch", "launch_ros"), node.module
+            assert node.module.split(".")[0] in allowed, node.module
+    helper_calls = _helper_calls(tree)
+    assert "common_arguments" in helper_calls, "the common arguments come from the helper"
     assert any(
         isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
         for n in tree.body
@@ -119,13 +187,10 @@ def test_launch_file_matches_setup_py_and_the_nodes(path, node_topics):
     assert yaml_files, "no params file"
     for name in yaml_files:
         assert (REPO / "config" / name).is_file(), name
-    declared_args = {
-        ast.literal_eval(c.args[0])
-        for c in ast.walk(tree)
-        if isinstance(c, ast.Call)
-        and getattr(c.func, "id", "") == "DeclareLaunchArgument"
-        and isinstance(c.args[0], ast.Constant)
-    }
+    helpers = _helper_functions()
+    declared_args = _constant_args(tree, "DeclareLaunchArgument")
+    for name in helper_calls:  # arguments the helper declares for the file
+        declared_args |= _constant_args(helpers[name], "DeclareLaunchArgument")
     for c in ast.walk(tree):  # arguments declared from a module-level dict of topics
         if (
             isinstance(c, ast.Assign)
@@ -133,18 +198,14 @@ def test_launch_file_matches_setup_py_and_the_nodes(path, node_topics):
             and c.targets[0].id.endswith("TOPICS")
         ):
             declared_args |= set(ast.literal_eval(c.value))
-    used_args = {
-        ast.literal_eval(c.args[0])
-        for c in ast.walk(tree)
-        if isinstance(c, ast.Call)
-        and getattr(c.func, "id", "") == "LaunchConfiguration"
-        and isinstance(c.args[0], ast.Constant)
-    }
-    used_args |= {
-        ast.literal_eval(c.args[1])
-        for c in ast.walk(tree)
-        if isinstance(c, ast.Call) and getattr(c.func, "id", "") == "_topic"
-    }
+    used_args = _constant_args(tree, "LaunchConfiguration") | _constant_args(
+        tree, "resolve_topic", 1
+    )
+    for name in helper_calls:  # arguments the helper's functions read
+        used_args |= _constant_args(helpers[name], "LaunchConfiguration")
+        for loop in ast.walk(helpers[name]):  # LaunchConfiguration(n) for n in ("a", "b")
+            if isinstance(loop, ast.comprehension) and isinstance(loop.iter, ast.Tuple):
+                used_args |= {e.value for e in loop.iter.elts if isinstance(e, ast.Constant)}
     assert used_args <= declared_args, used_args - declared_args
     assert {"namespace", "params_file", "map_file", "use_sim_time", "log_level"} <= declared_args
     nodes = _nodes(tree)
