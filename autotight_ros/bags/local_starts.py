@@ -32,10 +32,12 @@ START_BOX_MARGIN_M = 1.0
 
 
 def wahba_measurements(
-    camera: StereoCamera, landmarks: PointMap, ids, pixels
+    camera: StereoCamera, landmarks: PointMap, ids, pixels, front: StereoLocalizer | None = None
 ) -> WahbaMeasurements | None:
-    """The node's own measurement model: ``StereoLocalizer.measurements`` (eqs 39-44)."""
-    meas, _, err = StereoLocalizer(camera, landmarks).measurements(ids, pixels)
+    """The node's own measurement model: ``StereoLocalizer.measurements`` (eqs 39-44); ``front``:
+    a localizer of ``camera`` and ``landmarks`` built once (its constraints cost ~0.1 s)."""
+    front = front or StereoLocalizer(camera, landmarks)
+    meas, _, err = front.measurements(ids, pixels)
     return None if err or meas is None or len(meas) == 0 else meas
 
 
@@ -66,6 +68,7 @@ def study(records, rec, opts, anchors: PointMap | None) -> None:
             WahbaEstimator(_config(params, "sdp")),
         )
         lo, hi = _box(rec.landmarks.points)
+        front = StereoLocalizer(rec.camera, rec.landmarks)  # one front end for every record
     else:
         params["constraints"] = "primary" if constraints == "analytic" else constraints
         local = RangeOnlyEstimator(_config(params, "local_certify"))
@@ -80,7 +83,7 @@ def study(records, rec, opts, anchors: PointMap | None) -> None:
     ):
         if opts.node == "stereo":
             ids, pixels = r._input.payload
-            meas = wahba_measurements(rec.camera, rec.landmarks, ids, pixels)
+            meas = wahba_measurements(rec.camera, rec.landmarks, ids, pixels, front)
         else:
             ids = [m.payload[0] for m in r._window]
             pts, known = anchors.lookup(ids)

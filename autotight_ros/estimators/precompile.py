@@ -1,10 +1,13 @@
-"""``python -m autotight_ros.estimators.precompile [--nodes stereo range] [--jobs N]``: compile (or
-load) the numba kernels the named nodes use (``make venv`` / ``make kernels``: both), in parallel
-processes (one kernel group each: stereo = the fused and the general Wahba path and triangulation,
-which share most callees; range-only; the SDP fallback's interior-point kernel), so that later
-processes,
-including a colcon install of the same sources, only load them from
-``kernels.backend.kernel_cache_dir()`` (keyed by source content, docs/performance.md)."""
+"""``python -m autotight_ros.estimators.precompile [--nodes stereo range] [--jobs N] [--opt L]``:
+compile (or load) the numba kernels the named nodes use (``make venv`` / ``make kernels``: both),
+in parallel processes (one kernel group each: stereo = the fused and the general Wahba path and
+triangulation, which share most callees; range-only; the SDP fallback's interior-point kernel), so
+that later processes, including a colcon install of the same sources, only load them from
+``kernels.backend.kernel_cache_dir()`` (keyed by source content, docs/performance.md).
+
+The kernels compiled here use LLVM optimisation level ``--opt`` (``NUMBA_OPT``; default 1, or the
+environment's ``NUMBA_OPT``): about 30 % less compile time than numba's default 3 for the same
+per-pose time of the small dense kernels (docs/robot.md, "First run")."""
 
 from __future__ import annotations
 
@@ -17,6 +20,20 @@ from multiprocessing import get_context
 
 #: kernel groups (functions of this module run in a worker) of each node
 GROUPS = {"stereo": ("wahba", "sdp"), "range": ("range", "sdp")}
+#: LLVM level of the kernels compiled here (measured: docs/robot.md, "First run")
+DEFAULT_OPT = 1
+OPT_LEVELS = ("1", "2", "3", "max")
+
+
+def set_opt_level(level: str) -> None:
+    """``NUMBA_OPT=level`` for this process (numba's config re-read when already imported) and
+    the workers it spawns. The cache does not record the level: a kernel compiled once at any
+    level is loaded as it is by every later process."""
+    os.environ["NUMBA_OPT"] = level
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        config.reload_config()
 
 
 def compile_group(group: str) -> tuple[str, float, float]:
@@ -81,7 +98,17 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="parallel processes (default: CPU count, at most one per group)",
     )
+    p.add_argument(
+        "--opt",
+        default=os.environ.get("NUMBA_OPT", str(DEFAULT_OPT)),
+        help="LLVM optimisation level of the compiled kernels (NUMBA_OPT; default: "
+        f"{DEFAULT_OPT}, or the environment's NUMBA_OPT). 0 is refused: numba cannot cache "
+        "those kernels",
+    )
     args = p.parse_args(argv)
+    if args.opt not in OPT_LEVELS:
+        p.error(f"--opt / NUMBA_OPT must be one of {', '.join(OPT_LEVELS)}, got {args.opt!r}")
+    set_opt_level(args.opt)
     from autotight_ros.kernels.backend import kernel_cache_dir
 
     # largest group first: it sets the wall time
