@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -402,6 +403,11 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         stderr=subprocess.STDOUT,
         text=True,
     )
+    # read the output while waiting: a full pipe (log_level:=debug writes a lot) would block
+    # launch and the nodes it relays, and then they cannot stop in time
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
     context = Context()
     rclpy.init(context=context)
     probe = rclpy.create_node("launch_probe", context=context)
@@ -413,13 +419,15 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
             time.sleep(0.2)
         running = proc.poll() is None
         proc.send_signal(signal.SIGINT)
-        output, _ = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.communicate()
+            proc.wait()
+        reader.join(timeout=10)
         probe.destroy_node()
         rclpy.shutdown(context=context)
+    output = "".join(lines)
     assert running, f"launch ended early:\n{output}"
     assert not missing, f"topics not seen: {missing}\n{output}"
     assert proc.returncode == 0, output
