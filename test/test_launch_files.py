@@ -389,6 +389,34 @@ def _graph(node, topic: str, kind: str) -> bool:
     return count(topic) > 0
 
 
+def _not_spinning(probe, prefix: str, deadline: float) -> set:
+    """Nodes under ``prefix`` whose parameter service has not answered by ``deadline``: a node
+    answers only once it spins, i.e. after its kernel warm-up (its topics exist before)."""
+    import rclpy
+    from rcl_interfaces.srv import ListParameters
+
+    waiting: set = {prefix}
+    while waiting and time.monotonic() < deadline:
+        nodes = [
+            name[: -len("/list_parameters")]
+            for name, _ in probe.get_service_names_and_types()
+            if name.startswith(prefix + "/") and name.endswith("/list_parameters")
+        ]
+        waiting = set(nodes) or {prefix}
+        for node in nodes:
+            client = probe.create_client(ListParameters, f"{node}/list_parameters")
+            future = client.call_async(ListParameters.Request())
+            stop = min(deadline, time.monotonic() + 10.0)
+            while not future.done() and time.monotonic() < stop:
+                rclpy.spin_once(probe, timeout_sec=0.2)
+            if future.done():
+                waiting.discard(node)
+            probe.destroy_client(client)
+        if waiting:
+            time.sleep(0.5)
+    return waiting
+
+
 @pytest.mark.parametrize("name", sorted(RUNS))
 def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name):
     import rclpy
@@ -417,6 +445,9 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         while missing and time.monotonic() < deadline and proc.poll() is None:
             missing = {t: k for t, k in missing.items() if not _graph(probe, t, k)}
             time.sleep(0.2)
+        # stop once every node spins (a SIGINT during a warm-up waits for its end)
+        prefix = "/" + next(a for a in args if a.startswith("namespace:=")).split(":=")[1]
+        not_spinning = _not_spinning(probe, prefix, deadline) if not missing else set()
         running = proc.poll() is None
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
@@ -430,6 +461,7 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
     output = "".join(lines)
     assert running, f"launch ended early:\n{output}"
     assert not missing, f"topics not seen: {missing}\n{output}"
+    assert not not_spinning, f"not answering: {not_spinning}\n{output}"
     assert proc.returncode == 0, output
     assert "process has died" not in output and "Traceback" not in output, output
     assert output.count("process has finished cleanly") == output.count("process started"), output

@@ -1,7 +1,7 @@
 """``python -m autotight_ros.estimators.precompile [--nodes stereo range] [--jobs N] [--opt L]``:
 compile (or load) the numba kernels the named nodes use (``make venv`` / ``make kernels``: both),
-in parallel processes (one kernel group each: stereo = the fused and the general Wahba path and
-triangulation, which share most callees; range-only; the SDP fallback's interior-point kernel), so
+in parallel processes (one kernel group each: the fused and the general Wahba path, which share
+most callees; the stereo triangulation; range-only; the SDP fallback's interior-point kernel), so
 that later processes, including a colcon install of the same sources, only load them from
 ``kernels.backend.kernel_cache_dir()`` (keyed by source content, docs/performance.md).
 
@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
 #: kernel groups (functions of this module run in a worker) of each node
-GROUPS = {"stereo": ("wahba", "sdp"), "range": ("range", "sdp")}
+GROUPS = {"stereo": ("wahba", "front", "sdp"), "range": ("range", "sdp")}
 #: LLVM level of the kernels compiled here (measured: docs/robot.md, "First run")
 DEFAULT_OPT = 1
 OPT_LEVELS = ("1", "2", "3", "max")
@@ -55,6 +55,7 @@ def compile_group(group: str) -> tuple[str, float, float]:
             gt, meas = simulate_stereo(rng, noise=1.0, n_landmarks=n)
             estimator.estimate(meas)  # the fused path (init=None)
             estimator.estimate(meas, init=gt)  # the general path (an initial pose)
+    elif group == "front":  # the stereo triangulation shares no callee with the Wahba paths
         warmup.warm_up_stereo_front()
     elif group == "range":
         from autotight_ros.estimators.range_only import RangeOnlyEstimator
@@ -112,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     from autotight_ros.kernels.backend import kernel_cache_dir
 
     # largest group first: it sets the wall time
-    order = ("wahba", "range", "sdp")
+    order = ("wahba", "range", "sdp", "front")
     groups = [g for g in order if any(g in GROUPS[node] for node in args.nodes)]
     jobs = max(1, min(args.jobs or (os.cpu_count() or 1), len(groups)))
     started = time.perf_counter()
