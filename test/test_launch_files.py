@@ -392,9 +392,11 @@ def _graph(node, topic: str, kind: str) -> bool:
 def _not_spinning(probe, prefix: str, deadline: float) -> set:
     """Nodes under ``prefix`` whose parameter service has not answered by ``deadline``: a node
     answers only once it spins, i.e. after its kernel warm-up (its topics exist before)."""
-    import rclpy
     from rcl_interfaces.srv import ListParameters
+    from rclpy.executors import SingleThreadedExecutor
 
+    executor = SingleThreadedExecutor(context=probe.context)
+    executor.add_node(probe)
     waiting: set = {prefix}
     while waiting and time.monotonic() < deadline:
         nodes = [
@@ -408,12 +410,14 @@ def _not_spinning(probe, prefix: str, deadline: float) -> set:
             future = client.call_async(ListParameters.Request())
             stop = min(deadline, time.monotonic() + 10.0)
             while not future.done() and time.monotonic() < stop:
-                rclpy.spin_once(probe, timeout_sec=0.2)
+                executor.spin_once(timeout_sec=0.2)
             if future.done():
                 waiting.discard(node)
             probe.destroy_client(client)
         if waiting:
             time.sleep(0.5)
+    executor.remove_node(probe)
+    executor.shutdown()
     return waiting
 
 
