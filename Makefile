@@ -33,18 +33,20 @@ $(STAMP): requirements.txt
 	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	# the numba kernels of both nodes, one process per kernel group (2 cores: 2 at a time), and the
-	# nodes' --help texts; NODES=stereo or NODES=range compiles only that node's kernels
-	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES))
+	# nodes' --help texts; NODES=stereo or NODES=range compiles only that node's kernels; LLVM
+	# level 1 unless OPT=2|3|max (docs/robot.md, "First run")
+	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT))
 	$(PY) -m autotight_ros.nodes.entry --write-help-cache
 	touch $(STAMP)
 
 venv: $(STAMP)
 
 # compile the numba kernels into the venv's cache (also done by the venv step above);
-# NODES=stereo|range: only that node's kernels
+# NODES=stereo|range: only that node's kernels; OPT=1|2|3|max: LLVM level (default 1)
 NODES ?=
+OPT ?=
 kernels: $(STAMP)
-	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES))
+	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT))
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
