@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_fuzz_nodes import RSCENE, RangeUnderTest, StereoUnderTest, _values, assert_certified
 
+from autotight_ros.kernels import sdp_post
 from autotight_ros.linalg.svec import svec
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.fast import FastSdpSolver
@@ -45,8 +46,14 @@ def _fake_solution(solver: FastSdpSolver, status: str, value: float = 0.0):
 
 
 def _ipm_fails(monkeypatch):
-    """The interior-point solver reports non-convergence, so FastSdpSolver falls back to Clarabel."""
+    """The interior-point solver fails (the Python route reports non-convergence, the compiled
+    route raises), so FastSdpSolver falls back to Clarabel on either route."""
+
+    def compiled_fails(*args):
+        raise ArithmeticError("ipm failed (test)")
+
     monkeypatch.setattr(IpmSdp, "solve", lambda self, Qn: (None, None, "ipm_max_iter", 100))
+    monkeypatch.setattr(sdp_post, "solve_and_assemble", compiled_fails)
 
 
 def _inject(monkeypatch, solve):
