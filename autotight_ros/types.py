@@ -227,6 +227,9 @@ class Estimate:
     gap_rel_cost: float = float("nan")  # (cost - dual_cost) / |cost| (rdg is relative to
     #                                       max(|cost|, 1e-2 ||Q||_F), docs/trust.md)
     n_rectification_rejected: int = 0  # stereo rows refused by the rectification test
+    # stereo: pixel cost (eq 38) at the estimate minus that at the pixel-space optimum; above
+    # chi2.ppf(level, 6) the pose is not confident (estimators/trust.py); NaN: not computed
+    pixel_lr: float = float("nan")
 
     @property
     def ok(self) -> bool:

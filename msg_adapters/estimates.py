@@ -182,6 +182,8 @@ def diagnostic_status_from_estimate(
         "confident": bool(estimate.confident),
         "consistency_tested": estimate.consistent is not None,
         "gap_rel_cost": float(estimate.gap_rel_cost),
+        # stereo: pixel cost at the pose minus at the pixel-space optimum (docs/trust.md)
+        "pixel_lr": float(estimate.pixel_lr),
         "n_rectification_rejected": int(estimate.n_rectification_rejected),
     }
     if estimate.robust:  # range-only robust front end: scope of the certificate

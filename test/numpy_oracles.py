@@ -447,3 +447,96 @@ def _consensus_lm(A, r, w, x, iterations: int) -> np.ndarray:
         x[ok], c[ok] = xn[ok], cn[ok]
         lam = np.where(ok, lam * 0.3, lam * 10.0)
     return x
+
+
+# --- pixel-space Gauss-Newton of a stereo pose (kernels.pixel_refine), vectorised numpy -------
+
+
+def pixel_project_with_jacobian(camera, landmarks: np.ndarray, C: np.ndarray, p: np.ndarray):
+    """(pixels (N,4), d pixels / d [delta p, psi] (N,4,6), depth z (N,)) of eq 38 at the camera
+    point ``C (m - p)`` with ``C = C_bar exp(-psi^)``."""
+    m = np.asarray(landmarks, dtype=float).reshape(-1, 3)
+    rel = m - p
+    pc = rel @ C.T
+    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+    fu, fv, b = camera.fu, camera.fv, camera.baseline
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iz = 1.0 / z
+        px = np.stack(
+            [
+                fu * x * iz + camera.cu,
+                fv * y * iz + camera.cv,
+                fu * (x - b) * iz + camera.cu,
+                fv * y * iz + camera.cv,
+            ],
+            axis=1,
+        )
+        dproj = np.zeros((len(m), 4, 3))
+        dproj[:, 0, 0] = fu * iz
+        dproj[:, 0, 2] = -fu * x * iz * iz
+        dproj[:, 1, 1] = fv * iz
+        dproj[:, 1, 2] = -fv * y * iz * iz
+        dproj[:, 2, 0] = fu * iz
+        dproj[:, 2, 2] = -fu * (x - b) * iz * iz
+        dproj[:, 3] = dproj[:, 1]
+    dpc = np.zeros((len(m), 3, 6))
+    dpc[:, :, :3] = -C
+    dpc[:, :, 3:] = np.einsum("ij,kjl->kil", C, np.array([hat(v) for v in rel]))
+    return px, dproj @ dpc, z
+
+
+def pixel_refine(
+    camera, info_p, landmarks, pixels, C0, p0, max_iterations=20, step_tol=1e-10, cost_rtol=1e-10
+):
+    """Same iteration as ``kernels.pixel_refine.refine`` with numpy / LAPACK:
+    ``(C, p, cost, cost at start, info at start, info at fit, status, iterations)``."""
+    m = np.asarray(landmarks, dtype=float).reshape(-1, 3)
+    px = np.asarray(pixels, dtype=float).reshape(-1, 4)
+    nan6 = np.full((6, 6), np.nan)
+
+    def evaluate(C, p):
+        pred, J, z = pixel_project_with_jacobian(camera, m, C, p)
+        if not np.all(z > 0):
+            return None
+        r = px - pred
+        Jw = np.einsum("ac,kcj->kaj", info_p, J)
+        A = np.einsum("kai,kaj->ij", J, Jw)
+        g = np.einsum("kai,ka->i", Jw, r)
+        return float(np.sum((r @ info_p) * r)), A, g
+
+    ev = evaluate(C0, p0)
+    if ev is None:
+        return C0, p0, math.inf, math.inf, nan6, nan6, 1, 0
+    if not np.all(np.isfinite(px)):
+        return C0, p0, math.inf, math.inf, nan6, nan6, 2, 0
+    f, A, g = ev
+    f0, info0 = f, A.copy()
+    C, p, prev, it = C0.copy(), p0.copy(), math.inf, 0
+    for it in range(1, max_iterations + 1):
+        try:
+            np.linalg.cholesky(A)
+        except np.linalg.LinAlgError:
+            break
+        step = np.linalg.solve(A, g)
+        rot, tra = np.linalg.norm(step[3:]), np.linalg.norm(step[:3])
+        if not (np.isfinite(rot) and np.isfinite(tra)):
+            break
+        if rot > math.pi / 2:
+            step = step * (math.pi / 2 / rot)
+        alpha, moved = 1.0, False
+        while alpha > 1e-4:
+            Cc = C @ exp_so3_small(-alpha * step[3:])
+            pc = p + alpha * step[:3]
+            evc = evaluate(Cc, pc)
+            if evc is not None and evc[0] <= f:
+                C, p, (f, A, g), moved = Cc, pc, evc, True
+                break
+            alpha *= 0.5
+        if (
+            not moved
+            or np.max(np.abs(alpha * step)) < step_tol
+            or prev - f <= cost_rtol * max(f, 1.0)
+        ):
+            break
+        prev = f
+    return C, p, f, f0, info0, A, 0, it

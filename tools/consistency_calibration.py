@@ -40,8 +40,8 @@ def run_bin(z0: float, z1: float, trials: int, n: int, rng, estimator=None) -> t
     sig = np.array([CAM.sigma_u, CAM.sigma_v, CAM.sigma_u, CAM.sigma_v])
     fa_new = {lv: 0 for lv in LEVELS}
     fa_old = {lv: 0 for lv in LEVELS}
-    nees, errs, pub = [], [], []
-    n_pose = n_cert = n_trusted = 0
+    nees, errs, pub, trusted_rows = [], [], [], []
+    n_pose = n_cert = n_trusted = n_lr = n_far = 0
     for _ in range(trials):
         C = exp_so3(rng.normal(size=3) * 0.5)
         t = rng.normal(size=3)
@@ -58,17 +58,25 @@ def run_bin(z0: float, z1: float, trials: int, n: int, rng, estimator=None) -> t
         n_pose += 1
         n_cert += bool(e.certified)
         n_trusted += bool(e.trusted)
+        n_lr += not (e.pixel_lr <= chi2_bound(6, 0.999))
         meas = loc.measurements(ids, px)[0]
         old = wahba_chi2(meas, e.pose.C, e.pose.t)
         for lv in LEVELS:
             fa_new[lv] += not (e.chi2 <= chi2_bound(e.chi2_dof, lv))
             fa_old[lv] += not (old <= chi2_bound(wahba_dof(len(meas)), lv))
+        err = chart_difference(Pose(C, t), e.pose)
         if e.covariance is not None:
-            err = chart_difference(Pose(C, t), e.pose)
-            nees.append(float(err @ np.linalg.solve(e.covariance, err)))
+            m2 = float(err @ np.linalg.solve(e.covariance, err))
+            nees.append(m2)
             errs.append(err[:3])
             pub.append(np.diag(e.covariance)[:3])
+            if e.trusted:
+                trusted_rows.append((m2, err[:3], np.diag(e.covariance)[:3]))
+                pm2 = float(err[:3] @ np.linalg.solve(e.covariance[:3, :3], err[:3]))
+                n_far += bool(pm2 > 25.0)
     errs_a, pub_a = np.array(errs), np.array(pub)
+    tr_e = np.array([r[1] for r in trusted_rows]).reshape(-1, 3)
+    tr_p = np.array([r[2] for r in trusted_rows]).reshape(-1, 3)
     out = {
         "depth_m": [z0, z1],
         "trials": trials,
@@ -80,6 +88,22 @@ def run_bin(z0: float, z1: float, trials: int, n: int, rng, estimator=None) -> t
         "nees_over_6": float(np.mean(nees) / 6.0) if nees else None,
         "position_variance_ratio_xyz": (np.var(errs_a, axis=0) / np.mean(pub_a, axis=0)).tolist()
         if len(errs) > 2
+        else None,
+        "pixel_lr_refused": n_lr,
+        "trusted_fraction": n_trusted / max(n_pose, 1),
+        "trusted_nees_over_6": float(np.mean([r[0] for r in trusted_rows]) / 6.0)
+        if trusted_rows
+        else None,
+        "trusted_position_variance_ratio_xyz": (
+            np.var(tr_e, axis=0) / np.mean(tr_p, axis=0)
+        ).tolist()
+        if len(tr_e) > 2
+        else None,
+        "trusted_position_more_than_5_sigma": n_far,
+        # per trial e_i^2 / Sigma_ii (chi-square(1) each under the model): the variance ratio that
+        # does not mix frames of different geometry
+        "trusted_normalised_squared_error_xyz": np.mean(tr_e**2 / tr_p, axis=0).tolist()
+        if len(tr_e)
         else None,
     }
     return out, estimator

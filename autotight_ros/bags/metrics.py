@@ -68,6 +68,7 @@ class PoseRecord:
     conf_radius_pos_m: float = math.nan  # confidence radius (estimators/trust.py)
     conf_radius_rot_deg: float = math.nan
     gap_rel_cost: float = math.nan  # (cost - dual_cost) / |cost|
+    pixel_lr: float = math.nan  # stereo pixel likelihood ratio (estimators/trust.py)
 
     def row(self) -> dict:
         d = asdict(self)
@@ -82,6 +83,7 @@ class PoseRecord:
                 "conf_radius_pos_m",
                 "conf_radius_rot_deg",
                 "gap_rel_cost",
+                "pixel_lr",
             )
         }  # added columns: last
         for key, n in (("position", 3), ("quat_xyzw", 4), ("gt_position", 3), ("gt_quat_xyzw", 4)):

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autotight_ros.geometry.so3 import hat, log_so3
+from autotight_ros.geometry.so3 import log_so3
+from autotight_ros.kernels import pixel_refine as _kernel
 from autotight_ros.types import Pose, StereoCamera
 
 #: Gauss-Newton iterations and the step size [chart units] below which it stops
@@ -38,6 +39,7 @@ STEP_TOL = 1e-10
 #: ... or when an iteration lowers the cost by less than this (relative; the statistic is then
 #: exact to that precision)
 COST_RTOL = 1e-10
+BEHIND_REASON = "a landmark lies behind the camera at the certified pose"
 
 
 @dataclass
@@ -51,6 +53,14 @@ class PixelFit:
     information: np.ndarray | None  # J^T Sigma_p^-1 J (6x6) at the given pose
     dof: int
     reason: str = ""
+    information_fit: np.ndarray | None = None  # J^T Sigma_p^-1 J (6x6) at the refined pose
+    restarted: bool = False  # the refined pose comes from the disparity-free start
+
+    @property
+    def likelihood_ratio(self) -> float:
+        """Pixel cost at the given pose minus that at the refined pose (>= 0 up to round-off):
+        under the model, chi-square(6) for the true pose (likelihood-ratio test)."""
+        return self.chi2_at_estimate - self.chi2
 
 
 def pixel_covariance(camera: StereoCamera) -> np.ndarray:
@@ -69,59 +79,117 @@ def pixel_covariance(camera: StereoCamera) -> np.ndarray:
     )
 
 
-def project_with_jacobian(
-    camera: StereoCamera, landmarks: np.ndarray, pose: Pose
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(pixels (N,4), d pixels / d [delta p, psi] (N,4,6), camera-frame depth z (N,)) of eq 38
-    at ``pose`` (camera point ``C (m - p)``, the chart of the module docstring)."""
+def pixel_information(camera: StereoCamera) -> np.ndarray:
+    """Sigma_p^-1 of :func:`pixel_covariance` in closed form (the u block is 2x2, v diagonal)."""
+    su2, sv2 = camera.sigma_u**2, camera.sigma_v**2
+    rho = float(getattr(camera, "pixel_correlation", 0.0))
+    a = 1.0 / (su2 * (1.0 - rho * rho))
+    return np.array(
+        [
+            [a, 0.0, -rho * a, 0.0],
+            [0.0, 1.0 / sv2, 0.0, 0.0],
+            [-rho * a, 0.0, a, 0.0],
+            [0.0, 0.0, 0.0, 1.0 / sv2],
+        ]
+    )
+
+
+def _camera_args(camera: StereoCamera) -> tuple[float, float, float, float, float]:
+    return (
+        float(camera.fu),
+        float(camera.fv),
+        float(camera.cu),
+        float(camera.cv),
+        float(camera.baseline),
+    )
+
+
+def _fit_from(camera, m, px, C0, p0, info_p, max_iterations):
+    """One compiled Gauss-Newton run (``kernels.pixel_refine.refine``) from ``(C0, p0)``."""
+    return _kernel.refine(
+        m,
+        px,
+        np.ascontiguousarray(C0, dtype=float),
+        np.ascontiguousarray(p0, dtype=float),
+        *_camera_args(camera),
+        info_p,
+        int(max_iterations),
+        STEP_TOL,
+        COST_RTOL,
+    )
+
+
+def pnp_start(camera: StereoCamera, landmarks, pixels) -> Pose | None:
+    """A start that does not use the disparity: SQPnP (OpenCV) on the left-image pixels
+    (the bearing of each landmark), or None when it fails (fewer than 3 landmarks, degenerate)."""
+    import cv2
+
     m = np.asarray(landmarks, dtype=float).reshape(-1, 3)
-    C = np.asarray(pose.C, dtype=float)
-    p = pose.position
-    rel = m - p  # (N,3) world
-    pc = rel @ C.T  # camera frame
-    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
-    fu, fv, b = camera.fu, camera.fv, camera.baseline
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iz = 1.0 / z
-        px = np.stack(
-            [
-                fu * x * iz + camera.cu,
-                fv * y * iz + camera.cv,
-                fu * (x - b) * iz + camera.cu,
-                fv * y * iz + camera.cv,
-            ],
-            axis=1,
+    uv = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4)[:, :2])
+    if len(m) < 3:
+        return None
+    K = np.array([[camera.fu, 0.0, camera.cu], [0.0, camera.fv, camera.cv], [0.0, 0.0, 1.0]])
+    try:
+        ok, rvec, tvec = cv2.solvePnP(m, uv, K, None, flags=cv2.SOLVEPNP_SQPNP)
+    except cv2.error:
+        return None
+    if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+        return None
+    C = cv2.Rodrigues(rvec)[0]
+    # OpenCV: x_cam = R m + tvec; here x_cam = C m - t
+    return Pose(C=np.asarray(C, dtype=float), t=-np.asarray(tvec, dtype=float).reshape(3))
+
+
+def refine(
+    camera: StereoCamera,
+    landmarks,
+    pixels,
+    pose: Pose,
+    max_iterations: int = MAX_ITERATIONS,
+    restart_above: float = math.inf,
+) -> PixelFit:
+    """Gauss-Newton in pixel space from ``pose`` with backtracking (module docstring), compiled
+    (``kernels.pixel_refine``). Where that fit cannot start (a landmark behind the camera at
+    ``pose``) or ends with a cost above ``restart_above`` (a local minimum or a far start), the fit
+    is repeated from :func:`pnp_start` and the lower of the two minima is kept: the statistic is
+    the pixel cost at the best minimum found, ``chi2_at_estimate`` the cost at ``pose``."""
+    m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
+    px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
+    n = len(m)
+    dof = 4 * n - 6
+    info_p = pixel_information(camera)
+    C, p, f, f0, info0, info_fit, status, _, d2 = _fit_from(
+        camera, m, px, pose.C, pose.position, info_p, max_iterations
+    )
+    if status == _kernel.NON_FINITE:
+        return PixelFit(None, math.inf, math.inf, math.inf, None, dof, "non-finite pixels")
+    restarted = False
+    if status == _kernel.BEHIND_CAMERA or not f <= restart_above:
+        start = pnp_start(camera, m, px)
+        if start is not None:
+            C2, p2, f2, _, _, info2, status2, _, _ = _fit_from(
+                camera, m, px, start.C, start.position, info_p, max_iterations
+            )
+            if status2 == _kernel.FITTED and (status != _kernel.FITTED or f2 < f):
+                C, p, f, info_fit, restarted = C2, p2, f2, info2, True
+                status = _kernel.FITTED
+    if status != _kernel.FITTED:
+        return PixelFit(
+            None,
+            math.inf,
+            math.inf,
+            math.inf,
+            None,
+            dof,
+            "a landmark lies behind the camera at the estimated pose",
         )
-        dproj = np.zeros((len(m), 4, 3))  # d pixels / d camera point
-        dproj[:, 0, 0] = fu * iz
-        dproj[:, 0, 2] = -fu * x * iz * iz
-        dproj[:, 1, 1] = fv * iz
-        dproj[:, 1, 2] = -fv * y * iz * iz
-        dproj[:, 2, 0] = fu * iz
-        dproj[:, 2, 2] = -fu * (x - b) * iz * iz
-        dproj[:, 3] = dproj[:, 1]
-    dpc = np.zeros((len(m), 3, 6))  # d camera point / d [delta p, psi]
-    dpc[:, :, :3] = -C
-    # C exp(-psi^) rel ~ C rel - C psi^ rel = C rel + C rel^ psi
-    dpc[:, :, 3:] = np.einsum("ij,kjl->kil", C, _hats(rel))
-    return px, dproj @ dpc, z
-
-
-def _hats(v: np.ndarray) -> np.ndarray:
-    """v_k^ for rows v_k (N,3) -> (N,3,3) (vectorised ``so3.hat``)."""
-    H = np.zeros((len(v), 3, 3))
-    H[:, 0, 1], H[:, 0, 2], H[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    H[:, 1, 0], H[:, 2, 0], H[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return H
-
-
-def _exp(phi: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula (as ``so3.exp_so3``, without its overhead)."""
-    th = math.sqrt(float(phi @ phi))
-    K = hat(phi)
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / (th * th)) * K @ K
+    fit = Pose(C=C, t=C @ p)
+    if not math.isfinite(f0):
+        # the estimate itself cannot be projected: it explains none of the pixels
+        return PixelFit(fit, f, math.inf, math.inf, None, dof, BEHIND_REASON, info_fit, True)
+    if restarted:
+        d2 = _kernel.chart_distance2(pose.C, pose.position, C, p, info0)
+    return PixelFit(fit, f, f0, float(d2), info0, dof, "", info_fit, restarted)
 
 
 def _log(C: np.ndarray) -> np.ndarray:
@@ -132,82 +200,6 @@ def _log(C: np.ndarray) -> np.ndarray:
         return log_so3(C)
     w = np.array([C[2, 1] - C[1, 2], C[0, 2] - C[2, 0], C[1, 0] - C[0, 1]])
     return 0.5 * w * (1.0 if th < 1e-8 else th / math.sin(th))
-
-
-def _retract(pose: Pose, step: np.ndarray) -> Pose:
-    C = pose.C @ _exp(-step[3:])
-    return Pose.from_world(C.T, pose.position + step[:3])
-
-
-def _cost(camera, landmarks, pixels, pose, info_p) -> tuple[float, np.ndarray, np.ndarray, bool]:
-    pred, J, z = project_with_jacobian(camera, landmarks, pose)
-    if not np.all(z > 0):
-        return math.inf, pred, J, False
-    r = pixels - pred
-    return float(np.sum((r @ info_p) * r)), r, J, True
-
-
-def refine(
-    camera: StereoCamera, landmarks, pixels, pose: Pose, max_iterations: int = MAX_ITERATIONS
-) -> PixelFit:
-    """Gauss-Newton in pixel space from ``pose`` with backtracking (see module docstring)."""
-    m = np.asarray(landmarks, dtype=float).reshape(-1, 3)
-    px = np.asarray(pixels, dtype=float).reshape(-1, 4)
-    n = len(m)
-    dof = 4 * n - 6
-    info_p = np.linalg.inv(pixel_covariance(camera))
-    f0, r, J, ok = _cost(camera, m, px, pose, info_p)
-    if not ok or not np.all(np.isfinite(px)):
-        return PixelFit(
-            None,
-            math.inf,
-            math.inf,
-            math.inf,
-            None,
-            dof,
-            "a landmark lies behind the camera at the estimated pose"
-            if not ok
-            else "non-finite pixels",
-        )
-    Lt = np.linalg.cholesky(info_p).T  # info_p = L L^T: whitening L^T
-
-    def normal_equations(J, r):
-        Jw = np.matmul(Lt, J).reshape(-1, 6)
-        return Jw.T @ Jw, Jw.T @ (r @ Lt.T).reshape(-1)
-
-    info0 = normal_equations(J, r)[0]
-    cur, f, prev = pose, f0, math.inf
-    for _ in range(max_iterations):
-        A, g = normal_equations(J, r)
-        try:
-            step = np.linalg.solve(A, g)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(step)):
-            break
-        rot = float(np.linalg.norm(step[3:]))
-        if not math.isfinite(rot) or not math.isfinite(float(np.linalg.norm(step[:3]))):
-            break  # absurd pixels (finite but huge) give steps whose norm overflows
-        if rot > math.pi / 2:  # a trust region on the rotation (exp near-linear below pi / 2)
-            step = step * (math.pi / 2 / rot)
-        alpha, moved = 1.0, False
-        while alpha > 1e-4:
-            cand = _retract(cur, alpha * step)
-            fc, rc, Jc, okc = _cost(camera, m, px, cand, info_p)
-            if okc and fc <= f:
-                cur, f, r, J, moved = cand, fc, rc, Jc, True
-                break
-            alpha *= 0.5
-        if (
-            not moved
-            or float(np.max(np.abs(alpha * step))) < STEP_TOL
-            or (prev - f <= COST_RTOL * max(f, 1.0))
-        ):
-            break
-        prev = f
-    e = chart_difference(pose, cur)
-    d2 = float(e @ info0 @ e)
-    return PixelFit(cur, f, f0, d2, info0, dof)
 
 
 def chart_difference(pose: Pose, other: Pose) -> np.ndarray:

@@ -110,17 +110,28 @@ def wahba_confidence_radius(
 
 
 def decide(
-    est: Estimate, max_pos_m: float, max_rot_deg: float, min_measurements: int = 1
+    est: Estimate,
+    max_pos_m: float,
+    max_rot_deg: float,
+    min_measurements: int = 1,
+    max_pixel_lr: float = math.inf,
 ) -> Estimate:
-    """Set ``est.confident`` from its confidence radius and the limits, and from the number of
-    measurements (fewer than ``min_measurements`` are never confident); the reason names a
-    certified estimate that is not confident."""
+    """Set ``est.confident`` from its confidence radius and the limits, from the number of
+    measurements (fewer than ``min_measurements`` are never confident) and, for stereo, from the
+    pixel likelihood ratio ``est.pixel_lr`` (pixel cost at the estimate minus that at the
+    pixel-space optimum; above ``max_pixel_lr`` the pixels prefer another pose: not confident);
+    the reason names a certified estimate that is not confident."""
     if not est.ok:
         return est
     pos, rot = est.conf_radius_pos_m, est.conf_radius_rot_deg
     over = []
     if est.n_measurements < min_measurements:
         over.append(f"{est.n_measurements} landmarks < min_trusted_measurements {min_measurements}")
+    if math.isfinite(max_pixel_lr) and not est.pixel_lr <= max_pixel_lr:
+        over.append(
+            f"pixel likelihood ratio {est.pixel_lr:.3g} > {max_pixel_lr:.3g}: "
+            "the pixels prefer another pose"
+        )
     if math.isfinite(max_pos_m) and not pos <= max_pos_m:
         over.append(f"confidence radius {pos:.3g} m > {max_pos_m:g} m")
     if math.isfinite(max_rot_deg) and not (rot <= max_rot_deg or math.isnan(rot)):
@@ -191,7 +202,9 @@ def assess_stereo(
     use = known & np.all(np.isfinite(px), axis=1)
     if len(outlier_ids):
         use &= ~np.isin(ids, np.asarray(outlier_ids))
-    fit = pixel_consistency.refine(camera, landmarks[use], px[use], est.pose)
+    bound = chi2_bound(max(4 * int(np.sum(use)) - 6, 0), config.consistency_level)
+    fit = pixel_consistency.refine(camera, landmarks[use], px[use], est.pose, restart_above=bound)
+    lr_bound = confidence_delta(config.consistency_level, POSE_PARAMETERS)
     if fit.pose is None:
         est.chi2_dof = fit.dof
         est.chi2, est.consistent = math.inf, False
@@ -200,8 +213,9 @@ def assess_stereo(
         est.reason = f"{est.reason}; {note}" if est.reason else note
     else:
         apply_test(est, fit.chi2, fit.dof, config.consistency_level)
-        P = pixel_consistency.covariance(fit.information)
-        if P is not None:
+        est.pixel_lr = float(max(fit.likelihood_ratio, 0.0))
+        P = pixel_consistency.covariance(fit.information_fit)
+        if P is not None and math.isfinite(fit.chi2_at_estimate):
             D = pixel_consistency.chart_difference(fit.pose, est.pose)
             est.covariance = P + np.outer(D, D)
     est.gap_rel_cost = gap_rel_cost(est.cost, est.dual_cost)
@@ -219,4 +233,5 @@ def assess_stereo(
         config.conf_radius_max_pos_m,
         config.conf_radius_max_rot_deg,
         config.min_trusted_measurements,
+        max_pixel_lr=lr_bound,
     )

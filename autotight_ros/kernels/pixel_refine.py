@@ -1,0 +1,219 @@
+"""Pixel-space Gauss-Newton of a stereo pose in one compiled call (paper 001 appendix E, eq 38).
+
+``min_{C, p} sum_k r_k^T Sigma_p^-1 r_k`` with ``r_k = y_k - g(C (m_k - p))``, ``g`` the
+rectified stereo projection of eq 38 (``[u_l, v_l, u_r, v_r]``), on the chart
+``C = C_bar exp(-psi^)``, ``p = p_bar + delta p`` (``estimators.pixel_consistency``). Steps: the
+Gauss-Newton step of the normal equations ``(J^T Sigma_p^-1 J) s = J^T Sigma_p^-1 r`` (Cholesky),
+rotation part capped at pi / 2, backtracking by halving while the step factor is above 1e-4; stop
+when no step lowers the cost, when the step is below ``step_tol`` or the cost decreases by less
+than ``cost_rtol * max(f, 1)``. No decision is taken here (the caller tests the statistic).
+
+Status codes: 0 fitted, 1 a landmark at or behind the camera at the start pose, 2 a non-finite
+pixel. The numpy transcription of the same iteration is ``test/numpy_oracles.py``
+(``pixel_refine``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.small import exp_so3, spd_solve
+
+FITTED, BEHIND_CAMERA, NON_FINITE = 0, 1, 2
+
+
+@njit
+def _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
+    """Pixels ``pred`` (N,4) and Jacobian ``J`` (N,4,6) of eq 38 at (C, p); False (and the rest
+    unwritten) at the first landmark whose camera-frame depth is not positive."""
+    n = lm.shape[0]
+    for k in range(n):
+        r0, r1, r2 = lm[k, 0] - p[0], lm[k, 1] - p[1], lm[k, 2] - p[2]
+        x = C[0, 0] * r0 + C[0, 1] * r1 + C[0, 2] * r2
+        y = C[1, 0] * r0 + C[1, 1] * r1 + C[1, 2] * r2
+        z = C[2, 0] * r0 + C[2, 1] * r1 + C[2, 2] * r2
+        if not z > 0.0:
+            return False
+        iz = 1.0 / z
+        pred[k, 0] = fu * x * iz + cu
+        pred[k, 1] = fv * y * iz + cv
+        pred[k, 2] = fu * (x - b) * iz + cu
+        pred[k, 3] = pred[k, 1]
+        # d pixels / d camera point (rows u_l, v_l, u_r; v_r = v_l)
+        a00, a02 = fu * iz, -fu * x * iz * iz
+        a11, a12 = fv * iz, -fv * y * iz * iz
+        a22 = -fu * (x - b) * iz * iz
+        for j in range(3):
+            # d camera point / d delta p = -C; d / d psi = C rel^ (column j of C hat(rel))
+            e0, e1, e2 = -C[0, j], -C[1, j], -C[2, j]
+            if j == 0:
+                h0, h1, h2 = 0.0, r2, -r1
+            elif j == 1:
+                h0, h1, h2 = -r2, 0.0, r0
+            else:
+                h0, h1, h2 = r1, -r0, 0.0
+            f0 = C[0, 0] * h0 + C[0, 1] * h1 + C[0, 2] * h2
+            f1 = C[1, 0] * h0 + C[1, 1] * h1 + C[1, 2] * h2
+            f2 = C[2, 0] * h0 + C[2, 1] * h1 + C[2, 2] * h2
+            J[k, 0, j] = a00 * e0 + a02 * e2
+            J[k, 1, j] = a11 * e1 + a12 * e2
+            J[k, 2, j] = a00 * e0 + a22 * e2
+            J[k, 3, j] = J[k, 1, j]
+            J[k, 0, 3 + j] = a00 * f0 + a02 * f2
+            J[k, 1, 3 + j] = a11 * f1 + a12 * f2
+            J[k, 2, 3 + j] = a00 * f0 + a22 * f2
+            J[k, 3, 3 + j] = J[k, 1, 3 + j]
+    return True
+
+
+@njit
+def _cost(px, pred, info_p):
+    n = px.shape[0]
+    f = 0.0
+    for k in range(n):
+        for a in range(4):
+            ra = px[k, a] - pred[k, a]
+            for c in range(4):
+                f += ra * info_p[a, c] * (px[k, c] - pred[k, c])
+    return f
+
+
+@njit
+def _normal_equations(px, pred, J, info_p, A, g):
+    """A = sum J^T Sigma_p^-1 J (6x6), g = sum J^T Sigma_p^-1 r."""
+    A[:, :] = 0.0
+    g[:] = 0.0
+    n = px.shape[0]
+    WJ = np.empty((4, 6))
+    for k in range(n):
+        for a in range(4):
+            for j in range(6):
+                s = 0.0
+                for c in range(4):
+                    s += info_p[a, c] * J[k, c, j]
+                WJ[a, j] = s
+        for i in range(6):
+            for a in range(4):
+                g[i] += WJ[a, i] * (px[k, a] - pred[k, a])
+            for j in range(i, 6):
+                s = 0.0
+                for a in range(4):
+                    s += J[k, a, i] * WJ[a, j]
+                A[i, j] += s
+    for i in range(6):
+        for j in range(i):
+            A[i, j] = A[j, i]
+
+
+@njit
+def _log_so3(R):
+    """Rotation vector of R (inverse Rodrigues; near pi from the symmetric part)."""
+    c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    th = math.acos(c)
+    w0, w1, w2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    out = np.empty(3)
+    if th < 1e-8:
+        out[0], out[1], out[2] = 0.5 * w0, 0.5 * w1, 0.5 * w2
+    elif th < 3.0:
+        s = 0.5 * th / math.sin(th)
+        out[0], out[1], out[2] = s * w0, s * w1, s * w2
+    else:  # R = c I + (1 - c) a a^T + sin(th) a^: the axis from the diagonal, signs from R + R^T
+        d = 1.0 - c
+        a0 = math.sqrt(max(0.0, (R[0, 0] - c) / d))
+        a1 = math.sqrt(max(0.0, (R[1, 1] - c) / d))
+        a2 = math.sqrt(max(0.0, (R[2, 2] - c) / d))
+        if a0 >= a1 and a0 >= a2:
+            a1 = math.copysign(a1, R[0, 1] + R[1, 0])
+            a2 = math.copysign(a2, R[0, 2] + R[2, 0])
+        elif a1 >= a2:
+            a0 = math.copysign(a0, R[0, 1] + R[1, 0])
+            a2 = math.copysign(a2, R[1, 2] + R[2, 1])
+        else:
+            a0 = math.copysign(a0, R[0, 2] + R[2, 0])
+            a1 = math.copysign(a1, R[1, 2] + R[2, 1])
+        nrm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        if a0 * w0 + a1 * w1 + a2 * w2 < 0.0:
+            nrm = -nrm
+        out[0], out[1], out[2] = th * a0 / nrm, th * a1 / nrm, th * a2 / nrm
+    return out
+
+
+@njit
+def chart_distance2(C0, p0, C, p, info):
+    """``e^T info e`` with ``e = [p - p0, psi]``, ``C = C0 exp(-psi^)`` (the fit's chart)."""
+    psi = -_log_so3(C0.T @ C)
+    e = np.empty(6)
+    for i in range(3):
+        e[i] = p[i] - p0[i]
+        e[3 + i] = psi[i]
+    d2 = 0.0
+    for i in range(6):
+        for j in range(6):
+            d2 += e[i] * info[i, j] * e[j]
+    return d2
+
+
+@njit
+def refine(lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol):
+    """``(C, p, cost, cost at the start, information at the start (6x6), information at the
+    fit (6x6), status, iterations, d2)`` of the pixel-space fit from ``(C0, p0)`` (module
+    docstring; ``info_p = Sigma_p^-1``, 4x4; ``d2``: :func:`chart_distance2` of the start from
+    the fit under the information at the start)."""
+    n = lm.shape[0]
+    pred = np.zeros((n, 4))
+    J = np.zeros((n, 4, 6))
+    A = np.zeros((6, 6))
+    g = np.zeros(6)
+    info0 = np.full((6, 6), np.nan)
+    C, p = C0.copy(), p0.copy()
+    if not _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
+        return C, p, math.inf, math.inf, info0, info0.copy(), BEHIND_CAMERA, 0, math.inf
+    for k in range(n):
+        for a in range(4):
+            if not math.isfinite(px[k, a]):
+                return C, p, math.inf, math.inf, info0, info0.copy(), NON_FINITE, 0, math.inf
+    f = _cost(px, pred, info_p)
+    f0 = f
+    _normal_equations(px, pred, J, info_p, A, g)
+    info0 = A.copy()
+    predc = np.zeros((n, 4))
+    Jc = np.zeros((n, 4, 6))
+    prev = math.inf
+    it = 0
+    for it in range(1, max_iterations + 1):
+        step, ok = spd_solve(A, g)
+        if not ok:
+            break
+        rot = math.sqrt(step[3] * step[3] + step[4] * step[4] + step[5] * step[5])
+        tra = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
+        if not (math.isfinite(rot) and math.isfinite(tra)):
+            break  # absurd pixels (finite but huge) give steps whose norm overflows
+        if rot > 0.5 * math.pi:  # trust region on the rotation (exp near-linear below pi / 2)
+            for i in range(6):
+                step[i] *= 0.5 * math.pi / rot
+        alpha, moved = 1.0, False
+        while alpha > 1e-4:
+            E = exp_so3(-alpha * step[3], -alpha * step[4], -alpha * step[5])
+            Cc = C @ E
+            pc = p + alpha * step[:3]
+            if _project(lm, Cc, pc, fu, fv, cu, cv, b, predc, Jc):
+                fc = _cost(px, predc, info_p)
+                if fc <= f:
+                    C, p, f, moved = Cc, pc, fc, True
+                    pred, predc = predc, pred
+                    J, Jc = Jc, J
+                    break
+            alpha *= 0.5
+        if moved:
+            _normal_equations(px, pred, J, info_p, A, g)
+        big = 0.0
+        for i in range(6):
+            big = max(big, abs(alpha * step[i]))
+        if not moved or big < step_tol or prev - f <= cost_rtol * max(f, 1.0):
+            break
+        prev = f
+    _normal_equations(px, pred, J, info_p, A, g)
+    return C, p, f, f0, info0, A.copy(), FITTED, it, chart_distance2(C0, p0, C, p, info0)

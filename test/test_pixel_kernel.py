@@ -1,0 +1,151 @@
+"""The compiled pixel-space fit (kernels/pixel_refine.py) against its numpy oracle
+(test/numpy_oracles.py), its restart from the disparity-free start, and the pixel likelihood-ratio
+rule of the trust decision (estimators/trust.py)."""
+
+import math
+
+import numpy as np
+import numpy_oracles as oracle
+import pytest
+from scipy.spatial.transform import Rotation
+
+from autotight_ros.estimators import StereoLocalizer
+from autotight_ros.estimators import pixel_consistency as pc
+from autotight_ros.estimators.trust import decide
+from autotight_ros.geometry.so3 import exp_so3
+from autotight_ros.geometry.stereo import project
+from autotight_ros.kernels import pixel_refine as kr
+from autotight_ros.problems.wahba import PAPER_TABLE_II_CAMERA as CAM
+from autotight_ros.types import Estimate, PointMap, Pose, Status
+
+SIG = np.array([CAM.sigma_u, CAM.sigma_v, CAM.sigma_u, CAM.sigma_v])
+
+
+def _frame(rng, z0, z1, n=12):
+    C = exp_so3(rng.normal(size=3) * 0.5)
+    t = rng.normal(size=3)
+    z = rng.uniform(z0, z1, n)
+    p_cam = np.column_stack([rng.uniform(-0.4, 0.4, n) * z, rng.uniform(-0.3, 0.3, n) * z, z])
+    world = (p_cam + t) @ C
+    return Pose(C, t), world, project(CAM, p_cam) + rng.normal(size=(n, 4)) * SIG
+
+
+def _kernel(world, px, C0, p0):
+    return kr.refine(
+        np.ascontiguousarray(world),
+        np.ascontiguousarray(px),
+        np.ascontiguousarray(C0),
+        np.ascontiguousarray(p0),
+        CAM.fu,
+        CAM.fv,
+        CAM.cu,
+        CAM.cv,
+        CAM.baseline,
+        pc.pixel_information(CAM),
+        pc.MAX_ITERATIONS,
+        pc.STEP_TOL,
+        pc.COST_RTOL,
+    )
+
+
+def test_pixel_information_is_the_inverse_covariance():
+    for rho in (0.0, 0.4, -0.3):
+        cam = CAM.__class__(**{**CAM.__dict__, "pixel_correlation": rho})
+        np.testing.assert_allclose(
+            pc.pixel_information(cam) @ pc.pixel_covariance(cam), np.eye(4), atol=1e-12
+        )
+
+
+@pytest.mark.parametrize("depth", [(2.0, 5.0), (10.0, 20.0), (20.0, 30.0)])
+def test_kernel_takes_the_oracle_steps(depth):
+    rng = np.random.default_rng(3)
+    info_p = pc.pixel_information(CAM)
+    for _ in range(15):
+        truth, world, px = _frame(rng, *depth)
+        C0 = truth.C @ exp_so3(rng.normal(size=3) * 0.1)
+        p0 = truth.position + rng.normal(size=3) * 0.5
+        k = _kernel(world, px, C0, p0)
+        o = oracle.pixel_refine(CAM, info_p, world, px, C0, p0)
+        assert k[6] == o[6] == kr.FITTED
+        assert k[7] == o[7]  # same number of iterations
+        np.testing.assert_allclose(k[0], o[0], atol=1e-9)
+        np.testing.assert_allclose(k[1], o[1], atol=1e-9 * max(1.0, np.abs(o[1]).max()))
+        assert k[2] == pytest.approx(o[2], rel=1e-10)
+        assert k[3] == pytest.approx(o[3], rel=1e-12)
+        np.testing.assert_allclose(k[4], o[4], rtol=1e-9)
+        np.testing.assert_allclose(k[5], o[5], rtol=1e-6)
+        # the fit is a stationary point: the oracle's gradient vanishes there
+        ev = oracle.pixel_project_with_jacobian(CAM, world, k[0], k[1])
+        r = px - ev[0]
+        grad = np.einsum("kai,ac,kc->i", ev[1], info_p, r)
+        assert np.abs(grad).max() <= 1e-4 * max(1.0, np.abs(np.einsum("kai->i", ev[1])).max())
+
+
+def test_chart_distance_matches_scipy_log_also_near_pi():
+    rng = np.random.default_rng(0)
+    info = np.diag(rng.uniform(0.5, 2.0, 6))
+    for angle in (1e-10, 0.3, 2.9, 3.05, math.pi - 1e-4):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        C0 = Rotation.random(random_state=rng).as_matrix()
+        C = C0 @ Rotation.from_rotvec(-angle * axis).as_matrix()  # C = C0 exp(-psi^)
+        p0, p = rng.normal(size=3), rng.normal(size=3)
+        e = np.concatenate([p - p0, angle * axis])
+        assert kr.chart_distance2(C0, p0, C, p, info) == pytest.approx(e @ info @ e, rel=1e-6)
+
+
+def test_status_codes_behind_camera_and_non_finite():
+    rng = np.random.default_rng(1)
+    truth, world, px = _frame(rng, 2.0, 5.0)
+    flipped = truth.C @ exp_so3(np.array([0.0, math.pi, 0.0]))  # looks away from every landmark
+    assert _kernel(world, px, flipped, truth.position)[6] == kr.BEHIND_CAMERA
+    bad = px.copy()
+    bad[2, 1] = np.nan
+    assert _kernel(world, bad, truth.C, truth.position)[6] == kr.NON_FINITE
+    assert pc.refine(CAM, world, bad, truth).pose is None
+
+
+def test_a_start_behind_the_camera_is_refitted_from_the_disparity_free_start():
+    rng = np.random.default_rng(2)
+    truth, world, px = _frame(rng, 20.0, 30.0)
+    away = Pose(truth.C @ exp_so3(np.array([0.0, math.pi, 0.0])), truth.t)
+    ref = pc.refine(CAM, world, px, truth)
+    fit = pc.refine(CAM, world, px, away, restart_above=0.0)
+    assert fit.restarted and fit.pose is not None
+    assert fit.chi2 == pytest.approx(ref.chi2, rel=1e-6)
+    assert math.isinf(fit.chi2_at_estimate) and math.isinf(fit.likelihood_ratio)
+    # without a restart budget the same start gives no fit
+    assert pc.refine(CAM, world, px, away).pose is not None  # behind camera always restarts
+
+
+def test_far_certified_pose_the_pixels_reject_is_not_trusted():
+    """20-30 m, paper table II camera: some certified Wahba poses are metres from the pixel-space
+    optimum; those have a pixel likelihood ratio above chi2.ppf(0.999, 6) and are not trusted;
+    every trusted pose is within 5 published position sigmas of the truth."""
+    rng = np.random.default_rng(5)
+    estimator, refused, trusted = None, 0, 0
+    for _ in range(40):
+        truth, world, px = _frame(rng, 20.0, 30.0)
+        ids = np.arange(len(world))
+        loc = StereoLocalizer(CAM, PointMap(ids, world), estimator=estimator)
+        estimator = loc.estimator
+        e = loc.localize(ids, px)
+        if not e.certified:
+            continue
+        if not e.pixel_lr <= 22.458:
+            refused += 1
+            assert not e.trusted and "pixel likelihood ratio" in e.reason
+        if e.trusted:
+            trusted += 1
+            err = e.pose.position - truth.position
+            assert err @ np.linalg.solve(e.covariance[:3, :3], err) <= 25.0
+    assert refused >= 5 and trusted >= 10
+
+
+def test_decide_applies_the_pixel_likelihood_ratio_limit():
+    e = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
+    e.pixel_lr = 30.0
+    assert decide(e, math.inf, math.inf, 4, max_pixel_lr=22.5).confident is False
+    e2 = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
+    e2.pixel_lr = 3.0
+    assert decide(e2, math.inf, math.inf, 4, max_pixel_lr=22.5).trusted
