@@ -230,6 +230,9 @@ class Estimate:
     # stereo: pixel cost (eq 38) at the estimate minus that at the pixel-space optimum; above
     # chi2.ppf(level, 6) the pose is not confident (estimators/trust.py); NaN: not computed
     pixel_lr: float = float("nan")
+    # stereo: pixel cost of a second, distinct minimum (planar twin) minus the best; at or below
+    # chi2.ppf(level, 6) the pose is not confident; inf: none found, NaN: not computed
+    pixel_twin_lr: float = float("nan")
 
     @property
     def ok(self) -> bool:

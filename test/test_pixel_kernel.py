@@ -149,3 +149,56 @@ def test_decide_applies_the_pixel_likelihood_ratio_limit():
     e2 = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
     e2.pixel_lr = 3.0
     assert decide(e2, math.inf, math.inf, 4, max_pixel_lr=22.5).trusted
+
+
+def test_cost_kernel_is_the_oracle_cost():
+    rng = np.random.default_rng(7)
+    info_p = pc.pixel_information(CAM)
+    truth, world, px = _frame(rng, 2.0, 10.0)
+    pred = oracle.pixel_project_with_jacobian(CAM, world, truth.C, truth.position)[0]
+    r = px - pred
+    expected = float(np.sum((r @ info_p) * r))
+    got = kr.cost_at(world, px, truth.C, truth.position, *pc._camera_args(CAM), info_p)
+    assert got == pytest.approx(expected, rel=1e-12)
+
+
+def test_planar_twin_mirrors_the_normal_about_the_line_of_sight():
+    rng = np.random.default_rng(8)
+    pts = np.column_stack([rng.uniform(-0.5, 0.5, 7), rng.uniform(-0.3, 0.3, 7), np.full(7, 4.0)])
+    C = exp_so3(np.deg2rad([8.0, -6.0, 3.0]))
+    p = np.array([0.3, -0.2, 0.1])
+    twin = pc.twin_start(pts, C, p)
+    assert twin is not None
+    c_cam = C @ (pts.mean(0) - p)
+    np.testing.assert_allclose(twin.C @ (pts.mean(0) - twin.position), c_cam, atol=1e-12)
+    sight = c_cam / np.linalg.norm(c_cam)
+    n, n2 = C @ np.array([0, 0, 1.0]), twin.C @ np.array([0, 0, 1.0])
+    n, n2 = n * np.sign(n @ sight), n2 * np.sign(n2 @ sight)
+    np.testing.assert_allclose(n2, 2 * (n @ sight) * sight - n, atol=1e-9)
+    back = pc.twin_start(pts, twin.C, twin.position)  # the twin of the twin is the pose
+    np.testing.assert_allclose(back.C, C, atol=1e-9)
+    np.testing.assert_allclose(back.position, p, atol=1e-9)
+
+
+def test_secant_covariance_never_narrows_and_is_near_the_fisher_one_when_linear():
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        truth, world, px = _frame(rng, 2.0, 5.0)
+        fit = pc.refine(CAM, world, px, truth, delta=22.458)
+        P = pc.covariance(fit.information_fit)
+        W = fit.covariance_fit
+        assert np.linalg.eigvalsh(W - P).min() >= -1e-12 * np.abs(P).max()
+        # 12 landmarks, 2-5 m: the cost is quadratic to a few percent at 4.7 sigma
+        ratio = np.linalg.eigvalsh(np.linalg.solve(P, W))
+        assert ratio.max() <= 1.1
+
+
+def test_a_planar_scene_with_two_minima_is_not_trusted():
+    """Decide with a second pixel-space minimum within delta: not confident, reason names it."""
+    e = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
+    e.pixel_lr, e.pixel_twin_lr = 1.0, 5.0
+    out = decide(e, math.inf, math.inf, 4, max_pixel_lr=22.5)
+    assert out.confident is False and "second pixel-space minimum" in out.reason
+    e2 = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
+    e2.pixel_lr, e2.pixel_twin_lr = 1.0, math.inf
+    assert decide(e2, math.inf, math.inf, 4, max_pixel_lr=22.5).trusted

@@ -31,6 +31,7 @@ import numpy as np
 
 from autotight_ros.geometry.so3 import log_so3
 from autotight_ros.kernels import pixel_refine as _kernel
+from autotight_ros.kernels import small as _small
 from autotight_ros.types import Pose, StereoCamera
 
 #: Gauss-Newton iterations and the step size [chart units] below which it stops
@@ -55,6 +56,16 @@ class PixelFit:
     reason: str = ""
     information_fit: np.ndarray | None = None  # J^T Sigma_p^-1 J (6x6) at the refined pose
     restarted: bool = False  # the refined pose comes from the disparity-free start
+    #: pixel cost of a second, distinct minimum (the planar twin, :func:`twin_start`); inf: none
+    second_chi2: float = math.inf
+    #: covariance at the refined pose, widened where the cost is flatter than its information
+    #: (:func:`secant_covariance`); None when not formed
+    covariance_fit: np.ndarray | None = None
+
+    @property
+    def twin_lr(self) -> float:
+        """Pixel cost of the second minimum minus the best (inf: no second minimum found)."""
+        return self.second_chi2 - self.chi2
 
     @property
     def likelihood_ratio(self) -> float:
@@ -147,12 +158,19 @@ def refine(
     pose: Pose,
     max_iterations: int = MAX_ITERATIONS,
     restart_above: float = math.inf,
+    delta: float = 0.0,
 ) -> PixelFit:
     """Gauss-Newton in pixel space from ``pose`` with backtracking (module docstring), compiled
     (``kernels.pixel_refine``). Where that fit cannot start (a landmark behind the camera at
     ``pose``) or ends with a cost above ``restart_above`` (a local minimum or a far start), the fit
     is repeated from :func:`pnp_start` and the lower of the two minima is kept: the statistic is
-    the pixel cost at the best minimum found, ``chi2_at_estimate`` the cost at ``pose``."""
+    the pixel cost at the best minimum found, ``chi2_at_estimate`` the cost at ``pose``.
+
+    With ``delta > 0`` (the likelihood-ratio threshold, ``chi2.ppf(level, 6)``) the fit is also
+    repeated from the planar twin of the refined pose (:func:`twin_start`); a distinct minimum is
+    reported in ``second_chi2`` (the lower one becomes the fit), and ``covariance_fit`` is
+    widened along the directions where the cost at ``sqrt(delta)`` sigmas rises less than the
+    information predicts (:func:`secant_covariance`)."""
     m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
     px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
     n = len(m)
@@ -183,13 +201,36 @@ def refine(
             dof,
             "a landmark lies behind the camera at the estimated pose",
         )
+    second = math.inf
+    twin = None
+    if delta > 0.0:
+        twin = twin_start(m, C, p)
+        if twin is not None:
+            Ct, pt, ft, _, _, info_t, status_t, _, _ = _fit_from(
+                camera, m, px, twin.C, twin.position, info_p, max_iterations
+            )
+            if (
+                status_t == _kernel.FITTED
+                and _kernel.chart_distance2(C, p, Ct, pt, info_fit) > delta
+            ):
+                if ft < f:
+                    C, p, f, info_fit, ft = Ct, pt, ft, info_t, f
+                    restarted = True
+                second = ft
     fit = Pose(C=C, t=C @ p)
+    cov_fit = covariance(info_fit)
+    if delta > 0.0 and cov_fit is not None:
+        cov_fit = secant_covariance(camera, m, px, C, p, info_p, cov_fit, math.sqrt(delta))
+        if twin is not None:
+            cov_fit = segment_covariance(camera, m, px, fit, twin, f, info_p, cov_fit, delta)
     if not math.isfinite(f0):
         # the estimate itself cannot be projected: it explains none of the pixels
-        return PixelFit(fit, f, math.inf, math.inf, None, dof, BEHIND_REASON, info_fit, True)
+        return PixelFit(
+            fit, f, math.inf, math.inf, None, dof, BEHIND_REASON, info_fit, True, second, cov_fit
+        )
     if restarted:
         d2 = _kernel.chart_distance2(pose.C, pose.position, C, p, info0)
-    return PixelFit(fit, f, f0, float(d2), info0, dof, "", info_fit, restarted)
+    return PixelFit(fit, f, f0, float(d2), info0, dof, "", info_fit, restarted, second, cov_fit)
 
 
 def _log(C: np.ndarray) -> np.ndarray:
@@ -200,6 +241,63 @@ def _log(C: np.ndarray) -> np.ndarray:
         return log_so3(C)
     w = np.array([C[2, 1] - C[1, 2], C[0, 2] - C[2, 0], C[1, 0] - C[0, 1]])
     return 0.5 * w * (1.0 if th < 1e-8 else th / math.sin(th))
+
+
+def twin_start(landmarks: np.ndarray, C: np.ndarray, p: np.ndarray) -> Pose | None:
+    """The planar twin of the pose (C, p) (``kernels.pixel_refine.twin_pose``): the landmarks'
+    best-fit plane turned about its centroid so that its normal is mirrored about the line of
+    sight to the centroid (the second pose a near-planar target admits, as IPPE's second
+    solution); None for fewer than 3 landmarks, a centroid not in front of the camera or a plane
+    facing the camera."""
+    C2, p2, ok = _kernel.twin_pose(
+        np.ascontiguousarray(landmarks, dtype=float),
+        np.ascontiguousarray(C, dtype=float),
+        np.ascontiguousarray(p, dtype=float),
+    )
+    return Pose(C=C2, t=C2 @ p2) if ok else None
+
+
+def secant_covariance(camera, m, px, C, p, info_p, cov: np.ndarray, k: float) -> np.ndarray:
+    """``cov`` widened along each of its principal directions v_i (std s_i) by
+    ``1 / min(1, rho_i)``, rho_i = (mean cost rise at ``-/+ k s_i v_i``) / k^2 (1 for a
+    quadratic cost: the Gaussian region of the information; below 1 the likelihood region is
+    longer than the information says). Never narrowed."""
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    w = np.maximum(w, 0.0)
+    rho, _ = _kernel.secant_ratios(
+        m, px, C, p, *_camera_args(camera), info_p, np.ascontiguousarray(V), np.sqrt(w), k
+    )
+    scale = 1.0 / np.clip(rho, 1e-6, 1.0)
+    out = (V * (w * scale)) @ V.T
+    return 0.5 * (out + out.T)
+
+
+#: probes on the segment from the fit to its planar twin (fractions of the chart difference)
+SEGMENT_PROBES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def segment_covariance(camera, m, px, fit: Pose, twin: Pose, f: float, info_p, cov, delta):
+    """``cov`` widened so that no probe on the chart segment from ``fit`` to its planar twin
+    whose cost rise is within ``delta`` lies outside the likelihood region it implies: for a
+    probe d with cost rise c <= delta and Mahalanobis ``m = d^T cov^-1 d > c``, the rank-one
+    update ``cov + a d d^T`` with ``a = (m / c - 1) / m`` gives ``d^T cov'^-1 d = c`` (the
+    curved, flat valley of a small planar target, where the Gaussian region is too short)."""
+    e = chart_difference(fit, twin)
+    out = cov
+    for s in SEGMENT_PROBES:
+        d = s * e
+        Cs = fit.C @ _small.exp_so3(-float(d[3]), -float(d[4]), -float(d[5]))
+        c = _kernel.cost_at(m, px, Cs, fit.position + d[:3], *_camera_args(camera), info_p) - f
+        if not c <= delta:
+            continue
+        c = max(c, 1.0)
+        try:
+            maha = float(d @ np.linalg.solve(out, d))
+        except np.linalg.LinAlgError:
+            return out
+        if maha > c:
+            out = out + ((maha / c - 1.0) / maha) * np.outer(d, d)
+    return 0.5 * (out + out.T)
 
 
 def chart_difference(pose: Pose, other: Pose) -> np.ndarray:

@@ -119,7 +119,9 @@ def decide(
     """Set ``est.confident`` from its confidence radius and the limits, from the number of
     measurements (fewer than ``min_measurements`` are never confident) and, for stereo, from the
     pixel likelihood ratio ``est.pixel_lr`` (pixel cost at the estimate minus that at the
-    pixel-space optimum; above ``max_pixel_lr`` the pixels prefer another pose: not confident);
+    pixel-space optimum; above ``max_pixel_lr`` the pixels prefer another pose: not confident)
+    and ``est.pixel_twin_lr`` (a second, distinct pixel-space minimum within ``max_pixel_lr`` of
+    the best: the data admit two poses, not confident);
     the reason names a certified estimate that is not confident."""
     if not est.ok:
         return est
@@ -131,6 +133,11 @@ def decide(
         over.append(
             f"pixel likelihood ratio {est.pixel_lr:.3g} > {max_pixel_lr:.3g}: "
             "the pixels prefer another pose"
+        )
+    if math.isfinite(max_pixel_lr) and est.pixel_twin_lr <= max_pixel_lr:
+        over.append(
+            f"a second pixel-space minimum (planar twin) within {est.pixel_twin_lr:.3g} "
+            f"<= {max_pixel_lr:.3g} of the best"
         )
     if math.isfinite(max_pos_m) and not pos <= max_pos_m:
         over.append(f"confidence radius {pos:.3g} m > {max_pos_m:g} m")
@@ -203,8 +210,10 @@ def assess_stereo(
     if len(outlier_ids):
         use &= ~np.isin(ids, np.asarray(outlier_ids))
     bound = chi2_bound(max(4 * int(np.sum(use)) - 6, 0), config.consistency_level)
-    fit = pixel_consistency.refine(camera, landmarks[use], px[use], est.pose, restart_above=bound)
     lr_bound = confidence_delta(config.consistency_level, POSE_PARAMETERS)
+    fit = pixel_consistency.refine(
+        camera, landmarks[use], px[use], est.pose, restart_above=bound, delta=lr_bound
+    )
     if fit.pose is None:
         est.chi2_dof = fit.dof
         est.chi2, est.consistent = math.inf, False
@@ -214,7 +223,8 @@ def assess_stereo(
     else:
         apply_test(est, fit.chi2, fit.dof, config.consistency_level)
         est.pixel_lr = float(max(fit.likelihood_ratio, 0.0))
-        P = pixel_consistency.covariance(fit.information_fit)
+        est.pixel_twin_lr = float(fit.twin_lr)
+        P = fit.covariance_fit
         if P is not None and math.isfinite(fit.chi2_at_estimate):
             D = pixel_consistency.chart_difference(fit.pose, est.pose)
             est.covariance = P + np.outer(D, D)

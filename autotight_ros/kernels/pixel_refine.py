@@ -217,3 +217,99 @@ def refine(lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, 
         prev = f
     _normal_equations(px, pred, J, info_p, A, g)
     return C, p, f, f0, info0, A.copy(), FITTED, it, chart_distance2(C0, p0, C, p, info0)
+
+
+@njit
+def cost_at(lm, px, C, p, fu, fv, cu, cv, b, info_p):
+    """Pixel cost at (C, p); inf when a landmark is at or behind the camera."""
+    n = lm.shape[0]
+    f = 0.0
+    for k in range(n):
+        r0, r1, r2 = lm[k, 0] - p[0], lm[k, 1] - p[1], lm[k, 2] - p[2]
+        x = C[0, 0] * r0 + C[0, 1] * r1 + C[0, 2] * r2
+        y = C[1, 0] * r0 + C[1, 1] * r1 + C[1, 2] * r2
+        z = C[2, 0] * r0 + C[2, 1] * r1 + C[2, 2] * r2
+        if not z > 0.0:
+            return math.inf
+        e0 = px[k, 0] - (fu * x / z + cu)
+        e1 = px[k, 1] - (fv * y / z + cv)
+        e2 = px[k, 2] - (fu * (x - b) / z + cu)
+        e3 = px[k, 3] - (fv * y / z + cv)
+        f += (
+            info_p[0, 0] * e0 * e0
+            + 2.0 * info_p[0, 2] * e0 * e2
+            + info_p[2, 2] * e2 * e2
+            + info_p[1, 1] * e1 * e1
+            + info_p[3, 3] * e3 * e3
+        )
+    return f
+
+
+@njit
+def secant_ratios(lm, px, C, p, fu, fv, cu, cv, b, info_p, V, sig, k):
+    """Per column v_i of V (6x6) with std ``sig[i]``: the mean cost rise at
+    ``exp(-/+ k sig_i v_i)`` from (C, p) (the mean cancels the cubic term), over k^2 (1 for a
+    quadratic cost; below 1 the cost is flatter than the information says), and the lowest cost
+    met (below the cost at (C, p): a better basin)."""
+    f0 = cost_at(lm, px, C, p, fu, fv, cu, cv, b, info_p)
+    out = np.empty(6)
+    lowest = f0
+    for i in range(6):
+        rise = 0.0
+        for sgn in (-1.0, 1.0):
+            s = sgn * k * sig[i]
+            E = exp_so3(-s * V[3, i], -s * V[4, i], -s * V[5, i])
+            pc = p.copy()
+            for j in range(3):
+                pc[j] += s * V[j, i]
+            fc = cost_at(lm, px, C @ E, pc, fu, fv, cu, cv, b, info_p)
+            lowest = min(lowest, fc)
+            rise += 0.5 * (fc - f0)
+        out[i] = rise / (k * k)
+    return out, lowest
+
+
+@njit
+def twin_pose(lm, C, p):
+    """``(C2, p2, ok)``: the planar twin of (C, p) (``estimators.pixel_consistency.twin_start``):
+    the landmarks' best-fit plane turned about its centroid so that its camera-frame normal is
+    mirrored about the line of sight to the centroid; ok False for fewer than 3 landmarks, a
+    centroid not in front of the camera or a plane that faces the camera (no twin)."""
+    n = lm.shape[0]
+    C2, p2 = C.copy(), p.copy()
+    if n < 3:
+        return C2, p2, False
+    c = np.zeros(3)
+    for k in range(n):
+        for j in range(3):
+            c[j] += lm[k, j] / n
+    S = np.zeros((3, 3))
+    for k in range(n):
+        for a in range(3):
+            for b in range(3):
+                S[a, b] += (lm[k, a] - c[a]) * (lm[k, b] - c[b])
+    w, V = np.linalg.eigh(S)
+    normal = V[:, 0]
+    c_cam = C @ (c - p)
+    dist = math.sqrt(c_cam[0] ** 2 + c_cam[1] ** 2 + c_cam[2] ** 2)
+    if not (c_cam[2] > 0.0 and dist > 0.0):
+        return C2, p2, False
+    sight = c_cam / dist
+    nc = C @ normal
+    ns = nc[0] * sight[0] + nc[1] * sight[1] + nc[2] * sight[2]
+    if ns < 0.0:
+        nc = -nc
+        ns = -ns
+    mir = 2.0 * ns * sight - nc
+    ax0 = nc[1] * mir[2] - nc[2] * mir[1]
+    ax1 = nc[2] * mir[0] - nc[0] * mir[2]
+    ax2 = nc[0] * mir[1] - nc[1] * mir[0]
+    sin_a = math.sqrt(ax0 * ax0 + ax1 * ax1 + ax2 * ax2)
+    cos_a = nc[0] * mir[0] + nc[1] * mir[1] + nc[2] * mir[2]
+    if sin_a < 1e-9:
+        return C2, p2, False
+    ang = math.atan2(sin_a, cos_a) / sin_a
+    Rf = exp_so3(ax0 * ang, ax1 * ang, ax2 * ang)
+    C2 = Rf @ C
+    p2 = p + C.T @ c_cam - C2.T @ c_cam
+    return C2, p2, True
