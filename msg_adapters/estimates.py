@@ -184,6 +184,7 @@ def diagnostic_status_from_estimate(
         "gap_rel_cost": float(estimate.gap_rel_cost),
         # stereo: pixel cost at the pose minus at the pixel-space optimum (docs/trust.md)
         "pixel_lr": float(estimate.pixel_lr),
+        "pixel_twin_lr": float(estimate.pixel_twin_lr),
         "n_rectification_rejected": int(estimate.n_rectification_rejected),
     }
     if estimate.robust:  # range-only robust front end: scope of the certificate

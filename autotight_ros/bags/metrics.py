@@ -69,6 +69,7 @@ class PoseRecord:
     conf_radius_rot_deg: float = math.nan
     gap_rel_cost: float = math.nan  # (cost - dual_cost) / |cost|
     pixel_lr: float = math.nan  # stereo pixel likelihood ratio (estimators/trust.py)
+    pixel_twin_lr: float = math.nan  # second pixel-space minimum minus the best
 
     def row(self) -> dict:
         d = asdict(self)
@@ -84,6 +85,7 @@ class PoseRecord:
                 "conf_radius_rot_deg",
                 "gap_rel_cost",
                 "pixel_lr",
+                "pixel_twin_lr",
             )
         }  # added columns: last
         for key, n in (("position", 3), ("quat_xyzw", 4), ("gt_position", 3), ("gt_quat_xyzw", 4)):

@@ -64,6 +64,7 @@ def records(
             conf_radius_rot_deg=_f(values.get("conf_radius_rot_deg")),
             gap_rel_cost=_f(values.get("gap_rel_cost")),
             pixel_lr=_f(values.get("pixel_lr")),
+            pixel_twin_lr=_f(values.get("pixel_twin_lr")),
         )
         pose = poses.get(stamp)
         R_est = None
