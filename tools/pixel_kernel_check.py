@@ -6,7 +6,9 @@ Per frame: the certified pose of ``StereoLocalizer`` is the start; ``pixel_consi
 (compiled, ``kernels/pixel_refine.py``) and the numpy transcription (``test/numpy_oracles.py``
 ``pixel_refine``, the pre-kernel iteration) fit the same landmarks. Reported: decisions of the
 chi-square test at the consistency level that differ, the largest statistic difference, time per
-fit (median / p90), and how many trusted decisions the pixel likelihood-ratio rule changed
+fit (median / p90; ``trust_step``: the fit as the trust decision runs it, with the restart, the
+planar twin and the covariance widening), and how many trusted decisions the pixel
+likelihood-ratio rule changed
 (``trusted`` of the estimator against ``certified and consistent``).
 
 Usage: ``tools/pixel_kernel_check.py [--trials 100] [--runs loop-3d_s1 eight_s3]
@@ -56,6 +58,9 @@ def _compare(camera, loc, ids, px, acc: dict) -> None:
     o = oracle.pixel_refine(camera, pc.pixel_information(camera), m, p, e.pose.C, e.pose.position)
     t2 = time.perf_counter()
     bound = chi2_bound(4 * len(m) - 6, LEVEL)
+    t3 = time.perf_counter()
+    pc.refine(camera, m, p, e.pose, restart_above=bound, delta=chi2_bound(6, LEVEL))
+    acc["trust_step_s"].append(time.perf_counter() - t3)
     acc["fits"] += 1
     acc["kernel_s"].append(t1 - t0)
     acc["numpy_s"].append(t2 - t1)
@@ -83,11 +88,12 @@ def _new_acc() -> dict:
         "refused_by_pixel_lr": 0,
         "kernel_s": [],
         "numpy_s": [],
+        "trust_step_s": [],
     }
 
 
 def _finish(acc: dict) -> dict:
-    for key in ("kernel_s", "numpy_s"):
+    for key in ("kernel_s", "numpy_s", "trust_step_s"):
         t = np.asarray(acc.pop(key)[1:]) * 1e3  # the first call may compile
         acc[key.replace("_s", "_ms_median")] = float(np.median(t)) if len(t) else None
         acc[key.replace("_s", "_ms_p90")] = float(np.percentile(t, 90)) if len(t) else None
