@@ -202,3 +202,43 @@ def test_a_planar_scene_with_two_minima_is_not_trusted():
     e2 = Estimate(status=Status.CERTIFIED, certified=True, consistent=True, n_measurements=8)
     e2.pixel_lr, e2.pixel_twin_lr = 1.0, math.inf
     assert decide(e2, math.inf, math.inf, 4, max_pixel_lr=22.5).trusted
+
+
+def test_segment_widening_puts_every_probe_within_delta_on_or_inside_the_region():
+    """Small planar patch 6-9 m away (flat valley): after ``segment_covariance`` every probe of
+    the fit-to-twin segment whose cost rise c is within delta has d^T cov^-1 d <= max(c, 1), and
+    the covariance only grew."""
+    cam = CAM.__class__(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24)
+    info_p = pc.pixel_information(cam)
+    rng = np.random.default_rng(11)
+    widened = 0
+    for _ in range(30):
+        n = 6
+        pts = np.column_stack(
+            [rng.uniform(-0.4, 0.4, n), rng.uniform(-0.25, 0.25, n), np.full(n, rng.uniform(6, 9))]
+        )
+        pts[:, 2] += rng.uniform(-0.01, 0.01, n)
+        C = exp_so3(np.deg2rad(rng.uniform(-8, 8, 3)))
+        truth = Pose(C=C, t=C @ np.array([0.1, -0.1, 0.0]))
+        px = project(cam, (pts - truth.position) @ C.T) + rng.normal(size=(n, 4))
+        fit = pc.refine(cam, pts, px, truth)
+        twin = pc.twin_start(pts, fit.pose.C, fit.pose.position)
+        P = pc.covariance(fit.information_fit)
+        if twin is None or P is None:
+            continue
+        out = pc.segment_covariance(cam, pts, px, fit.pose, twin, fit.chi2, info_p, P, 22.458)
+        assert np.linalg.eigvalsh(out - P).min() >= -1e-9 * np.abs(out).max()
+        e = pc.chart_difference(fit.pose, twin)
+        for s in pc.SEGMENT_PROBES:
+            d = s * e
+            probe = oracle.pixel_project_with_jacobian(
+                cam, pts, fit.pose.C @ oracle.exp_so3_small(-d[3:]), fit.pose.position + d[:3]
+            )
+            if not np.all(probe[2] > 0):
+                continue
+            r = px - probe[0]
+            c = float(np.sum((r @ info_p) * r)) - fit.chi2
+            if c <= 22.458:
+                assert d @ np.linalg.solve(out, d) <= max(c, 1.0) * (1 + 1e-6)
+        widened += not np.allclose(out, P)
+    assert widened >= 3

@@ -95,8 +95,8 @@ def _new_acc() -> dict:
 def _finish(acc: dict) -> dict:
     for key in ("kernel_s", "numpy_s", "trust_step_s"):
         t = np.asarray(acc.pop(key)[1:]) * 1e3  # the first call may compile
-        acc[key.replace("_s", "_ms_median")] = float(np.median(t)) if len(t) else None
-        acc[key.replace("_s", "_ms_p90")] = float(np.percentile(t, 90)) if len(t) else None
+        acc[key[:-2] + "_ms_median"] = float(np.median(t)) if len(t) else None
+        acc[key[:-2] + "_ms_p90"] = float(np.percentile(t, 90)) if len(t) else None
     return acc
 
 

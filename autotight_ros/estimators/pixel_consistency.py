@@ -31,7 +31,6 @@ import numpy as np
 
 from autotight_ros.geometry.so3 import log_so3
 from autotight_ros.kernels import pixel_refine as _kernel
-from autotight_ros.kernels import small as _small
 from autotight_ros.types import Pose, StereoCamera
 
 #: Gauss-Newton iterations and the step size [chart units] below which it stops
@@ -282,21 +281,19 @@ def segment_covariance(camera, m, px, fit: Pose, twin: Pose, f: float, info_p, c
     probe d with cost rise c <= delta and Mahalanobis ``m = d^T cov^-1 d > c``, the rank-one
     update ``cov + a d d^T`` with ``a = (m / c - 1) / m`` gives ``d^T cov'^-1 d = c`` (the
     curved, flat valley of a small planar target, where the Gaussian region is too short)."""
-    e = chart_difference(fit, twin)
-    out = cov
-    for s in SEGMENT_PROBES:
-        d = s * e
-        Cs = fit.C @ _small.exp_so3(-float(d[3]), -float(d[4]), -float(d[5]))
-        c = _kernel.cost_at(m, px, Cs, fit.position + d[:3], *_camera_args(camera), info_p) - f
-        if not c <= delta:
-            continue
-        c = max(c, 1.0)
-        try:
-            maha = float(d @ np.linalg.solve(out, d))
-        except np.linalg.LinAlgError:
-            return out
-        if maha > c:
-            out = out + ((maha / c - 1.0) / maha) * np.outer(d, d)
+    out = _kernel.segment_widen(
+        m,
+        px,
+        np.ascontiguousarray(fit.C),
+        fit.position,
+        chart_difference(fit, twin),
+        float(f),
+        *_camera_args(camera),
+        info_p,
+        np.ascontiguousarray(cov),
+        float(delta),
+        np.asarray(SEGMENT_PROBES),
+    )
     return 0.5 * (out + out.T)
 
 

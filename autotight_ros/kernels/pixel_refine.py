@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
-from autotight_ros.kernels.small import exp_so3, spd_solve
+from autotight_ros.kernels.small import cholesky_lower, cholesky_solve, exp_so3, spd_solve
 
 FITTED, BEHIND_CAMERA, NON_FINITE = 0, 1, 2
 
@@ -313,3 +313,32 @@ def twin_pose(lm, C, p):
     C2 = Rf @ C
     p2 = p + C.T @ c_cam - C2.T @ c_cam
     return C2, p2, True
+
+
+@njit
+def segment_widen(lm, px, C, p, e, f, fu, fv, cu, cv, b, info_p, cov, delta, probes):
+    """``cov`` after the rank-one updates of ``estimators.pixel_consistency.segment_covariance``
+    at the probes ``s e`` (s in ``probes``) of the chart segment from (C, p) along ``e``."""
+    out = cov.copy()
+    d = np.empty(6)
+    for s in probes:
+        for i in range(6):
+            d[i] = s * e[i]
+        Cs = C @ exp_so3(-d[3], -d[4], -d[5])
+        c = cost_at(lm, px, Cs, p + d[:3], fu, fv, cu, cv, b, info_p) - f
+        if not c <= delta:
+            continue
+        c = max(c, 1.0)
+        L, ok = cholesky_lower(out)
+        if not ok:
+            return out
+        y = cholesky_solve(L, d)
+        maha = 0.0
+        for i in range(6):
+            maha += d[i] * y[i]
+        if maha > c:
+            a = (maha / c - 1.0) / maha
+            for i in range(6):
+                for j in range(6):
+                    out[i, j] += a * d[i] * d[j]
+    return out
