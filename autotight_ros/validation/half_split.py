@@ -37,6 +37,7 @@ def half_split(
     bound = float(chi2.ppf(COVERAGE_LEVEL, 6))
     n_frames = n_full = n_trusted = n_split = n_covered = 0
     d2s, off_trusted, err_trusted = [], 0, []
+    n_split_trusted = n_covered_trusted = 0  # frames whose two halves are both trusted
     for k, (ids, px, truth) in enumerate(frames):
         if max_frames is not None and k >= max_frames:
             break
@@ -68,6 +69,9 @@ def half_split(
         n_split += 1
         n_covered += bool(d2 <= bound)
         d2s.append(d2)
+        if all(e.trusted for e in ests):
+            n_split_trusted += 1
+            n_covered_trusted += bool(d2 <= bound)
     return {
         "frames": n_frames,
         "poses": n_full,
@@ -81,4 +85,9 @@ def half_split(
         else math.nan,
         "trusted_position_error_max_m": max(err_trusted) if err_trusted else math.nan,
         "trusted_beyond_5_sigma": off_trusted,
+        # the same test on the frames whose two half estimates are both trusted
+        "split_frames_trusted_halves": n_split_trusted,
+        "half_split_coverage_95_trusted_halves": n_covered_trusted / n_split_trusted
+        if n_split_trusted
+        else math.nan,
     }
