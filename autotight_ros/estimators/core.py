@@ -31,7 +31,6 @@ from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.conditioning import ConstraintSet
 from autotight_ros.sdp.fast import FastSdpSolver
 from autotight_ros.sdp.judge import radius_verdict, rank_one_svr
-from autotight_ros.sdp.result import certified_lower_bound, rdg
 from autotight_ros.types import Estimate, InvalidMeasurement, Method, Status, Strategy
 
 
@@ -109,6 +108,13 @@ class CoreResult:
 CONSTRAINTS_WRONG = "constraints are wrong"
 
 
+def cost_roundoff_of(prob) -> Any:
+    """The forward error of building the adapter's Q (``problems.base.CostRoundoff``), or None
+    for an adapter that does not state it (its Q is then taken as exact)."""
+    fn = getattr(prob, "cost_roundoff", None)
+    return fn() if callable(fn) else None
+
+
 def local_certify_verdict(out: CoreResult, prob, theta, x, cert, thresholds) -> CoreResult:
     """The ``local_certify`` decision on a certificate of the local solution ``theta`` (lift
     ``x``): constraints wrong (``solver_error``), else certified iff the certificate certifies
@@ -170,13 +176,14 @@ class SolverCore:
 
     def _certify(self, prob, theta, use_sdp: bool):
         x = prob.lift(theta)
-        # B >= |x*|^2 is only needed when H has a negative eigenvalue: evaluated lazily
+        # B >= |x*|^2 (for the round-off allowance and a negative eigenvalue): evaluated lazily
         return self.certifier.certify(
             prob.Q,
             x,
             lambda: prob.x_norm_sq_bound(float(x @ prob.Q @ x)),
             use_sdp=use_sdp,
             x_is_lift=True,
+            cost_roundoff=cost_roundoff_of(prob),
         )
 
     def run_local_certify(self, prob, init, t_start) -> CoreResult:
@@ -223,9 +230,13 @@ class SolverCore:
         x = prob.lift(theta)
         f = float(x @ prob.Q @ x)
         bound = prob.x_norm_sq_bound(f)
-        lower, _ = certified_lower_bound(res.H, res.rho, bound)
-        floor = self.config.thresholds.rdg_floor_rel * float(np.linalg.norm(prob.Q))
-        gap = rdg(f, lower, floor=floor)
+        cr = cost_roundoff_of(prob)
+        # the sound bound of the SDP's own multipliers with the round-off allowance, and the
+        # radius proof with the same H; a bound above the feasible cost beyond round-off means
+        # the constraints are wrong
+        lower, gap, lifted, inconsistent = self.certifier.judge.sdp_bound(
+            prob.Q, x, res.rho, res.lam, bound, cr
+        )
         out.theta, out.svr, out.cost, out.dual_cost, out.rdg, out.H = (
             theta,
             res.svr,
@@ -235,15 +246,18 @@ class SolverCore:
             res.H,
         )
         thr = self.config.thresholds
-        # the radius proof with the SDP's own dual H; a bound above the feasible cost beyond
-        # round-off means the constraints are wrong
-        lifted, inconsistent = self.certifier.radius_of(prob.Q, x, res.rho, res.lam, bound)
         why = radius_verdict(prob, lifted, x, thr)[2]
         if (gap > thr.rdg_max or why) and not inconsistent:
             # solver round-off (H slightly indefinite, H x != 0): repair the SDP's multipliers;
             # any valid multipliers prove both the bound and a radius, so the better one is kept
             cert = self.certifier.certify(
-                prob.Q, x, bound, use_sdp=False, multipliers=(res.rho, res.lam), x_is_lift=True
+                prob.Q,
+                x,
+                bound,
+                use_sdp=False,
+                multipliers=(res.rho, res.lam),
+                x_is_lift=True,
+                cost_roundoff=cr,
             )
             inconsistent = inconsistent or cert.inconsistent
             if cert.certified:

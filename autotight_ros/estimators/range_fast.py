@@ -25,7 +25,8 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.core import CoreResult, local_certify_verdict
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.local import q_solvers
-from autotight_ros.problems.range_only import RangeConditioning
+from autotight_ros.problems.base import CostRoundoff, gamma
+from autotight_ros.problems.range_only import RangeConditioning, range_cost_roundoff
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import QR_MIN_RATIO
 from autotight_ros.sdp.judge import LazyBound
@@ -103,6 +104,20 @@ class CompiledRangeFix:
         )
         self._rank_min = RANK_MARGIN * QR_MIN_RATIO
 
+    @staticmethod
+    def cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
+        """Forward error of the kernel's Q (``problems.range_only.range_cost_roundoff``) from
+        the data conditioned as the kernel does (centred on abar, scaled by 1/s): its rows
+        differ from these by round-off only, covered by the margin of sigma (gamma_4)."""
+        ac = (a - abar) / s
+        rc = r / s
+        w = None
+        if sig is not None:
+            v = (sig / s) ** 2
+            w = 1.0 / (4.0 * v * (rc * rc + v))
+        cr = range_cost_roundoff(ac, rc, w, np.ones(1))
+        return CostRoundoff(cr.sigma * (1.0 + gamma(8)), cr.gamma_data, cr.gamma_q)
+
     def estimate(self, meas, init) -> Estimate | None:
         """The certified Estimate of ``meas`` (``init``: start in original units or None), or
         None when the general path must decide."""
@@ -167,7 +182,17 @@ class CompiledRangeFix:
             return None
         bound = LazyBound(B)
         trial = judge.evaluate(
-            None, x, cost_n, y, bound, CertificateMethod.LEAST_SQUARES, Hn, (eps, ev), round_off
+            None,
+            x,
+            cost_n,
+            y,
+            bound,
+            CertificateMethod.LEAST_SQUARES,
+            Hn,
+            (eps, ev),
+            round_off,
+            cost_roundoff=self.cost_roundoff(a, r, sig, abar, s),
+            q_scale=float(q_scale),
         )
         if not trial.certified:
             return None

@@ -29,7 +29,14 @@ from autotight_ros.linalg import lapack
 from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
-from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
+from autotight_ros.problems.base import CostRoundoff
+from autotight_ros.problems.range_only import (
+    RangeConditioning,
+    RangeOnlyLifter,
+    range_cost,
+    range_cost_roundoff,
+    validate_ranges,
+)
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
 from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements, Status
 
@@ -62,6 +69,13 @@ class _RangeAdapter:
         R[:, 1:4] = 2.0 * a
         R[:, 4] = -1.0
         return R.T @ (w[:, None] * R)
+
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` from the conditioned data as stored
+        (``problems.range_only.range_cost_roundoff``; docs/certificate-radius.md)."""
+        return range_cost_roundoff(
+            self.meas.anchors, self.meas.ranges, self.weights, self.lifter._norm_sq_coeffs()
+        )
 
     def _initial_position(self):
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
@@ -122,6 +136,18 @@ def range_weights(cm: RangeMeasurements) -> np.ndarray | None:
     return 1.0 / (4.0 * v * (cm.ranges * cm.ranges + v))
 
 
+def published_cost(est: Estimate, meas: RangeMeasurements) -> Estimate:
+    """``est`` with its cost evaluated directly at the published position from the raw data
+    (weighted eq 26, ``problems.range_only.range_cost``), not as x^T Q x of the conditioned Q:
+    exact to ``gamma_(N+8) f + 2 sqrt(f e) + e`` with ``e = gamma_8^2 sum_k w_k (d_k^2 +
+    |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost")."""
+    p = est.position
+    if p is None or not np.all(np.isfinite(p)):
+        return est
+    est.cost = range_cost(meas, p, range_weights(meas))
+    return est
+
+
 def _condition(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeConditioning]:
     """``problems.range_only.condition_ranges`` on validated data (no second validation)."""
     a = np.asarray(meas.anchors, dtype=float)
@@ -177,11 +203,11 @@ class RangeOnlyEstimator:
             if self._fast is not None:  # compiled route; None: the general path decides
                 est = self._fast.estimate(meas, init)
                 if est is not None:
-                    return est
+                    return published_cost(est, meas)
             validate_ranges(meas, 3)
             if n < self.min_measurements:
                 raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
-            return self._estimate(meas, init, t_start)
+            return published_cost(self._estimate(meas, init, t_start), meas)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 

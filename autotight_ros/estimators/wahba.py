@@ -42,7 +42,9 @@ from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept 
 from autotight_ros.kernels import wahba_terms as _kw
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
-from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
+from autotight_ros.problems.base import CostRoundoff
+from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix, wahba_cost_roundoff
+from autotight_ros.problems.wahba import cost as wahba_direct_cost
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.types import (
     Estimate,
@@ -166,6 +168,11 @@ class _Conditioned:
         """Shift so that the conditioned translation t (current coordinates) becomes 0."""
         self.shift_to(self.p_bar - t)
 
+    def cost_roundoff(self) -> CostRoundoff:
+        """``problems.wahba.wahba_cost_roundoff`` of the current shift (W' = s^2 W)."""
+        cr = wahba_cost_roundoff(self._m_c, self._p_c, self._W, self.p_bar)
+        return CostRoundoff(cr.sigma * self.scale**2, cr.gamma_data, cr.gamma_q)
+
     @property
     def initial_pose(self) -> Pose:
         return Pose(C=self.C0, t=self._t0 + self.p_bar)
@@ -214,6 +221,11 @@ class _WahbaAdapter:
     @property
     def Q(self) -> np.ndarray:
         return self.cond.Q
+
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` (the conditioned, shifted cost matrix) from the
+        data as stored (``problems.wahba.wahba_cost_roundoff``; docs/certificate-radius.md)."""
+        return self.cond.cost_roundoff()
 
     def local_solve(self, init: Pose | None) -> Pose:
         """Newton from ``init`` (or from each initial guess, keeping the lowest cost), then the
@@ -306,6 +318,10 @@ class WahbaEstimator:
         est = run_guarded(
             lambda: self._estimate(meas, checked, init, t_start), self.config, n, stamp, t_start
         )
+        if est.pose is not None:
+            # evaluated directly at the published pose from the raw data, not as x^T Q x of
+            # the conditioned Q (docs/certificate-radius.md, "Published cost")
+            est.cost = wahba_direct_cost(meas, est.pose)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
         return est

@@ -30,9 +30,19 @@ from autotight_ros.estimators.wahba_verdicts import (
 )
 from autotight_ros.kernels import wahba_fused as _kf
 from autotight_ros.local import q_solvers
+from autotight_ros.problems.base import CostRoundoff, gamma
+from autotight_ros.problems.wahba import wahba_cost_roundoff
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS
-from autotight_ros.sdp.judge import radius_verdict, rank_one_svr, trial_verdict
+from autotight_ros.sdp.judge import (
+    allowance_terms,
+    radius_extra,
+    radius_verdict,
+    raised_radius,
+    rank_one_svr,
+    trial_verdict,
+    with_roundoff,
+)
 from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import CertificateMethod, Estimate, Method, Pose, Status, Strategy
 
@@ -95,6 +105,15 @@ class FusedLocalCertify:
             return None
         return cls(arrays, config.thresholds)
 
+    @staticmethod
+    def cost_roundoff(checked, p_bar: np.ndarray) -> CostRoundoff:
+        """Forward error of the kernel's Q (``problems.wahba.wahba_cost_roundoff``) from the
+        data conditioned as the kernel does (centred, scaled by 1/s, W' = s^2 W, shifted by
+        p_bar): its rows differ from these by round-off only, covered by a gamma_8 margin."""
+        s = checked.scale
+        cr = wahba_cost_roundoff(checked.mc / s, checked.p / s, checked.W, p_bar)
+        return CostRoundoff(cr.sigma * s * s * (1.0 + gamma(8)), cr.gamma_data, cr.gamma_q)
+
     def estimate(self, checked, both_starts: bool, near_collinear: bool) -> Estimate | None:
         """Certified Estimate of the validated data ``checked`` (estimators.wahba._Checked), or
         None: then the general path must run (module docstring). ``both_starts``: Newton also
@@ -142,6 +161,16 @@ class FusedLocalCertify:
             return None
         family, second_eig, lower_n, gap, _ = verdict
         p_bar = np.array([pb0, pb1, pb2])
+        # the round-off of H and of building Q (docs/certificate-radius.md)
+        cost_up, allowance = allowance_terms(
+            self.cost_roundoff(checked, p_bar), q_scale, cost_n, _scale_h, B, lower_n
+        )
+        lower_n, gap, certified = with_roundoff(lower_n, gap, True, cost_n, cost_up, allowance, thr)
+        if not certified:
+            return None
+        lifted = raised_radius(
+            lifted, radius_extra(cost_n, cost_up, allowance, _scale_h, B), _scale_h, B
+        )
         pos, rot, why = radius_verdict(_Units(checked.scale, 0.0 - p_bar), lifted, None, thr)
         if why:
             return None

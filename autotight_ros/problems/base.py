@@ -9,7 +9,9 @@ plus the homogenization ``<A0, x x^T> = 1``. Redundant constraints come from els
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -109,3 +111,40 @@ class Lifter(ABC):
     @abstractmethod
     def simulate(self, rng: np.random.Generator, noise, **kw):
         """(theta_gt, measurements) of a random noisy instance."""
+
+
+#: unit round-off of IEEE double (round to nearest): fl(a op b) = (a op b)(1 + d), |d| <= U
+UNIT_ROUNDOFF = 2.0**-53
+
+
+def gamma(k: int) -> float:
+    """gamma_k = k u / (1 - k u): bound of |prod (1 + d_i)^(+-1) - 1| over k rounded operations
+    (Higham, Accuracy and Stability of Numerical Algorithms, lemma 3.1)."""
+    ku = k * UNIT_ROUNDOFF
+    return ku / (1.0 - ku)
+
+
+@dataclass(frozen=True)
+class CostRoundoff:
+    """Forward error of building Q in floating point (docs/certificate-radius.md, "Round-off of
+    building Q"): for every lifted x and the exact cost f of the raw data,
+    ``|sqrt(f_c(x)) - sqrt(f(x))| <= gamma_data sqrt(sigma) |x|`` (f_c: rows from the rounded
+    conditioned data, exact sums) and ``|x^T Q x - f_c(x)| <= gamma_q sigma |x|^2`` (Q as
+    computed), where ``sigma >= lambda_max(P)``, P = sum_k |B_k|^T |W_k| |B_k| the cost built
+    from the absolute values of the rows (caller's units of Q)."""
+
+    sigma: float
+    gamma_data: float
+    gamma_q: float
+
+    def terms(self, q_scale: float, cost_n: float, B: float) -> tuple[float, float]:
+        """(cost_up_n, allowance_n) in conditioned units (Q / q_scale), given the computed cost
+        ``cost_n = x_hat^T Qn x_hat`` and ``B >= |x|^2`` of x_hat and of every global minimiser:
+        f(x_hat) <= cost_up_n and f* >= (min over the feasible set of x^T Qn x) - allowance_n."""
+        if not (math.isfinite(B) and B >= 0.0 and math.isfinite(self.sigma)):
+            return math.inf, math.inf
+        s = self.sigma / q_scale * (1.0 + gamma(4))  # rounding of sigma and of the division
+        a = self.gamma_data * math.sqrt(s * B)
+        b = self.gamma_q * s * B
+        cost_up = (math.sqrt(max(cost_n, 0.0) + b) + a) ** 2
+        return cost_up, 2.0 * a * math.sqrt(cost_up) + a * a + b

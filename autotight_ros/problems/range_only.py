@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from autotight_ros.linalg.svec import SQRT2, vech, vech_indices, vech_size
 from autotight_ros.linalg.sym_sparse import sym_csr
-from autotight_ros.problems.base import Lifter
+from autotight_ros.problems.base import CostRoundoff, Lifter, gamma
 from autotight_ros.types import InvalidMeasurement, RangeMeasurements
 
 LIFTINGS = ("z", "y")
@@ -189,6 +189,27 @@ class RangeOnlyLifter(Lifter):
                 )
             )
         return theta, meas
+
+
+def range_cost_roundoff(anchors, ranges, weights, sub_coeffs) -> CostRoundoff:
+    """Forward error of ``Q = R^T diag(w) R`` built from the (conditioned) data as stored
+    (``problems.base.CostRoundoff``; docs/certificate-radius.md, "Round-off of building Q"):
+    P = |R|^T diag(w) |R| with rows ``[d_k^2 + |m_k|^2, 2 |m_k|, |c|]`` (c = ``sub_coeffs``,
+    the coefficients of |theta|^2 in the substitution block), sigma = |P|_F >= lambda_max(P).
+    Each stored row entry is within gamma_12 of its exact value relative to |R| (centring,
+    scaling, squares, one subtraction), each weight within gamma_12 (relative), and the sum of
+    N products within gamma_(N+2); normalising and symmetrising add a few u (gamma_q below)."""
+    a = np.asarray(anchors, dtype=float)
+    r = np.asarray(ranges, dtype=float)
+    n = len(r)
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(n)
+    c = np.abs(np.asarray(sub_coeffs, dtype=float).reshape(-1))
+    R = np.empty((n, 1 + a.shape[1] + len(c)))
+    R[:, 0] = r * r + np.sum(a * a, axis=1)
+    R[:, 1 : 1 + a.shape[1]] = 2.0 * np.abs(a)
+    R[:, 1 + a.shape[1] :] = c
+    P = R.T @ (w[:, None] * R)
+    return CostRoundoff(float(np.linalg.norm(P)), gamma(12), gamma(n + 24) + gamma(12))
 
 
 # ----------------------------------------------------------------------------- conditioning

@@ -20,7 +20,7 @@ from autotight_ros.geometry.stereo import project, triangulate
 from autotight_ros.kernels.wahba_terms import wahba_cost_matrix as _cost_matrix_kernel
 from autotight_ros.linalg.prune import linearly_independent_subset
 from autotight_ros.linalg.sym_sparse import sym_csr
-from autotight_ros.problems.base import Lifter
+from autotight_ros.problems.base import CostRoundoff, Lifter, gamma
 from autotight_ros.types import InvalidMeasurement, Pose, StereoCamera, WahbaMeasurements
 
 N_VARS = 13
@@ -176,6 +176,24 @@ def wahba_cost_matrix(landmarks, points, weights) -> np.ndarray:
         np.ascontiguousarray(points, dtype=float),
         np.ascontiguousarray(weights, dtype=float),
     )
+
+
+def wahba_cost_roundoff(landmarks, points, weights, p_bar=None) -> CostRoundoff:
+    """Forward error of the conditioned ``Q = sum_k B_k^T W_k B_k`` (shifted by p_bar:
+    ``T^T Q T``) built from the data as stored (``problems.base.CostRoundoff``;
+    docs/certificate-radius.md, "Round-off of building Q"): P = sum_k Abar_k^T |W_k| Abar_k with
+    ``Abar_k = [|m_k| kron I, I, |p_k| + |p_bar|]`` (= |B_k| |T|), sigma = |P|_F. Stored data
+    entries are within gamma_8 of their exact values (centring, scaling), the weights within
+    gamma_4 (symmetrising, scaling), the N-term sums of 4-fold products within gamma_(N+8), the
+    shift, the scaling by s^2, normalising and symmetrising within a few u more (gamma_q)."""
+    m = np.abs(np.ascontiguousarray(landmarks, dtype=float))
+    p = np.abs(np.ascontiguousarray(points, dtype=float))
+    if p_bar is not None:
+        p = p + np.abs(np.asarray(p_bar, dtype=float)).reshape(1, 3)
+    W = np.abs(np.ascontiguousarray(weights, dtype=float))
+    P = _cost_matrix_kernel(np.ascontiguousarray(-m), np.ascontiguousarray(p), W)
+    n = len(m)
+    return CostRoundoff(float(np.linalg.norm(P)), gamma(8), gamma(n + 28) + gamma(4))
 
 
 def wahba_B(landmarks, points) -> np.ndarray:

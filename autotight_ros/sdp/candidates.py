@@ -36,6 +36,7 @@ from scipy.linalg import lapack as scipy_lapack
 from autotight_ros.kernels import certificate as _kc
 from autotight_ros.linalg import lapack
 from autotight_ros.linalg.svec import svec
+from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.sdp.conditioning import ConstraintSet
 from autotight_ros.sdp.fast import clarabel_settings, status_name
 from autotight_ros.sdp.judge import Judge, Trial
@@ -55,7 +56,18 @@ class Context:
     """One candidate x_hat on the conditioned problem (``||Qn||_F = 1``): what every source
     needs, and the judge; remembers the first trial whose bound exceeds the feasible cost."""
 
-    __slots__ = ("judge", "Qn", "x", "cost_n", "MX", "Qnx", "bound", "inconsistent")
+    __slots__ = (
+        "judge",
+        "Qn",
+        "x",
+        "cost_n",
+        "MX",
+        "Qnx",
+        "bound",
+        "inconsistent",
+        "cost_roundoff",
+        "q_scale",
+    )
 
     def __init__(
         self,
@@ -66,9 +78,14 @@ class Context:
         MX: np.ndarray,
         Qnx: np.ndarray,
         bound: Callable[[], float | None],
+        cost_roundoff: CostRoundoff | None = None,
+        q_scale: float = 1.0,
     ):
+        """``cost_roundoff``: how Q was built (its forward error; None: Q is exact), with
+        ``q_scale`` = |Q|_F (``Judge.roundoff_terms``)."""
         self.judge, self.Qn, self.x, self.cost_n = judge, Qn, x, cost_n
         self.MX, self.Qnx, self.bound = MX, Qnx, bound
+        self.cost_roundoff, self.q_scale = cost_roundoff, q_scale
         self.inconsistent: Trial | None = None
 
     def evaluate(
@@ -79,7 +96,18 @@ class Context:
         eps_ev: tuple | None = None,
     ) -> Trial:
         """The judge's verdict on multipliers y (``Judge.evaluate``)."""
-        trial = self.judge.evaluate(self.Qn, self.x, self.cost_n, y, self.bound, method, Hn, eps_ev)
+        trial = self.judge.evaluate(
+            self.Qn,
+            self.x,
+            self.cost_n,
+            y,
+            self.bound,
+            method,
+            Hn,
+            eps_ev,
+            cost_roundoff=self.cost_roundoff,
+            q_scale=self.q_scale,
+        )
         if trial.inconsistent and self.inconsistent is None:
             self.inconsistent = trial
         return trial

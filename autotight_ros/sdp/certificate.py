@@ -43,6 +43,7 @@ from collections.abc import Callable
 import numpy as np
 
 from autotight_ros.kernels import certificate as _kc
+from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.sdp.candidates import (
     FRAME_NEWTON_STEPS,
     QR_MIN_RATIO,
@@ -143,6 +144,7 @@ class Certifier:
         use_sdp: bool = True,
         multipliers: tuple | None = None,
         x_is_lift: bool = False,
+        cost_roundoff: CostRoundoff | None = None,
     ) -> Certificate:
         """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
         returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
@@ -150,7 +152,9 @@ class Certifier:
         candidates, the min-norm solution and (with redundant constraints) the barrier-Newton
         family search; then, if asked and still uncertified, the eps-SDP. ``x_is_lift``: x_hat
         is the lift of a valid state, so a violated constraint means the constraint set is wrong
-        (``inconsistent``), not merely that the candidate is infeasible."""
+        (``inconsistent``), not merely that the candidate is infeasible. ``cost_roundoff``: the
+        forward error of building Q (``problems.base.CostRoundoff``; None: Q is exact), which
+        enters the lower bound, the gap and the radius (docs/certificate-radius.md)."""
         t0 = time.perf_counter()
         cons, thr, judge = self.constraints, self.thresholds, self.judge
         Q = as_dense(Q)
@@ -167,7 +171,7 @@ class Certifier:
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
             return self._infeasible(x, q_scale, cost_n, max_viol, x_is_lift, t0)
         bound = LazyBound(x_norm_sq_bound)
-        ctx = Context(judge, Qn, x, cost_n, MX, Qnx, bound)
+        ctx = Context(judge, Qn, x, cost_n, MX, Qnx, bound, cost_roundoff, q_scale)
         sources: list[CandidateSource] = []
         if multipliers is not None:
             sources.append(RepairedMultipliers(judge.conditioned_multipliers(multipliers, q_scale)))

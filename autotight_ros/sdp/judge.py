@@ -19,6 +19,7 @@ range-only routes) calls these public functions and no other copy of the rules.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -28,6 +29,7 @@ import numpy as np
 from autotight_ros.kernels import certificate as _kc
 from autotight_ros.kernels import radius as _kr
 from autotight_ros.linalg import lapack
+from autotight_ros.problems.base import CostRoundoff, gamma
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.conditioning import ConstraintSet, as_dense, q_scale_of
 from autotight_ros.sdp.result import lower_bound_from_min_eig
@@ -69,6 +71,9 @@ class Trial:
     rdg: float
     method: CertificateMethod
     inconsistent: bool = False
+    cost_up_n: float = float("nan")  # f(x_hat) <= this (exact data; NaN: cost_n as computed)
+    allowance_n: float = 0.0  # lower_n includes -allowance_n (round-off of H, its eigenvalues
+    #                            and of building Q: Judge.roundoff_terms)
 
 
 BoundSource = float | Callable[[], float | None] | None
@@ -124,6 +129,48 @@ def trial_verdict(
     return lower_n, float(gap_rdg), bool(inconsistent), bool(certified)
 
 
+def allowance_terms(
+    cost_roundoff: CostRoundoff | None,
+    q_scale: float,
+    cost_n: float,
+    scale_h: float,
+    B: float | None,
+    lower_n: float,
+) -> tuple[float, float]:
+    """:meth:`Judge.roundoff_terms` for ``scale_h = 1 + sum |y_k|`` and a known B (the fused
+    routes call it with the numbers their kernel returned)."""
+    if B is None or not math.isfinite(B):
+        if cost_roundoff is None:
+            return cost_n, 0.0
+        return math.inf, math.inf
+    delta_h = radius.ROUNDOFF_TOL * scale_h
+    cost_up, allow = cost_n, 0.0
+    if cost_roundoff is not None:
+        cost_up, allow = cost_roundoff.terms(q_scale, cost_n, float(B))
+    return cost_up, allow + delta_h * float(B) + gamma(16) * abs(lower_n)
+
+
+def with_roundoff(
+    lower_n: float,
+    gap: float,
+    certified: bool,
+    cost_n: float,
+    cost_up_n: float,
+    allowance_n: float,
+    thr: TightnessThresholds,
+) -> tuple[float, float, bool]:
+    """(lower bound, rdg, certified) of a :func:`trial_verdict` result once the round-off
+    allowance enters (docs/certificate-radius.md, "Round-off of building Q"): the bound drops by
+    ``allowance_n`` and the gap is taken from ``cost_up_n >= f(x_hat)``, i.e. the rdg grows by
+    ``(cost_up_n - cost_n + allowance_n) / max(|cost_n|, floor)``."""
+    den = max(abs(cost_n), thr.rdg_floor_rel)
+    extra = (cost_up_n - cost_n) + allowance_n
+    if not extra >= 0.0:  # NaN or inf-inf: nothing proved
+        return -math.inf, math.inf, False
+    gap2 = gap + extra / den
+    return lower_n - allowance_n, gap2, bool(certified and gap2 <= thr.rdg_max)
+
+
 def radius_verdict(
     prob: Any, lifted_radius: float, x: Any, thresholds: TightnessThresholds
 ) -> tuple[float, float, str]:
@@ -144,6 +191,32 @@ def radius_verdict(
             + "): another pose may fit the data equally well"
         )
     return pos, rot, why
+
+
+def radius_extra(
+    cost_n: float, cost_up_n: float, allowance_n: float, scale_h: float, B: float | None
+) -> float:
+    """How much the radius proof's gap must grow for the exact data (docs/certificate-radius.md,
+    "Round-off of building Q"): ``cost_up_n - cost_n`` plus the allowance without its
+    ``delta_H B`` part (the radius kernel has it already)."""
+    if math.isnan(cost_up_n):
+        return 0.0
+    own = 0.0 if B is None or not math.isfinite(B) else radius.ROUNDOFF_TOL * scale_h * B
+    return (cost_up_n - cost_n) + max(allowance_n - own, 0.0)
+
+
+def raised_radius(lifted: float, extra: float, scale_h: float, B: float | None) -> float:
+    """The radius of :meth:`Judge.lifted_radius` computed with the gap g, bounded for the gap
+    ``g + extra`` (Corollary 1 of docs/certificate-radius.md): its numerator ``g + (max(0,
+    -l_1) + delta) B`` is at least ``delta B`` (delta = 256 eps scale_h, scale_h = 1 + sum
+    |y_k|), so r, and R,
+    grow at most by ``sqrt(1 + extra / (delta B))``."""
+    if extra <= 0.0 or not math.isfinite(lifted):
+        return lifted
+    if B is None or not (math.isfinite(B) and B > 0.0) or not math.isfinite(extra):
+        return math.inf
+    delta = radius.ROUNDOFF_TOL * scale_h
+    return lifted * math.sqrt(1.0 + extra / (delta * B))
 
 
 def rank_one_svr(second_eig: float, thresholds: TightnessThresholds) -> float:
@@ -191,11 +264,14 @@ class Judge:
         Hn: np.ndarray | None = None,
         eps_ev: tuple | None = None,
         round_off: float | None = None,
+        cost_roundoff: CostRoundoff | None = None,
+        q_scale: float = 1.0,
     ) -> Trial:
         """Sound lower bound, residual and verdict of one multiplier vector (conditioned units).
         ``Hn``: its certificate matrix when already formed; ``eps_ev``: (|Hn x|_inf, eigenvalues
         of Hn) when a kernel computed them with Hn; ``round_off``: :meth:`roundoff` of
-        (cost_n, y, x) when a kernel computed it."""
+        (cost_n, y, x) when a kernel computed it; ``cost_roundoff`` / ``q_scale``: how Q was
+        built and its scale (:meth:`roundoff_terms`)."""
         if eps_ev is not None:
             eps, ev = float(eps_ev[0]), eps_ev[1]
         elif Hn is None:
@@ -211,6 +287,10 @@ class Judge:
         lower_n, gap_rdg, inconsistent, certified = trial_verdict(
             cost_n, min_eig, rho, eps, round_off, bound, Hn, self.thresholds
         )
+        cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, bound, lower_n)
+        lower_n, gap_rdg, certified = with_roundoff(
+            lower_n, gap_rdg, certified, cost_n, cost_up, allowance, self.thresholds
+        )
         return Trial(
             certified,
             eps,
@@ -222,7 +302,27 @@ class Judge:
             gap_rdg,
             method,
             inconsistent,
+            cost_up,
+            allowance,
         )
+
+    def roundoff_terms(
+        self,
+        cost_roundoff: CostRoundoff | None,
+        q_scale: float,
+        cost_n: float,
+        y: np.ndarray,
+        bound: Callable[[], float | None],
+        lower_n: float = 0.0,
+    ) -> tuple[float, float]:
+        """(cost_up_n, allowance_n), conditioned units (docs/certificate-radius.md, "Round-off of
+        building Q"): ``f(x_hat) <= cost_up_n`` and ``f* >= lower_n - allowance_n``, with
+        allowance = ``delta_H B`` (H and its eigenvalues as computed, delta_H = 256 eps (1 +
+        sum |y_k|)) + the forward error of building Q (``cost_roundoff``, None: Q exact) +
+        gamma_16 |lower_n| (the scaling back). Without a finite B only the exact-arithmetic bound
+        is known (a caller-supplied exact Q, no B: allowance 0)."""
+        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        return allowance_terms(cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n)
 
     def roundoff(self, cost_n: float, y: np.ndarray, x: np.ndarray) -> float:
         """Largest amount by which a sound lower bound may exceed the cost of the feasible x
@@ -309,7 +409,9 @@ class Judge:
             lifted = self.lifted_radius(
                 tr.Hn, x, cost_n, float(tr.y[0] / self.constraints.norms[0]), tr.y, bound
             )
-        cert.radius = float(lifted)
+        scale_h = 1.0 + float(np.sum(np.abs(tr.y)))
+        extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, bound())
+        cert.radius = float(raised_radius(lifted, extra, scale_h, bound()))
         return cert
 
     def conditioned_multipliers(self, multipliers: tuple, q_scale: float) -> np.ndarray:
@@ -328,12 +430,27 @@ class Judge:
         """(lifted radius, inconsistent) for multipliers (rho, lam) in the caller's units (e.g.
         from an SDP solve): H = Q + rho A0 + sum lam_i A_i is rebuilt here exactly as the
         certificate does, so the same proof applies (docs/certificate-radius.md, "SDP path")."""
+        _, _, lifted, inconsistent = self.sdp_bound(Q, x_hat, rho, lam, bound)
+        return lifted, inconsistent
+
+    def sdp_bound(
+        self,
+        Q: Any,
+        x_hat: Any,
+        rho: float,
+        lam: Any,
+        bound: BoundSource,
+        cost_roundoff: CostRoundoff | None = None,
+    ) -> tuple[float, float, float, bool]:
+        """(lower bound in the caller's units, rdg, lifted radius, inconsistent) of multipliers
+        (rho, lam) in the caller's units: :meth:`radius_of` plus the sound lower bound with its
+        round-off allowance (:meth:`roundoff_terms`, ``cost_roundoff``: how Q was built)."""
         Q = as_dense(Q)
         q_scale = q_scale_of(Q)
         Qn = Q / q_scale
         x = np.asarray(x_hat, dtype=float).reshape(-1)
         if not float(np.max(np.abs(self.violations(x)))) <= self.thresholds.feasibility_tol:
-            return float("inf"), True  # x_hat is a lift: a violated constraint is wrong
+            return -math.inf, math.inf, math.inf, True  # x_hat is a lift: a violated constraint
         y = self.conditioned_multipliers((rho, lam), q_scale)
         Hn = self.certificate_matrix(Qn, y)
         cost_n = float(x @ Qn @ x)
@@ -342,15 +459,26 @@ class Judge:
         w = lapack.eigvalsh(Hn)
         lower_n = -rho_n if w[0] >= 0 else lower_bound_from_min_eig(w[0], rho_n, lazy(), Hn)
         inconsistent = bool(lower_n > cost_n + self.roundoff(cost_n, y, x))
-        return self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy), inconsistent
+        thr = self.thresholds
+        gap = float(_kc.relative_gap(cost_n, lower_n, thr.rdg_floor_rel))
+        cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, lazy, lower_n)
+        lower_n, gap, _ = with_roundoff(lower_n, gap, True, cost_n, cost_up, allowance, thr)
+        lifted = self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy)
+        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        extra = radius_extra(cost_n, cost_up, allowance, scale_h, lazy())
+        return lower_n * q_scale, gap, raised_radius(lifted, extra, scale_h, lazy()), inconsistent
 
 
 __all__ = [
     "Certificate",
     "Judge",
+    "allowance_terms",
     "LazyBound",
     "Trial",
+    "radius_extra",
     "radius_verdict",
+    "raised_radius",
     "rank_one_svr",
     "trial_verdict",
+    "with_roundoff",
 ]
