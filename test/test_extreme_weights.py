@@ -171,15 +171,19 @@ def test_published_cost_is_the_cost_of_the_published_pose():
 def test_redteam_extreme_weights_no_bound_above_the_oracle(tool):
     """A handful of the red-team families through every strategy: no certified lower bound
     above the oracle's optimum, published cost = cost of the pose, radius holds; not vacuous."""
-    res = tool.run(2, 0, ["wahba_iso_19", "range_general_12"])
+    res = tool.run(2, 0, ["wahba_iso_14_heavy", "range_general_12", "wahba_iso_19"])
     t = res["total"]
     assert t["certified"] > 0
+    # weights over 18.7 orders: refused with the reason naming the span, never certified
+    assert res["summary"]["wahba_iso_19"]["certified"] == 0
+    assert res["summary"]["wahba_iso_19"]["refused_span"] > 0
     assert (t["bound"], t["cost"], t["radius"]) == (0, 0, 0), res["summary"]
 
 
 def test_redteam_catches_a_planted_zero_allowance(tool, monkeypatch):
     """Fault injection: without the round-off allowance (as on main before it) the lower bound
-    exceeds the oracle's optimum on Wahba weights over 19 orders; the tool must count it."""
+    exceeds the oracle's optimum on Wahba weights over 14 orders up to 1e11; the tool must
+    count it."""
     import autotight_ros.estimators.wahba_fused as wf
     import autotight_ros.sdp.judge as judge
 
@@ -188,5 +192,5 @@ def test_redteam_catches_a_planted_zero_allowance(tool, monkeypatch):
 
     monkeypatch.setattr(judge, "allowance_terms", zero)
     monkeypatch.setattr(wf, "allowance_terms", zero)
-    res = tool.run(3, 0, ["wahba_iso_19"])
+    res = tool.run(6, 0, ["wahba_iso_14_heavy"])
     assert res["total"]["bound"] > 0, res["summary"]

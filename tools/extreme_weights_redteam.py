@@ -181,10 +181,10 @@ def range_problem(rng, span: float, coplanar: bool) -> dict:
     return {"anchors": anchors, "ranges": d, "sigmas": sig, "truth": tag}
 
 
-def wahba_problem(rng, span: float, coplanar: bool, aniso: bool) -> dict:
+def wahba_problem(rng, span: float, coplanar: bool, aniso: bool, lo_max: float = -8.0) -> dict:
     """9 landmarks in a 1 m cube 3 m ahead (coplanar: on one plane), weights spanning 10^span
-    (isotropic w_k I, or anisotropic R diag(w_k, w_k / 10^(span/4), w_k) R^T); the points are
-    drawn with those covariances."""
+    from 10^lo, lo uniform in [lo_max - 2, lo_max] (isotropic w_k I, or anisotropic
+    R diag(w_k, w_k / 10^(span/4), w_k) R^T); the points are drawn with those covariances."""
     n = 9
     C = o_rot(rng.normal(size=3))
     pos = rng.uniform(-1.0, 1.0, size=3)
@@ -193,7 +193,7 @@ def wahba_problem(rng, span: float, coplanar: bool, aniso: bool) -> dict:
         p_cam[:, 2] = 3.0
     t = C @ pos
     m = (p_cam + t) @ C  # m = C^T (p_cam + t): camera point = C m - t
-    lo = float(rng.uniform(-10.0, -8.0))
+    lo = float(rng.uniform(lo_max - 2.0, lo_max))
     w = 10.0 ** rng.uniform(lo, lo + span, size=n)
     w[0], w[1] = 10.0**lo, 10.0 ** (lo + span)
     W = np.empty((n, 3, 3))
@@ -212,6 +212,7 @@ FAMILIES: dict[str, Callable] = {
     "range_coplanar_10": lambda r: range_problem(r, 10.0, True),
     "range_general_10": lambda r: range_problem(r, 10.0, False),
     "wahba_iso_12": lambda r: wahba_problem(r, 12.0, False, False),
+    "wahba_iso_14_heavy": lambda r: wahba_problem(r, 14.0, False, False, -3.0),
     "wahba_iso_19": lambda r: wahba_problem(r, 18.7, False, False),
     "wahba_aniso_10": lambda r: wahba_problem(r, 10.0, False, True),
     "wahba_coplanar_12": lambda r: wahba_problem(r, 12.0, True, False),
@@ -291,6 +292,7 @@ def judge_problem(kind: str, prob: dict, ests: dict[str, Any]) -> list[dict]:
             "dual_cost": float(e.dual_cost),
             "f_star": float(f_star),
             "radius_pos_m": float(e.radius_pos_m),
+            "refused_span": "weights span" in e.reason,
         }
         if e.position is not None:
             if kind == "range":
@@ -322,7 +324,15 @@ def run(n: int, seed: int, families: list[str] | None = None) -> dict:
         kind = "range" if fam.startswith("range") else "wahba"
         s = summary.setdefault(
             fam,
-            {"problems": 0, "decisions": 0, "certified": 0, "bound": 0, "cost": 0, "radius": 0},
+            {
+                "problems": 0,
+                "decisions": 0,
+                "certified": 0,
+                "refused_span": 0,
+                "bound": 0,
+                "cost": 0,
+                "radius": 0,
+            },
         )
         s["max_bound_excess_rel_certified"] = s.get("max_bound_excess_rel_certified", -np.inf)
         for i in range(n):
@@ -332,6 +342,7 @@ def run(n: int, seed: int, families: list[str] | None = None) -> dict:
             for row in rows:
                 s["decisions"] += 1
                 s["certified"] += row["certified"]
+                s["refused_span"] += row["refused_span"]
                 s["bound"] += row["bound_violation"]
                 s["cost"] += row["cost_mismatch"]
                 s["radius"] += row["radius_violation"]
@@ -342,7 +353,7 @@ def run(n: int, seed: int, families: list[str] | None = None) -> dict:
                 details.append({"family": fam, "index": i, **row})
     total = {
         k: int(sum(s[k] for s in summary.values()))
-        for k in ("problems", "decisions", "certified", "bound", "cost", "radius")
+        for k in ("problems", "decisions", "certified", "refused_span", "bound", "cost", "radius")
     }
     return {"summary": summary, "total": total, "details": details}
 

@@ -38,6 +38,7 @@ from autotight_ros.problems.range_only import (
     validate_ranges,
 )
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements, Status
 
 DEFAULT_MIN_ANCHORS = 4
@@ -136,15 +137,20 @@ def range_weights(cm: RangeMeasurements) -> np.ndarray | None:
     return 1.0 / (4.0 * v * (cm.ranges * cm.ranges + v))
 
 
-def published_cost(est: Estimate, meas: RangeMeasurements) -> Estimate:
+def published_cost(est: Estimate, meas: RangeMeasurements, thresholds) -> Estimate:
     """``est`` with its cost evaluated directly at the published position from the raw data
     (weighted eq 26, ``problems.range_only.range_cost``), not as x^T Q x of the conditioned Q:
     exact to ``gamma_(N+8) f + 2 sqrt(f e) + e`` with ``e = gamma_8^2 sum_k w_k (d_k^2 +
-    |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost")."""
+    |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost"); no certificate when
+    the weights span more than ``thresholds.max_weight_span`` (``weight_span_verdict``)."""
     p = est.position
     if p is None or not np.all(np.isfinite(p)):
         return est
-    est.cost = range_cost(meas, p, range_weights(meas))
+    w = range_weights(meas)
+    est.cost = range_cost(meas, p, w)
+    if w is not None and est.certified:
+        span = float(np.max(w) / np.min(w)) if np.min(w) > 0 else math.inf
+        weight_span_verdict(est, span, thresholds)
     return est
 
 
@@ -203,11 +209,11 @@ class RangeOnlyEstimator:
             if self._fast is not None:  # compiled route; None: the general path decides
                 est = self._fast.estimate(meas, init)
                 if est is not None:
-                    return published_cost(est, meas)
+                    return published_cost(est, meas, self.config.thresholds)
             validate_ranges(meas, 3)
             if n < self.min_measurements:
                 raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
-            return published_cost(self._estimate(meas, init, t_start), meas)
+            return published_cost(self._estimate(meas, init, t_start), meas, self.config.thresholds)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 

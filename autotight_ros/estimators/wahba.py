@@ -46,6 +46,7 @@ from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix, wahba_cost_roundoff
 from autotight_ros.problems.wahba import cost as wahba_direct_cost
 from autotight_ros.problems.wahba_frame import RotationFrame
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.types import (
     Estimate,
     InvalidMeasurement,
@@ -322,6 +323,10 @@ class WahbaEstimator:
             # evaluated directly at the published pose from the raw data, not as x^T Q x of
             # the conditioned Q (docs/certificate-radius.md, "Published cost")
             est.cost = wahba_direct_cost(meas, est.pose)
+            if est.certified:
+                ev = np.linalg.eigvalsh(checked.W)  # symmetrised weights, validated definite
+                span = float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
+                weight_span_verdict(est, span, self.config.thresholds)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
         return est

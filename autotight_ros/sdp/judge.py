@@ -150,6 +150,13 @@ def allowance_terms(
     return cost_up, allow + delta_h * float(B) + gamma(16) * abs(lower_n)
 
 
+def allowance_share(tr: Trial, cost_n: float, thr: TightnessThresholds) -> float:
+    """The part of the trial's rdg due to the round-off allowance alone (:func:`with_roundoff`)."""
+    if math.isnan(tr.cost_up_n):
+        return 0.0
+    return ((tr.cost_up_n - cost_n) + tr.allowance_n) / max(abs(cost_n), thr.rdg_floor_rel)
+
+
 def with_roundoff(
     lower_n: float,
     gap: float,
@@ -169,6 +176,23 @@ def with_roundoff(
         return -math.inf, math.inf, False
     gap2 = gap + extra / den
     return lower_n - allowance_n, gap2, bool(certified and gap2 <= thr.rdg_max)
+
+
+def weight_span_verdict(est: Any, span: float, thr: TightnessThresholds) -> None:
+    """Withdraw the certificate of ``est`` (an ``Estimate``) when its weights span more than
+    ``thr.max_weight_span`` (largest / smallest eigenvalue over all weights; NaN or inf
+    included): the reason names the span (docs/certificate-radius.md, "Dynamic range")."""
+    if not est.certified or span <= thr.max_weight_span:
+        return
+    from autotight_ros.types import Status
+
+    est.status, est.certified = Status.NOT_CERTIFIED, False
+    why = (
+        f"weights span {span:.3g} > {thr.max_weight_span:.3g} (largest / smallest): the "
+        "smallest terms of the cost vanish in the round-off of the largest when Q is built, "
+        "so no certificate (condition the weights or drop the weakest measurements)"
+    )
+    est.reason = f"{why}; {est.reason}" if est.reason else why
 
 
 def radius_verdict(
@@ -385,6 +409,12 @@ class Judge:
                 f"lambda_min(H) {tr.min_eig:.2e}"
             )
         )
+        share = allowance_share(tr, cost_n, thr)
+        if not tr.certified and share > thr.rdg_max:
+            reason += (
+                f"; the round-off allowance of building Q and of H alone is {share:.2e} of the "
+                "cost scale (badly scaled weights or data): no certificate is possible"
+            )
         if tr.inconsistent:
             reason = (
                 f"constraints are wrong: certified lower bound {tr.lower_n * q_scale:.6g} "
@@ -480,5 +510,6 @@ __all__ = [
     "raised_radius",
     "rank_one_svr",
     "trial_verdict",
+    "weight_span_verdict",
     "with_roundoff",
 ]

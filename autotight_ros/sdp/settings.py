@@ -73,6 +73,10 @@ class TightnessThresholds:
     max_rotation_std_deg: float = 30.0  # Wahba: a certified pose needs its 1-sigma rotation std
     #                             (covariance, paper 001 Lemma 1) below this; measured: general
     #                             stereo poses <= 14 deg, 1 mm-collinear landmarks >= 100 deg
+    max_weight_span: float = 1e15  # never certify when the largest weight exceeds the smallest
+    #                               by more than this (~1 / (4 eps)): the smallest terms of the
+    #                               cost then vanish in the round-off of the largest when Q is
+    #                               built (docs/certificate-radius.md, "Dynamic range")
     unique_eig_min: float = 1e-6  # local_certify reports SVR = inf when a certified H (||Q||_F = 1)
     #                               has its second-smallest eigenvalue above this: corank 1, so the
     #                               SDP solution x_hat x_hat^T is unique (rank one); else SVR NaN
@@ -80,6 +84,8 @@ class TightnessThresholds:
     def __post_init__(self) -> None:
         if not self.svr_min > 1:
             raise ValueError("TightnessThresholds.svr_min must be > 1")
+        if not self.max_weight_span > 1:
+            raise ValueError("TightnessThresholds.max_weight_span must be > 1")
         for name in (
             "rdg_max",
             "rdg_floor_rel",
