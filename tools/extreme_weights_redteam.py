@@ -214,7 +214,7 @@ FAMILIES: dict[str, Callable] = {
     "wahba_iso_12": lambda r: wahba_problem(r, 12.0, False, False),
     "wahba_iso_14_heavy": lambda r: wahba_problem(r, 14.0, False, False, -3.0),
     "wahba_iso_19": lambda r: wahba_problem(r, 18.7, False, False),
-    "wahba_aniso_10": lambda r: wahba_problem(r, 10.0, False, True),
+    "wahba_aniso_10": lambda r: wahba_problem(r, 10.0, False, True, -2.0),
     "wahba_coplanar_12": lambda r: wahba_problem(r, 12.0, True, False),
 }
 
