@@ -194,3 +194,20 @@ def test_redteam_catches_a_planted_zero_allowance(tool, monkeypatch):
     monkeypatch.setattr(wf, "allowance_terms", zero)
     res = tool.run(6, 0, ["wahba_iso_14_heavy"])
     assert res["total"]["bound"] > 0, res["summary"]
+
+
+def test_weight_span_never_below_the_eigenvalue_ratio():
+    """estimators.wahba.weight_span: the cheap trace/determinant bound is used only where it
+    proves the span within the limit; the refusal then depends on the exact ratio alone."""
+    from autotight_ros.estimators.wahba import weight_span
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        A = rng.normal(size=(7, 3, 3))
+        W = A @ A.transpose(0, 2, 1) * 10.0 ** rng.uniform(-9, 9, size=(7, 1, 1))
+        ev = np.linalg.eigvalsh(W)
+        exact = ev[:, -1].max() / ev[:, 0].min()
+        for limit in (1e3, 1e15, 1e30):
+            span = weight_span(W, limit)
+            assert span >= exact * (1 - 1e-9)
+            assert (span <= limit) == (exact <= limit * (1 - 1e-9)) or exact > limit * 0.999

@@ -81,6 +81,23 @@ def _near_collinear(ck: _Checked) -> bool:
     return ck.note == _COLLINEAR_NOTE
 
 
+def weight_span(W: np.ndarray, limit: float) -> float:
+    """Largest / smallest eigenvalue over the symmetric definite W_k (N, 3, 3), or an upper
+    bound of it when that is <= ``limit``: lambda_max <= tr, lambda_min >= det / (tr / 2)^2
+    (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it."""
+    tr = W[:, 0, 0] + W[:, 1, 1] + W[:, 2, 2]
+    det = (
+        W[:, 0, 0] * (W[:, 1, 1] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 1])
+        - W[:, 0, 1] * (W[:, 1, 0] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 0])
+        + W[:, 0, 2] * (W[:, 1, 0] * W[:, 2, 1] - W[:, 1, 1] * W[:, 2, 0])
+    )
+    low = float(np.min(det / (0.25 * tr * tr)))
+    if low > 0 and float(np.max(tr)) / low * (1.0 + 1e-9) <= limit:
+        return float(np.max(tr)) / low
+    ev = np.linalg.eigvalsh(W)
+    return float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
+
+
 class _Checked:
     """Validated arrays of one WahbaMeasurements (validation runs once per estimate)."""
 
@@ -324,8 +341,7 @@ class WahbaEstimator:
             # the conditioned Q (docs/certificate-radius.md, "Published cost")
             est.cost = wahba_direct_cost(meas, est.pose)
             if est.certified:
-                ev = np.linalg.eigvalsh(checked.W)  # symmetrised weights, validated definite
-                span = float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
+                span = weight_span(checked.W, self.config.thresholds.max_weight_span)
                 weight_span_verdict(est, span, self.config.thresholds)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
