@@ -30,10 +30,18 @@ from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
-from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
+from autotight_ros.problems.base import CostRoundoff, gamma
+from autotight_ros.problems.range_only import (
+    RangeConditioning,
+    RangeOnlyLifter,
+    range_cost,
+    range_cost_roundoff,
+    validate_ranges,
+)
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import QR_MIN_RATIO, Evaluated
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.types import (
     Estimate,
     InvalidMeasurement,
@@ -190,6 +198,21 @@ class _RangeAdapter:
         R[:, 4] = -1.0
         return R.T @ (w[:, None] * R)
 
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` from the conditioned data as stored
+        (``problems.range_only.range_cost_roundoff``; docs/certificate-radius.md); for the Q
+        of the compiled step, :func:`compiled_cost_roundoff` of its raw data."""
+        if self.step_out is not None and self.step_arrays is not None and self.raw is not None:
+            assert self.cond is not None  # set with step_out
+            a, r, sig = self.step_arrays
+            weighted = self.raw.sigmas is not None
+            return compiled_cost_roundoff(
+                a, r, sig if weighted else None, self.cond.abar, self.cond.scale
+            )
+        return range_cost_roundoff(
+            self.meas.anchors, self.meas.ranges, self.weights, self.lifter._norm_sq_coeffs()
+        )
+
     def _initial_position(self):
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
         centring of ``range_gn.linear_trilateration``); that function for coplanar anchors."""
@@ -311,6 +334,38 @@ def range_weights(cm: RangeMeasurements) -> np.ndarray | None:
     return 1.0 / (4.0 * v * (cm.ranges * cm.ranges + v))
 
 
+def compiled_cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
+    """Forward error of the Q of ``kernels.range_certificate.certified_fix``
+    (``problems.range_only.range_cost_roundoff``) from the data conditioned as the kernel does
+    (centred on abar, scaled by 1/s): its rows differ from these by round-off only, covered by
+    the margin of sigma (gamma_8)."""
+    ac = (a - abar) / s
+    rc = r / s
+    w = None
+    if sig is not None:
+        v = (sig / s) ** 2
+        w = 1.0 / (4.0 * v * (rc * rc + v))
+    cr = range_cost_roundoff(ac, rc, w, np.ones(1))
+    return CostRoundoff(cr.sigma * (1.0 + gamma(8)), cr.gamma_data, cr.gamma_q)
+
+
+def published_cost(est: Estimate, meas: RangeMeasurements, thresholds) -> Estimate:
+    """``est`` with its cost evaluated directly at the published position from the raw data
+    (weighted eq 26, ``problems.range_only.range_cost``), not as x^T Q x of the conditioned Q:
+    exact to ``gamma_(N+8) f + 2 sqrt(f e) + e`` with ``e = gamma_8^2 sum_k w_k (d_k^2 +
+    |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost"); no certificate when
+    the weights span more than ``thresholds.max_weight_span`` (``weight_span_verdict``)."""
+    p = est.position
+    if p is None or not np.all(np.isfinite(p)):
+        return est
+    w = range_weights(meas)
+    est.cost = range_cost(meas, p, w)
+    if w is not None and est.certified:
+        span = float(np.max(w) / np.min(w)) if np.min(w) > 0 else math.inf
+        weight_span_verdict(est, span, thresholds)
+    return est
+
+
 def _condition(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeConditioning]:
     """``problems.range_only.condition_ranges`` on validated data (no second validation)."""
     a = np.asarray(meas.anchors, dtype=float)
@@ -372,7 +427,8 @@ class RangeOnlyEstimator:
                 if n < self.min_measurements:
                     raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
                 step = arrays = None
-            return self._estimate(meas, init, t_start, arrays, step)
+            est = self._estimate(meas, init, t_start, arrays, step)
+            return published_cost(est, meas, self.config.thresholds)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 

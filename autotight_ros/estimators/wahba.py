@@ -43,10 +43,13 @@ from autotight_ros.kernels import wahba_terms as _kw
 from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
-from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
+from autotight_ros.problems.base import CostRoundoff, gamma
+from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix, wahba_cost_roundoff
+from autotight_ros.problems.wahba import cost as wahba_direct_cost
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import (
     Estimate,
@@ -80,6 +83,23 @@ _COLLINEAR_NOTE = (
 
 def _near_collinear(ck: _Checked) -> bool:
     return ck.note == _COLLINEAR_NOTE
+
+
+def weight_span(W: np.ndarray, limit: float) -> float:
+    """Largest / smallest eigenvalue over the symmetric definite W_k (N, 3, 3), or an upper
+    bound of it when that is <= ``limit``: lambda_max <= tr, lambda_min >= det / (tr / 2)^2
+    (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it."""
+    tr = W[:, 0, 0] + W[:, 1, 1] + W[:, 2, 2]
+    det = (
+        W[:, 0, 0] * (W[:, 1, 1] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 1])
+        - W[:, 0, 1] * (W[:, 1, 0] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 0])
+        + W[:, 0, 2] * (W[:, 1, 0] * W[:, 2, 1] - W[:, 1, 1] * W[:, 2, 0])
+    )
+    low = float(np.min(det / (0.25 * tr * tr)))
+    if low > 0 and float(np.max(tr)) / low * (1.0 + 1e-9) <= limit:
+        return float(np.max(tr)) / low
+    ev = np.linalg.eigvalsh(W)
+    return float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
 
 
 class _Checked:
@@ -187,6 +207,14 @@ class _Conditioned:
     def recentre(self, t: np.ndarray) -> None:
         """Shift so that the conditioned translation t (current coordinates) becomes 0."""
         self.shift_to(self.p_bar - t)
+
+    def cost_roundoff(self) -> CostRoundoff:
+        """``problems.wahba.wahba_cost_roundoff`` of the current shift (W' = s^2 W). A Q the
+        compiled local step built (:meth:`at_solution`) conditions the data in its own call: its
+        rows differ from these by round-off only, covered by a gamma_8 margin."""
+        cr = wahba_cost_roundoff(self._m_c, self._p_c, self._W, self.p_bar)
+        margin = 1.0 if self.Q1 is not None else 1.0 + gamma(8)
+        return CostRoundoff(cr.sigma * self.scale**2 * margin, cr.gamma_data, cr.gamma_q)
 
     @property
     def initial_pose(self) -> Pose:
@@ -347,6 +375,11 @@ class _WahbaAdapter:
                 self.step_info = (nums, cov)
         return LocalStep(theta, x, evaluated)
 
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` (the conditioned, shifted cost matrix) from the
+        data as stored (``problems.wahba.wahba_cost_roundoff``; docs/certificate-radius.md)."""
+        return self.cond.cost_roundoff()
+
     def refine(self, pose: Pose) -> Pose:
         C, t, _, _, _ = gauss_newton_wahba_q(self.cond.Q, pose.C, pose.t)
         return Pose(C=C, t=t)
@@ -427,6 +460,13 @@ class WahbaEstimator:
         est = run_guarded(
             lambda: self._estimate(meas, checked, init, t_start), self.config, n, stamp, t_start
         )
+        if est.pose is not None:
+            # evaluated directly at the published pose from the raw data, not as x^T Q x of
+            # the conditioned Q (docs/certificate-radius.md, "Published cost")
+            est.cost = wahba_direct_cost(meas, est.pose)
+            if est.certified:
+                span = weight_span(checked.W, self.config.thresholds.max_weight_span)
+                weight_span_verdict(est, span, self.config.thresholds)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
         return est
