@@ -209,3 +209,50 @@ def test_weight_span_never_below_the_eigenvalue_ratio():
             span = weight_span(W, limit)
             assert span >= exact * (1 - 1e-9)
             assert (span <= limit) == (exact <= limit * (1 - 1e-9)) or exact > limit * 0.999
+
+
+def test_roundoff_kernels_match_the_numpy_forms():
+    """kernels.roundoff (one call per pose) gives the numbers of the numpy forms in problems/*
+    (sigma of the range and Wahba Q, the direct range cost and weight span) to round-off, and
+    its weight-span bound is never below the eigenvalue ratio, over weights spanning 18 orders."""
+    from autotight_ros.estimators.range_only import range_weights
+    from autotight_ros.kernels import roundoff as kro
+    from autotight_ros.problems.range_only import range_cost, range_cost_roundoff
+    from autotight_ros.problems.wahba import wahba_cost_roundoff
+    from autotight_ros.types import RangeMeasurements
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(4, 12))
+        a = rng.uniform(-5, 5, size=(n, 3))
+        r = rng.uniform(0.5, 8, size=n)
+        sig = 10.0 ** rng.uniform(-6, 0.7, size=n)
+        abar, s = a.mean(axis=0), float(rng.uniform(0.5, 4))
+        for weighted in (False, True):
+            ac, rc = (a - abar) / s, r / s
+            w = 1.0 / (4.0 * (sig / s) ** 2 * (rc * rc + (sig / s) ** 2)) if weighted else None
+            ref = range_cost_roundoff(ac, rc, w, np.ones(1)).sigma
+            got = kro.range_sigma(a, r, sig, weighted, abar, s)
+            assert abs(got - ref) <= 1e-13 * ref, (got, ref)
+            meas = RangeMeasurements(anchors=a, ranges=r, sigmas=sig if weighted else None)
+            pos = rng.normal(size=3)
+            wr = range_weights(meas)
+            cost, span = kro.range_published(a, r, sig, weighted, pos)
+            ref_cost = range_cost(meas, pos, wr)
+            assert abs(cost - ref_cost) <= 1e-12 * ref_cost
+            ref_span = 1.0 if wr is None else float(wr.max() / wr.min())
+            assert abs(span - ref_span) <= 1e-12 * ref_span
+        bad = sig.copy()
+        bad[0] = 0.0
+        assert np.isnan(kro.range_published(a, r, bad, True, np.zeros(3))[0])
+        mc = rng.normal(size=(n, 3))
+        p = rng.normal(size=(n, 3)) + [0, 0, 4.0]
+        A = rng.normal(size=(n, 3, 3))
+        W = A @ A.transpose(0, 2, 1) * 10.0 ** rng.uniform(-9, 9, size=(n, 1, 1))
+        p_bar = rng.normal(size=3)
+        ref = wahba_cost_roundoff(mc / s, p / s, W, p_bar).sigma
+        got = kro.wahba_sigma(mc, p, W, s, p_bar)
+        assert abs(got - ref) <= 1e-13 * ref, (got, ref)
+        tr_max, low = kro.weight_span_bound(W)
+        ev = np.linalg.eigvalsh(W)
+        assert tr_max >= ev[:, -1].max() and low <= ev[:, 0].min() * (1 + 1e-9)

@@ -23,6 +23,7 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
+from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
 from autotight_ros.linalg import lapack
@@ -337,27 +338,38 @@ def range_weights(cm: RangeMeasurements) -> np.ndarray | None:
 def compiled_cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
     """Forward error of the Q of ``kernels.range_certificate.certified_fix``
     (``problems.range_only.range_cost_roundoff``) from the data conditioned as the kernel does
-    (centred on abar, scaled by 1/s): its rows differ from these by round-off only, covered by
-    the margin of sigma (gamma_8)."""
-    ac = (a - abar) / s
-    rc = r / s
-    w = None
-    if sig is not None:
-        v = (sig / s) ** 2
-        w = 1.0 / (4.0 * v * (rc * rc + v))
-    cr = range_cost_roundoff(ac, rc, w, np.ones(1))
-    return CostRoundoff(cr.sigma * (1.0 + gamma(8)), cr.gamma_data, cr.gamma_q)
+    (centred on abar, scaled by 1/s; sigma in one call, ``kernels.roundoff.range_sigma``): its
+    rows differ from these by round-off only, covered by the margin of sigma (gamma_8)."""
+    n = len(r)
+    weighted = sig is not None
+    sigma = _kro.range_sigma(a, r, sig if weighted else _EMPTY, weighted, abar, float(s))
+    return CostRoundoff(sigma * (1.0 + gamma(8)), gamma(12), gamma(n + 24) + gamma(12))
 
 
-def published_cost(est: Estimate, meas: RangeMeasurements, thresholds) -> Estimate:
+def published_cost(
+    est: Estimate, meas: RangeMeasurements, thresholds, arrays: tuple | None = None
+) -> Estimate:
     """``est`` with its cost evaluated directly at the published position from the raw data
     (weighted eq 26, ``problems.range_only.range_cost``), not as x^T Q x of the conditioned Q:
     exact to ``gamma_(N+8) f + 2 sqrt(f e) + e`` with ``e = gamma_8^2 sum_k w_k (d_k^2 +
     |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost"); no certificate when
-    the weights span more than ``thresholds.max_weight_span`` (``weight_span_verdict``)."""
+    the weights span more than ``thresholds.max_weight_span`` (``weight_span_verdict``).
+    ``arrays``: the contiguous (anchors, ranges, sigmas) of ``_RangeStepKernel.arrays``, which
+    give both numbers in one call (``kernels.roundoff.range_published``)."""
     p = est.position
     if p is None or not np.all(np.isfinite(p)):
         return est
+    weighted = meas.sigmas is not None
+    if arrays is not None:
+        a, r, sig = arrays
+        cost, span = _kro.range_published(
+            a, r, sig, weighted, np.ascontiguousarray(p, dtype=np.float64)
+        )
+        if math.isfinite(cost):
+            est.cost = float(cost)
+            if weighted and est.certified:
+                weight_span_verdict(est, float(span), thresholds)
+            return est
     w = range_weights(meas)
     est.cost = range_cost(meas, p, w)
     if w is not None and est.certified:
@@ -428,7 +440,7 @@ class RangeOnlyEstimator:
                     raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
                 step = arrays = None
             est = self._estimate(meas, init, t_start, arrays, step)
-            return published_cost(est, meas, self.config.thresholds)
+            return published_cost(est, meas, self.config.thresholds, arrays)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 

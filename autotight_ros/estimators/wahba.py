@@ -38,13 +38,14 @@ from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept 
     pose_checks,
     wahba_radius_units,
 )
+from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels import wahba_fused as _kf
 from autotight_ros.kernels import wahba_terms as _kw
 from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.base import CostRoundoff, gamma
-from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix, wahba_cost_roundoff
+from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba import cost as wahba_direct_cost
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import radius
@@ -89,15 +90,9 @@ def weight_span(W: np.ndarray, limit: float) -> float:
     """Largest / smallest eigenvalue over the symmetric definite W_k (N, 3, 3), or an upper
     bound of it when that is <= ``limit``: lambda_max <= tr, lambda_min >= det / (tr / 2)^2
     (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it."""
-    tr = W[:, 0, 0] + W[:, 1, 1] + W[:, 2, 2]
-    det = (
-        W[:, 0, 0] * (W[:, 1, 1] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 1])
-        - W[:, 0, 1] * (W[:, 1, 0] * W[:, 2, 2] - W[:, 1, 2] * W[:, 2, 0])
-        + W[:, 0, 2] * (W[:, 1, 0] * W[:, 2, 1] - W[:, 1, 1] * W[:, 2, 0])
-    )
-    low = float(np.min(det / (0.25 * tr * tr)))
-    if low > 0 and float(np.max(tr)) / low * (1.0 + 1e-9) <= limit:
-        return float(np.max(tr)) / low
+    tr_max, low = _kro.weight_span_bound(W)  # one call (``kernels.roundoff``)
+    if low > 0 and tr_max / low * (1.0 + 1e-9) <= limit:
+        return tr_max / low
     ev = np.linalg.eigvalsh(W)
     return float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
 
@@ -169,6 +164,7 @@ class _Conditioned:
         self.mbar = ck.mbar
         self.Q1: np.ndarray | None = None
         self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
+        self._raw = (ck.mc, ck.p)  # centred, unscaled (cost_roundoff)
         self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
         closed = None
         if shift == "closed_form" or ck.rank < 3 or ck.n < BOTH_STARTS_BELOW:
@@ -194,6 +190,7 @@ class _Conditioned:
         self = cls.__new__(cls)
         self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
         self._m_c, self._p_c, self._W = ck.mc / ck.scale, ck.p / ck.scale, ck.W
+        self._raw = (ck.mc, ck.p)
         self.C0, self._t0, self._starts = np.eye(3), np.zeros(3), []
         self.p_bar, self.Q, self._meas = p_bar, Q, None
         return self
@@ -212,9 +209,11 @@ class _Conditioned:
         """``problems.wahba.wahba_cost_roundoff`` of the current shift (W' = s^2 W). A Q the
         compiled local step built (:meth:`at_solution`) conditions the data in its own call: its
         rows differ from these by round-off only, covered by a gamma_8 margin."""
-        cr = wahba_cost_roundoff(self._m_c, self._p_c, self._W, self.p_bar)
+        mc, p = self._raw
+        sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
         margin = 1.0 if self.Q1 is not None else 1.0 + gamma(8)
-        return CostRoundoff(cr.sigma * self.scale**2 * margin, cr.gamma_data, cr.gamma_q)
+        n = len(mc)
+        return CostRoundoff(sigma * self.scale**2 * margin, gamma(8), gamma(n + 28) + gamma(4))
 
     @property
     def initial_pose(self) -> Pose:
