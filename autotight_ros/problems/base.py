@@ -124,6 +124,9 @@ def gamma(k: int) -> float:
     return ku / (1.0 - ku)
 
 
+_ONE_GAMMA_4 = 1.0 + gamma(4)
+
+
 @dataclass(frozen=True)
 class CostRoundoff:
     """Forward error of building Q in floating point (docs/certificate-radius.md, "Round-off of
@@ -143,7 +146,7 @@ class CostRoundoff:
         f(x_hat) <= cost_up_n and f* >= (min over the feasible set of x^T Qn x) - allowance_n."""
         if not (math.isfinite(B) and B >= 0.0 and math.isfinite(self.sigma)):
             return math.inf, math.inf
-        s = self.sigma / q_scale * (1.0 + gamma(4))  # rounding of sigma and of the division
+        s = self.sigma / q_scale * _ONE_GAMMA_4  # rounding of sigma and of the division
         a = self.gamma_data * math.sqrt(s * B)
         b = self.gamma_q * s * B
         cost_up = (math.sqrt(max(cost_n, 0.0) + b) + a) ** 2

@@ -162,13 +162,15 @@ class Certifier:
         which enters the lower bound, the gap and the radius (docs/certificate-radius.md)."""
         t0 = time.perf_counter()
         cons, thr, judge = self.constraints, self.thresholds, self.judge
-        Q = as_dense(Q)
-        x = np.asarray(x_hat, dtype=float).reshape(-1)
-        n = cons.n
-        if Q.shape != (n, n) or len(x) != n:
-            raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
         if evaluated is not None and evaluated.judge is not judge:
             evaluated = None  # computed for another constraint set: not this certifier's numbers
+        if evaluated is None:
+            Q = as_dense(Q)
+        # else: the step's preamble holds Qn (symmetrised, normalised) and Q is not read again
+        x = np.asarray(x_hat, dtype=float).reshape(-1)
+        n = cons.n
+        if np.shape(Q) != (n, n) or len(x) != n:
+            raise ValueError(f"Q {np.shape(Q)} / x_hat {x.shape} do not match dimension {n}")
         if evaluated is None:
             q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
                 np.ascontiguousarray(Q), np.ascontiguousarray(x), judge.mats_rows, judge.h_target

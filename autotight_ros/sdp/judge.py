@@ -76,9 +76,11 @@ class Trial:
     cost_up_n: float = float("nan")  # f(x_hat) <= this (exact data; NaN: cost_n as computed)
     allowance_n: float = 0.0  # lower_n includes -allowance_n (round-off of H, its eigenvalues
     #                            and of building Q: Judge.roundoff_terms)
+    scale_h: float = float("nan")  # 1 + sum |y_k| (NaN: not computed)
 
 
 BoundSource = float | Callable[[], float | None] | None
+_GAMMA_16 = gamma(16)  # the scaling back to the caller's units (allowance_terms)
 
 
 class LazyBound:
@@ -149,7 +151,7 @@ def allowance_terms(
     cost_up, allow = cost_n, 0.0
     if cost_roundoff is not None:
         cost_up, allow = cost_roundoff.terms(q_scale, cost_n, float(B))
-    return cost_up, allow + delta_h * float(B) + gamma(16) * abs(lower_n)
+    return cost_up, allow + delta_h * float(B) + _GAMMA_16 * abs(lower_n)
 
 
 def allowance_share(tr: Trial, cost_n: float, thr: TightnessThresholds) -> float:
@@ -313,7 +315,10 @@ class Judge:
         lower_n, gap_rdg, inconsistent, certified = trial_verdict(
             cost_n, min_eig, rho, eps, round_off, bound, Hn, self.thresholds
         )
-        cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, bound, lower_n)
+        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        cost_up, allowance = allowance_terms(
+            cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n
+        )
         lower_n, gap_rdg, certified = with_roundoff(
             lower_n, gap_rdg, certified, cost_n, cost_up, allowance, self.thresholds
         )
@@ -330,6 +335,7 @@ class Judge:
             inconsistent,
             cost_up,
             allowance,
+            scale_h,
         )
 
     def roundoff_terms(
@@ -441,9 +447,12 @@ class Judge:
             lifted = self.lifted_radius(
                 tr.Hn, x, cost_n, float(tr.y[0] / self.constraints.norms[0]), tr.y, bound
             )
-        scale_h = 1.0 + float(np.sum(np.abs(tr.y)))
-        extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, bound())
-        cert.radius = float(raised_radius(lifted, extra, scale_h, bound()))
+        scale_h = tr.scale_h
+        if not math.isfinite(scale_h):
+            scale_h = 1.0 + float(np.sum(np.abs(tr.y)))
+        B = bound()
+        extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, B)
+        cert.radius = float(raised_radius(lifted, extra, scale_h, B))
         return cert
 
     def conditioned_multipliers(self, multipliers: tuple, q_scale: float) -> np.ndarray:
