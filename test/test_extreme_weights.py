@@ -253,6 +253,14 @@ def test_roundoff_kernels_match_the_numpy_forms():
         ref = wahba_cost_roundoff(mc / s, p / s, W, p_bar).sigma
         got = kro.wahba_sigma(mc, p, W, s, p_bar)
         assert abs(got - ref) <= 1e-13 * ref, (got, ref)
+        from autotight_ros.problems.wahba import cost as wahba_cost
+        from autotight_ros.types import Pose, WahbaMeasurements
+
+        C = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        pose = Pose(C=C * np.sign(np.linalg.det(C)), t=rng.normal(size=3))
+        ref = wahba_cost(WahbaMeasurements(landmarks=mc, points=p, weights=W), pose)
+        got = kro.wahba_cost(mc, p, W, pose.C, pose.t)
+        assert abs(got - ref) <= 1e-12 * ref, (got, ref)
         tr_max, low = kro.weight_span_bound(W)
         ev = np.linalg.eigvalsh(W)
         assert tr_max >= ev[:, -1].max() and low <= ev[:, 0].min() * (1 + 1e-9)

@@ -46,7 +46,6 @@ from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.base import CostRoundoff, gamma
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
-from autotight_ros.problems.wahba import cost as wahba_direct_cost
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
@@ -141,6 +140,7 @@ class _Checked:
         if sv[-1] > 0 and sv[-2] < NEAR_COLLINEAR_RATIO * sv[-1]:
             self.note = _COLLINEAR_NOTE
         self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
+        self.raw = (m, W)  # contiguous as given (the published cost)
         s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
         self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0
 
@@ -189,8 +189,7 @@ class _Conditioned:
         solution (t'' = 0), ``Q`` the shifted cost matrix it computed."""
         self = cls.__new__(cls)
         self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
-        self._m_c, self._p_c, self._W = ck.mc / ck.scale, ck.p / ck.scale, ck.W
-        self._raw = (ck.mc, ck.p)
+        self._W, self._raw = ck.W, (ck.mc, ck.p)  # _m_c, _p_c: on first use (meas)
         self.C0, self._t0, self._starts = np.eye(3), np.zeros(3), []
         self.p_bar, self.Q, self._meas = p_bar, Q, None
         return self
@@ -240,6 +239,9 @@ class _Conditioned:
         """The conditioned, shifted problem as measurements (x^T Q x = their cost)."""
         if self._meas is None:
             s2 = self.scale**2
+            if not hasattr(self, "_m_c"):  # at_solution: scaled on first use
+                mc, p = self._raw
+                self._m_c, self._p_c = mc / self.scale, p / self.scale
             self._meas = WahbaMeasurements(self._m_c, self._p_c - self.p_bar, self._W * s2)
         return self._meas
 
@@ -461,8 +463,19 @@ class WahbaEstimator:
         )
         if est.pose is not None:
             # evaluated directly at the published pose from the raw data, not as x^T Q x of
-            # the conditioned Q (docs/certificate-radius.md, "Published cost")
-            est.cost = wahba_direct_cost(meas, est.pose)
+            # the conditioned Q (docs/certificate-radius.md, "Published cost"; one call,
+            # ``kernels.roundoff.wahba_cost``)
+            m, W = checked.raw
+            C, t = est.pose.C, est.pose.t
+            est.cost = float(
+                _kro.wahba_cost(
+                    m,
+                    checked.p,
+                    W,
+                    np.ascontiguousarray(C, dtype=float),
+                    np.ascontiguousarray(t, dtype=float),
+                )
+            )
             if est.certified:
                 span = weight_span(checked.W, self.config.thresholds.max_weight_span)
                 weight_span_verdict(est, span, self.config.thresholds)

@@ -105,3 +105,17 @@ def weight_span_bound(W):
         tr_max = max(tr_max, tr)
         low = min(low, det / (0.25 * tr * tr))
     return tr_max, low
+
+
+@njit
+def wahba_cost(m, p, W, C, t):
+    """``sum_k e_k^T W_k e_k``, e_k = p_k - C m_k + t, at the pose (C, t) from the raw data
+    (paper 001 eq 18; ``problems.wahba.cost`` is its numpy form)."""
+    total = 0.0
+    e = np.empty(3)
+    for k in range(m.shape[0]):
+        for i in range(3):
+            e[i] = p[k, i] - (C[i, 0] * m[k, 0] + C[i, 1] * m[k, 1] + C[i, 2] * m[k, 2]) + t[i]
+        for i in range(3):
+            total += e[i] * (W[k, i, 0] * e[0] + W[k, i, 1] * e[1] + W[k, i, 2] * e[2])
+    return total
