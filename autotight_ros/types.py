@@ -63,7 +63,15 @@ class Method(StrEnum):
     @classmethod
     def local(cls, certificate_method: str) -> Method:
         """The ``local_certify`` method of a certificate method."""
-        return cls(f"{cls.LOCAL_CERTIFY}/{certificate_method}")
+        return _LOCAL_METHODS.get(certificate_method) or cls(
+            f"{cls.LOCAL_CERTIFY}/{certificate_method}"
+        )
+
+
+#: ``Method.local`` by certificate method (the enum lookup without formatting a string)
+_LOCAL_METHODS: dict[str, Method] = {
+    m.value.split("/", 1)[1]: m for m in Method if m.value.startswith("local_certify/")
+}
 
 
 @dataclass(frozen=True)

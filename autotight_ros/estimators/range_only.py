@@ -357,7 +357,7 @@ def published_cost(
     ``arrays``: the contiguous (anchors, ranges, sigmas) of ``_RangeStepKernel.arrays``, which
     give both numbers in one call (``kernels.roundoff.range_published``)."""
     p = est.position
-    if p is None or not np.all(np.isfinite(p)):
+    if p is None or not np.isfinite(p).all():
         return est
     weighted = meas.sigmas is not None
     if arrays is not None:
@@ -474,7 +474,7 @@ class RangeOnlyEstimator:
             est.covariance = self.information_covariance(
                 info_ev, cov_c, res, weighted, cond, len(meas)
             )
-            if est.ok and np.all(np.isfinite(twin)):
+            if est.ok and np.isfinite(twin).all():
                 found = ambiguity.mirror_verdict(
                     twin,
                     theta_c,

@@ -209,7 +209,7 @@ def radius_verdict(
     over = []
     if not pos <= thresholds.radius_pos_max_m:
         over.append(f"position radius {pos:.3g} m > {thresholds.radius_pos_max_m:g} m")
-    if not (rot <= thresholds.radius_rot_max_deg or np.isnan(rot)):
+    if not (rot <= thresholds.radius_rot_max_deg or math.isnan(rot)):
         over.append(f"rotation radius {rot:.3g} deg > {thresholds.radius_rot_max_deg:g} deg")
     why = ""
     if over:
@@ -315,7 +315,7 @@ class Judge:
         lower_n, gap_rdg, inconsistent, certified = trial_verdict(
             cost_n, min_eig, rho, eps, round_off, bound, Hn, self.thresholds
         )
-        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        scale_h = 1.0 + float(np.abs(y).sum())
         cost_up, allowance = allowance_terms(
             cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n
         )
@@ -353,7 +353,7 @@ class Judge:
         sum |y_k|)) + the forward error of building Q (``cost_roundoff``, None: Q exact) +
         gamma_16 |lower_n| (the scaling back). Without a finite B only the exact-arithmetic bound
         is known (a caller-supplied exact Q, no B: allowance 0)."""
-        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        scale_h = 1.0 + float(np.abs(y).sum())
         return allowance_terms(cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n)
 
     def roundoff(self, cost_n: float, y: np.ndarray, x: np.ndarray) -> float:
@@ -382,7 +382,7 @@ class Judge:
     ) -> float:
         """The radius bound (sdp/radius.py, docs/certificate-radius.md) for the conditioned
         certificate matrix Hn (||Qn||_F = 1), in one compiled call (kernels/radius.py)."""
-        B, scale_h = bound(), 1.0 + float(np.sum(np.abs(y)))
+        B, scale_h = bound(), 1.0 + float(np.abs(y).sum())
         return float(
             _kr.eigh_radius(
                 np.ascontiguousarray(Hn, dtype=float),
@@ -449,7 +449,7 @@ class Judge:
             )
         scale_h = tr.scale_h
         if not math.isfinite(scale_h):
-            scale_h = 1.0 + float(np.sum(np.abs(tr.y)))
+            scale_h = 1.0 + float(np.abs(tr.y).sum())
         B = bound()
         extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, B)
         cert.radius = float(raised_radius(lifted, extra, scale_h, B))
@@ -505,7 +505,7 @@ class Judge:
         cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, lazy, lower_n)
         lower_n, gap, _ = with_roundoff(lower_n, gap, True, cost_n, cost_up, allowance, thr)
         lifted = self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy)
-        scale_h = 1.0 + float(np.sum(np.abs(y)))
+        scale_h = 1.0 + float(np.abs(y).sum())
         extra = radius_extra(cost_n, cost_up, allowance, scale_h, lazy())
         return lower_n * q_scale, gap, raised_radius(lifted, extra, scale_h, lazy()), inconsistent
 
