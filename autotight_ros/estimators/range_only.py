@@ -23,6 +23,7 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
+from autotight_ros.kernels import certificate as _kc
 from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
@@ -67,12 +68,13 @@ class _RangeStepKernel:
     """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
     ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
 
-    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min")
+    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min", "h_target")
 
     def __init__(self, core: SolverCore):
         self.core = core
         judge = core.certifier.judge
         self.mats_rows, self.norm0 = judge.mats_rows, float(judge.constraints.norms[0])
+        self.h_target = float(judge.h_target)
         self.args = (
             judge.mats_rows,
             judge.mats_flat,
@@ -268,18 +270,17 @@ class _RangeAdapter:
         self.cond, self.scale, self._Q = RangeConditioning(abar=abar, scale=s), s, Q
         self.step_out = (theta, info_ev, cov_c, twin, twin_cost, q_norm)
         self._step_x = x
-        Qs = 0.5 * (Q + Q.T)
         if not (d[-1] > k.rank_min * d[0]):
             return []  # the min-norm multipliers are computed by the certifier (rank cut-offs)
-        Qn = Qs / q_scale
-        MX = (k.mats_rows @ x).reshape(len(y), 5)
+        # the preamble the kernel computed inside (the same compiled function, one call)
+        _, Qn, Qnx, _, MX, _ = _kc.preamble(Q, x, k.mats_rows, k.h_target)
         rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
         return [
             Evaluated(
                 k.core.certifier.judge,
                 q_scale,
                 Qn,
-                Qn @ x,
+                Qnx,
                 cost_n,
                 MX,
                 max_viol,
