@@ -23,6 +23,8 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
+from autotight_ros.kernels import certificate as _kc
+from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
 from autotight_ros.linalg import lapack
@@ -30,10 +32,18 @@ from autotight_ros.linalg.finite_diff import central_jacobian
 from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import levenberg_marquardt_range_q, range_x
 from autotight_ros.local.range_gn import gauss_newton_range, linear_trilateration
-from autotight_ros.problems.range_only import RangeConditioning, RangeOnlyLifter, validate_ranges
+from autotight_ros.problems.base import CostRoundoff, gamma
+from autotight_ros.problems.range_only import (
+    RangeConditioning,
+    RangeOnlyLifter,
+    range_cost,
+    range_cost_roundoff,
+    validate_ranges,
+)
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import QR_MIN_RATIO, Evaluated
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.types import (
     Estimate,
     InvalidMeasurement,
@@ -58,12 +68,13 @@ class _RangeStepKernel:
     """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
     ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
 
-    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min")
+    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min", "h_target")
 
     def __init__(self, core: SolverCore):
         self.core = core
         judge = core.certifier.judge
         self.mats_rows, self.norm0 = judge.mats_rows, float(judge.constraints.norms[0])
+        self.h_target = float(judge.h_target)
         self.args = (
             judge.mats_rows,
             judge.mats_flat,
@@ -190,6 +201,21 @@ class _RangeAdapter:
         R[:, 4] = -1.0
         return R.T @ (w[:, None] * R)
 
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` from the conditioned data as stored
+        (``problems.range_only.range_cost_roundoff``; docs/certificate-radius.md); for the Q
+        of the compiled step, :func:`compiled_cost_roundoff` of its raw data."""
+        if self.step_out is not None and self.step_arrays is not None and self.raw is not None:
+            assert self.cond is not None  # set with step_out
+            a, r, sig = self.step_arrays
+            weighted = self.raw.sigmas is not None
+            return compiled_cost_roundoff(
+                a, r, sig if weighted else None, self.cond.abar, self.cond.scale
+            )
+        return range_cost_roundoff(
+            self.meas.anchors, self.meas.ranges, self.weights, self.lifter._norm_sq_coeffs()
+        )
+
     def _initial_position(self):
         """Linear trilateration from Q: argmin over [theta, z] with z free (eliminating z is the
         centring of ``range_gn.linear_trilateration``); that function for coplanar anchors."""
@@ -244,18 +270,17 @@ class _RangeAdapter:
         self.cond, self.scale, self._Q = RangeConditioning(abar=abar, scale=s), s, Q
         self.step_out = (theta, info_ev, cov_c, twin, twin_cost, q_norm)
         self._step_x = x
-        Qs = 0.5 * (Q + Q.T)
         if not (d[-1] > k.rank_min * d[0]):
             return []  # the min-norm multipliers are computed by the certifier (rank cut-offs)
-        Qn = Qs / q_scale
-        MX = (k.mats_rows @ x).reshape(len(y), 5)
+        # the preamble the kernel computed inside (the same compiled function, one call)
+        _, Qn, Qnx, _, MX, _ = _kc.preamble(Q, x, k.mats_rows, k.h_target)
         rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
         return [
             Evaluated(
                 k.core.certifier.judge,
                 q_scale,
                 Qn,
-                Qn @ x,
+                Qnx,
                 cost_n,
                 MX,
                 max_viol,
@@ -309,6 +334,49 @@ def range_weights(cm: RangeMeasurements) -> np.ndarray | None:
         raise InvalidMeasurement("range sigmas must be finite, > 0 and one per range")
     v = sig * sig
     return 1.0 / (4.0 * v * (cm.ranges * cm.ranges + v))
+
+
+def compiled_cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
+    """Forward error of the Q of ``kernels.range_certificate.certified_fix``
+    (``problems.range_only.range_cost_roundoff``) from the data conditioned as the kernel does
+    (centred on abar, scaled by 1/s; sigma in one call, ``kernels.roundoff.range_sigma``): its
+    rows differ from these by round-off only, covered by the margin of sigma (gamma_8)."""
+    n = len(r)
+    weighted = sig is not None
+    sigma = _kro.range_sigma(a, r, sig if weighted else _EMPTY, weighted, abar, float(s))
+    return CostRoundoff(sigma * (1.0 + gamma(8)), gamma(12), gamma(n + 24) + gamma(12))
+
+
+def published_cost(
+    est: Estimate, meas: RangeMeasurements, thresholds, arrays: tuple | None = None
+) -> Estimate:
+    """``est`` with its cost evaluated directly at the published position from the raw data
+    (weighted eq 26, ``problems.range_only.range_cost``), not as x^T Q x of the conditioned Q:
+    exact to ``gamma_(N+8) f + 2 sqrt(f e) + e`` with ``e = gamma_8^2 sum_k w_k (d_k^2 +
+    |m_k - theta|^2)^2`` (docs/certificate-radius.md, "Published cost"); no certificate when
+    the weights span more than ``thresholds.max_weight_span`` (``weight_span_verdict``).
+    ``arrays``: the contiguous (anchors, ranges, sigmas) of ``_RangeStepKernel.arrays``, which
+    give both numbers in one call (``kernels.roundoff.range_published``)."""
+    p = est.position
+    if p is None or not np.isfinite(p).all():
+        return est
+    weighted = meas.sigmas is not None
+    if arrays is not None:
+        a, r, sig = arrays
+        cost, span = _kro.range_published(
+            a, r, sig, weighted, np.ascontiguousarray(p, dtype=np.float64)
+        )
+        if math.isfinite(cost):
+            est.cost = float(cost)
+            if weighted and est.certified:
+                weight_span_verdict(est, float(span), thresholds)
+            return est
+    w = range_weights(meas)
+    est.cost = range_cost(meas, p, w)
+    if w is not None and est.certified:
+        span = float(np.max(w) / np.min(w)) if np.min(w) > 0 else math.inf
+        weight_span_verdict(est, span, thresholds)
+    return est
 
 
 def _condition(meas: RangeMeasurements) -> tuple[RangeMeasurements, RangeConditioning]:
@@ -372,7 +440,8 @@ class RangeOnlyEstimator:
                 if n < self.min_measurements:
                     raise InvalidMeasurement(f"{n} anchors, need at least {self.min_measurements}")
                 step = arrays = None
-            return self._estimate(meas, init, t_start, arrays, step)
+            est = self._estimate(meas, init, t_start, arrays, step)
+            return published_cost(est, meas, self.config.thresholds, arrays)
 
         return run_guarded(solve, self.config, n, stamp, t_start)
 
@@ -406,7 +475,7 @@ class RangeOnlyEstimator:
             est.covariance = self.information_covariance(
                 info_ev, cov_c, res, weighted, cond, len(meas)
             )
-            if est.ok and np.all(np.isfinite(twin)):
+            if est.ok and np.isfinite(twin).all():
                 found = ambiguity.mirror_verdict(
                     twin,
                     theta_c,

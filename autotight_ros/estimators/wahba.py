@@ -38,15 +38,18 @@ from autotight_ros.estimators.wahba_verdicts import (  # noqa: F401 (names kept 
     pose_checks,
     wahba_radius_units,
 )
+from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels import wahba_fused as _kf
 from autotight_ros.kernels import wahba_terms as _kw
 from autotight_ros.local import q_solvers
 from autotight_ros.local.q_solvers import gauss_newton_wahba_q
 from autotight_ros.local.wahba_gn import weighted_closed_form
+from autotight_ros.problems.base import CostRoundoff, gamma
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
+from autotight_ros.sdp.judge import weight_span_verdict
 from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import (
     Estimate,
@@ -80,6 +83,17 @@ _COLLINEAR_NOTE = (
 
 def _near_collinear(ck: _Checked) -> bool:
     return ck.note == _COLLINEAR_NOTE
+
+
+def weight_span(W: np.ndarray, limit: float) -> float:
+    """Largest / smallest eigenvalue over the symmetric definite W_k (N, 3, 3), or an upper
+    bound of it when that is <= ``limit``: lambda_max <= tr, lambda_min >= det / (tr / 2)^2
+    (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it."""
+    tr_max, low = _kro.weight_span_bound(W)  # one call (``kernels.roundoff``)
+    if low > 0 and tr_max / low * (1.0 + 1e-9) <= limit:
+        return tr_max / low
+    ev = np.linalg.eigvalsh(W)
+    return float(ev[:, -1].max() / ev[:, 0].min()) if ev[:, 0].min() > 0 else math.inf
 
 
 class _Checked:
@@ -126,6 +140,7 @@ class _Checked:
         if sv[-1] > 0 and sv[-2] < NEAR_COLLINEAR_RATIO * sv[-1]:
             self.note = _COLLINEAR_NOTE
         self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
+        self.raw = (m, W)  # contiguous as given (the published cost)
         s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
         self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0
 
@@ -149,6 +164,7 @@ class _Conditioned:
         self.mbar = ck.mbar
         self.Q1: np.ndarray | None = None
         self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
+        self._raw = (ck.mc, ck.p)  # centred, unscaled (cost_roundoff)
         self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
         closed = None
         if shift == "closed_form" or ck.rank < 3 or ck.n < BOTH_STARTS_BELOW:
@@ -173,7 +189,7 @@ class _Conditioned:
         solution (t'' = 0), ``Q`` the shifted cost matrix it computed."""
         self = cls.__new__(cls)
         self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
-        self._m_c, self._p_c, self._W = ck.mc / ck.scale, ck.p / ck.scale, ck.W
+        self._W, self._raw = ck.W, (ck.mc, ck.p)  # _m_c, _p_c: on first use (meas)
         self.C0, self._t0, self._starts = np.eye(3), np.zeros(3), []
         self.p_bar, self.Q, self._meas = p_bar, Q, None
         return self
@@ -187,6 +203,16 @@ class _Conditioned:
     def recentre(self, t: np.ndarray) -> None:
         """Shift so that the conditioned translation t (current coordinates) becomes 0."""
         self.shift_to(self.p_bar - t)
+
+    def cost_roundoff(self) -> CostRoundoff:
+        """``problems.wahba.wahba_cost_roundoff`` of the current shift (W' = s^2 W). A Q the
+        compiled local step built (:meth:`at_solution`) conditions the data in its own call: its
+        rows differ from these by round-off only, covered by a gamma_8 margin."""
+        mc, p = self._raw
+        sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
+        margin = 1.0 if self.Q1 is not None else 1.0 + gamma(8)
+        n = len(mc)
+        return CostRoundoff(sigma * self.scale**2 * margin, gamma(8), gamma(n + 28) + gamma(4))
 
     @property
     def initial_pose(self) -> Pose:
@@ -213,6 +239,9 @@ class _Conditioned:
         """The conditioned, shifted problem as measurements (x^T Q x = their cost)."""
         if self._meas is None:
             s2 = self.scale**2
+            if not hasattr(self, "_m_c"):  # at_solution: scaled on first use
+                mc, p = self._raw
+                self._m_c, self._p_c = mc / self.scale, p / self.scale
             self._meas = WahbaMeasurements(self._m_c, self._p_c - self.p_bar, self._W * s2)
         return self._meas
 
@@ -347,6 +376,11 @@ class _WahbaAdapter:
                 self.step_info = (nums, cov)
         return LocalStep(theta, x, evaluated)
 
+    def cost_roundoff(self) -> CostRoundoff:
+        """Forward error of building :attr:`Q` (the conditioned, shifted cost matrix) from the
+        data as stored (``problems.wahba.wahba_cost_roundoff``; docs/certificate-radius.md)."""
+        return self.cond.cost_roundoff()
+
     def refine(self, pose: Pose) -> Pose:
         C, t, _, _, _ = gauss_newton_wahba_q(self.cond.Q, pose.C, pose.t)
         return Pose(C=C, t=t)
@@ -427,6 +461,24 @@ class WahbaEstimator:
         est = run_guarded(
             lambda: self._estimate(meas, checked, init, t_start), self.config, n, stamp, t_start
         )
+        if est.pose is not None:
+            # evaluated directly at the published pose from the raw data, not as x^T Q x of
+            # the conditioned Q (docs/certificate-radius.md, "Published cost"; one call,
+            # ``kernels.roundoff.wahba_cost``)
+            m, W = checked.raw
+            C, t = est.pose.C, est.pose.t
+            est.cost = float(
+                _kro.wahba_cost(
+                    m,
+                    checked.p,
+                    W,
+                    np.ascontiguousarray(C, dtype=float),
+                    np.ascontiguousarray(t, dtype=float),
+                )
+            )
+            if est.certified:
+                span = weight_span(checked.W, self.config.thresholds.max_weight_span)
+                weight_span_verdict(est, span, self.config.thresholds)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
         return est

@@ -43,6 +43,7 @@ from collections.abc import Callable
 import numpy as np
 
 from autotight_ros.kernels import certificate as _kc
+from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.sdp.candidates import (
     FRAME_NEWTON_STEPS,
     QR_MIN_RATIO,
@@ -146,6 +147,7 @@ class Certifier:
         multipliers: tuple | None = None,
         x_is_lift: bool = False,
         evaluated: Evaluated | None = None,
+        cost_roundoff: CostRoundoff | None = None,
     ) -> Certificate:
         """Certificate of x_hat. ``x_norm_sq_bound``: ``B >= |x*|^2`` as a number, or a callable
         returning it (evaluated only if needed). ``multipliers=(rho, lam)`` (e.g. from an SDP
@@ -155,16 +157,20 @@ class Certifier:
         is the lift of a valid state, so a violated constraint means the constraint set is wrong
         (``inconsistent``), not merely that the candidate is infeasible. ``evaluated``: what a
         compiled local step already computed at x_hat (preamble, bound, the candidates of the
-        frame or min-norm source), judged here like every other candidate."""
+        frame or min-norm source), judged here like every other candidate. ``cost_roundoff``:
+        the forward error of building Q (``problems.base.CostRoundoff``; None: Q is exact),
+        which enters the lower bound, the gap and the radius (docs/certificate-radius.md)."""
         t0 = time.perf_counter()
         cons, thr, judge = self.constraints, self.thresholds, self.judge
-        Q = as_dense(Q)
-        x = np.asarray(x_hat, dtype=float).reshape(-1)
-        n = cons.n
-        if Q.shape != (n, n) or len(x) != n:
-            raise ValueError(f"Q {Q.shape} / x_hat {x.shape} do not match dimension {n}")
         if evaluated is not None and evaluated.judge is not judge:
             evaluated = None  # computed for another constraint set: not this certifier's numbers
+        if evaluated is None:
+            Q = as_dense(Q)
+        # else: the step's preamble holds Qn (symmetrised, normalised) and Q is not read again
+        x = np.asarray(x_hat, dtype=float).reshape(-1)
+        n = cons.n
+        if np.shape(Q) != (n, n) or len(x) != n:
+            raise ValueError(f"Q {np.shape(Q)} / x_hat {x.shape} do not match dimension {n}")
         if evaluated is None:
             q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
                 np.ascontiguousarray(Q), np.ascontiguousarray(x), judge.mats_rows, judge.h_target
@@ -187,7 +193,7 @@ class Certifier:
         if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
             return self._infeasible(x, q_scale, cost_n, max_viol, x_is_lift, t0)
         bound = LazyBound(x_norm_sq_bound)
-        ctx = Context(judge, Qn, x, cost_n, MX, Qnx, bound)
+        ctx = Context(judge, Qn, x, cost_n, MX, Qnx, bound, cost_roundoff, q_scale)
         sources: list[CandidateSource] = []
         if multipliers is not None:
             sources.append(RepairedMultipliers(judge.conditioned_multipliers(multipliers, q_scale)))
