@@ -190,7 +190,7 @@ class _Conditioned:
         self = cls.__new__(cls)
         self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
         self._W, self._raw = ck.W, (ck.mc, ck.p)  # _m_c, _p_c: on first use (meas)
-        self.C0, self._t0, self._starts = np.eye(3), np.zeros(3), []
+        self.C0, self._t0, self._starts = _C0_AT_SOLUTION, _T0_AT_SOLUTION, []
         self.p_bar, self.Q, self._meas = p_bar, Q, None
         return self
 
@@ -299,7 +299,10 @@ _CLOSED_FORM_ERRORS = {
     1: "weights must be positive definite",
     2: "landmarks are collinear; rotation is not determined",
 }
-_EYE3, _ZERO3 = np.eye(3), np.zeros(3)
+_EYE3, _ZERO3, _ONE = np.eye(3), np.zeros(3), np.ones(1)  # kernel inputs: writeable layout
+_C0_AT_SOLUTION, _T0_AT_SOLUTION = np.eye(3), np.zeros(3)
+for _a in (_C0_AT_SOLUTION, _T0_AT_SOLUTION):
+    _a.flags.writeable = False  # shared by every estimate (never a start): never written
 
 
 class _WahbaAdapter:
@@ -352,7 +355,9 @@ class _WahbaAdapter:
         p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
         self._cond = _Conditioned.at_solution(ck, p_bar, Q)
         theta = Pose(C=C, t=np.zeros(3))
-        x = self.lift(theta)
+        x = np.zeros(13)  # self.lift(theta): (vec(C^T), t = 0, 1)
+        x[:9] = C.T.reshape(9)
+        x[12] = 1.0
         evaluated = None
         if k.has_frame and code in _kf.FRAME_COMPLETE:
             q_scale, cost_n, B, lifted, max_viol = nums[:5].tolist()
@@ -386,7 +391,7 @@ class _WahbaAdapter:
         return Pose(C=C, t=t)
 
     def lift(self, pose: Pose) -> np.ndarray:
-        return np.concatenate((pose.C.T.reshape(9), pose.t, (1.0,)))
+        return np.concatenate((pose.C.T.reshape(9), pose.t, _ONE))
 
     def theta_from_x(self, x) -> Pose:
         return self.lifter.theta_from_x(x)
