@@ -101,12 +101,12 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     """Median per pose [us]: the estimate, its fused kernel call, and the primitives (``--floor``)."""
     import time
 
-    from autotight_ros.estimators import wahba_fused as _ef
+    from autotight_ros.kernels import wahba_fused as _kf
 
     solve = ours.make_ours_wahba("local_certify")
     insts = stereo_instances(1, 20, n_landmarks)
     kernel_us: list[float] = []
-    inner = _ef._kf.local_certify_wahba
+    inner = _kf.local_certify_wahba
 
     def timed(*args):
         t0 = time.perf_counter()
@@ -135,7 +135,7 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
         solve(inst)
     per: dict[str, list[float]] = {name: [] for name in prims}
     total_us: list[float] = []
-    _ef._kf.local_certify_wahba = timed
+    _kf.local_certify_wahba = timed
     try:
         for k in range(calls):
             t0 = time.perf_counter()
@@ -147,7 +147,7 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
                     fn(200)
                     per[name].append((time.perf_counter() - t0) * 1e6 / 200)
     finally:
-        _ef._kf.local_certify_wahba = inner
+        _kf.local_certify_wahba = inner
     total, kern = float(np.median(total_us)), float(np.median(kernel_us))
     lines = [
         f"wahba / local_certify, {n_landmarks} landmarks, {calls} poses: median us per pose",
