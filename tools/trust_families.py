@@ -17,7 +17,7 @@ than 0.5 m from the truth or more than 5 published position sigmas
 (``e^T Sigma_pos^-1 e > 25``). Reported per family and distance bin: scenes, poses, certified,
 trusted, wrong trusted (with the worst cases).
 
-Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range]
+Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -29,6 +29,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
@@ -43,69 +44,29 @@ from autotight_ros.estimators.range_robust import (  # noqa: E402
     RobustRangeConfig,
     RobustRangeLocalizer,
 )
-from autotight_ros.geometry.so3 import exp_so3  # noqa: E402
-from autotight_ros.geometry.stereo import project  # noqa: E402
 from autotight_ros.nodes.estimator_factory import (  # noqa: E402
     make_range_localizer,
     make_stereo_localizer,
 )
 from autotight_ros.nodes.range_localizer import RANGE_PARAMS  # noqa: E402
 from autotight_ros.nodes.stereo_localizer import STEREO_PARAMS  # noqa: E402
-from autotight_ros.types import PointMap, Pose, StereoCamera  # noqa: E402
+from autotight_ros.types import PointMap  # noqa: E402
+from autotight_ros.validation.trust_scenes import (  # noqa: E402
+    CAM,
+    RANGE_SIGMA,
+    WRONG_M,
+    WRONG_SIGMAS,
+    swap_two,
+    tag_wall,
+    uwb_room,
+)
+from autotight_ros.validation.trust_scenes import is_wrong as _wrong  # noqa: E402
 
-CAM = StereoCamera(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24, sigma_u=1.0, sigma_v=1.0)
 STEREO_BINS = ((2.0, 5.0), (5.0, 10.0), (10.0, 15.0))
-WRONG_M, WRONG_SIGMAS = 0.5, 5.0
-RANGE_SIGMA = 0.05
 
 
 def _defaults(params) -> dict:
     return {p.name: p.default for p in params}
-
-
-def tag_wall(
-    rng, z0: float, z1: float, width_m: tuple[float, float] = (0.6, 1.5)
-) -> tuple[Pose, np.ndarray, np.ndarray]:
-    """(camera pose, tag centres (N,3) world, pixels (N,4)) of one wall scene (module docstring);
-    the world is the camera frame of a reference camera looking at the wall along +z."""
-    n = int(rng.integers(5, 10))
-    width = rng.uniform(*width_m)
-    dist = rng.uniform(z0, z1)
-    while True:
-        pts = np.column_stack(
-            [
-                rng.uniform(-width / 2, width / 2, n),
-                rng.uniform(-width / 3, width / 3, n),
-                dist + rng.uniform(-0.01, 0.01, n),
-            ]
-        )
-        if np.linalg.matrix_rank(pts[:, :2] - pts[:, :2].mean(0), tol=0.05) == 2:
-            break
-    tilt = np.deg2rad(rng.uniform(-10, 10, 3))
-    C = exp_so3(tilt)  # camera turned off the wall normal
-    centre = np.array([0.0, 0.0, dist])
-    p = centre - C.T @ np.array([0.0, 0.0, dist])  # looks at the patch centre
-    pose = Pose(C=C, t=C @ p)
-    p_cam = (pts - p) @ C.T
-    px = project(CAM, p_cam) + rng.normal(size=(n, 4)) * np.array([1.0, 1.0, 1.0, 1.0])
-    return pose, pts, px
-
-
-def swap_two(rng, points: np.ndarray) -> tuple[np.ndarray, list[int]]:
-    i, j = (int(v) for v in rng.choice(len(points), 2, replace=False))
-    out = points.copy()
-    out[[i, j]] = out[[j, i]]
-    return out, [i, j]
-
-
-def _wrong(err: np.ndarray, cov: np.ndarray | None) -> tuple[bool, float]:
-    m2 = math.inf
-    if cov is not None:
-        try:
-            m2 = float(err @ np.linalg.solve(cov, err))
-        except np.linalg.LinAlgError:
-            pass
-    return bool(np.linalg.norm(err) > WRONG_M or m2 > WRONG_SIGMAS**2), math.sqrt(m2)
 
 
 def _row() -> dict:
@@ -124,10 +85,12 @@ def _row() -> dict:
 REASONS = (
     ("pixel likelihood ratio", "pixels prefer another pose"),
     ("second pixel-space minimum", "planar twin within delta-chi2"),
+    ("leave-one-out", "leave-one-out: one anchor not predicted by the others"),
     ("inconsistent", "inconsistent with the noise model"),
     ("min_trusted_measurements", "too few landmarks"),
     ("confidence radius", "confidence radius"),
     ("mirror", "mirror twin"),
+    ("position uncertainty above the error limit", "position uncertainty above the error limit"),
 )
 
 
@@ -139,10 +102,14 @@ def _count_reason(row: dict, e) -> None:
     row["not_trusted_because"][key] = row["not_trusted_because"].get(key, 0) + 1
 
 
-def run_stereo(scenes: int, rng, width_m: tuple[float, float]) -> dict:
+def run_stereo(
+    scenes: int, rng, width_m: tuple[float, float], overrides: dict | None = None, bins=STEREO_BINS
+) -> dict:
+    """Tag-wall families per distance bin; ``overrides``: EstimatorConfig fields replaced in the
+    node's configuration (e.g. ``max_position_error_m``, the calibration sigmas)."""
     params = _defaults(STEREO_PARAMS)
     out, est = {}, None
-    for z0, z1 in STEREO_BINS:
+    for z0, z1 in bins:
         for family in ("right", "swapped"):
             row = _row()
             for _ in range(scenes):
@@ -152,6 +119,8 @@ def run_stereo(scenes: int, rng, width_m: tuple[float, float]) -> dict:
                     pts, swapped = swap_two(rng, pts)
                 ids = np.arange(len(pts))
                 loc = make_stereo_localizer(params, CAM, PointMap(ids, pts), estimator=est)
+                if overrides:
+                    loc.config = dataclasses.replace(loc.config, **overrides)
                 est = loc.estimator
                 e = loc.localize(ids, px)
                 row["scenes"] += 1
@@ -192,12 +161,8 @@ def run_range(scenes: int, rng) -> dict:
     for family in ("right", "swapped"):
         row = _row()
         for _ in range(scenes):
-            na = int(rng.integers(6, 9))
-            A = np.column_stack(
-                [rng.uniform(-4, 4, na), rng.uniform(-4, 4, na), rng.uniform(0.3, 3.0, na)]
-            )
-            x = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(0.5, 2.0)])
-            r = np.linalg.norm(A - x, axis=1) + RANGE_SIGMA * rng.normal(size=na)
+            A, x, r = uwb_room(rng)
+            na = len(A)
             swapped = []
             if family == "swapped":
                 A, swapped = swap_two(rng, A)
@@ -209,6 +174,9 @@ def run_range(scenes: int, rng) -> dict:
                 RobustRangeConfig(
                     enabled=bool(params["robust"]),
                     max_outlier_fraction=float(params["max_outlier_fraction"]),
+                    # the node's gate, as with a calibration file (the simulated ranges have
+                    # no offset to calibrate)
+                    max_error_m=float(params["max_error_m"]),
                 ),
             )
             e = loc.localize(ids, r, sigmas=np.full(na, RANGE_SIGMA))
@@ -248,7 +216,18 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=100, help="per family and bin")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-range", action="store_true")
+    ap.add_argument("--skip-stereo", action="store_true")
     ap.add_argument("--width", type=float, nargs=2, default=(0.6, 1.5), help="wall width range [m]")
+    ap.add_argument(
+        "--max-position-error",
+        type=float,
+        default=None,
+        help="EstimatorConfig.max_position_error_m for the stereo families (0: no such gate; "
+        "default: the node's)",
+    )
+    ap.add_argument(
+        "--max-distance", type=float, default=15.0, help="skip stereo bins starting beyond [m]"
+    )
     ap.add_argument(
         "--out",
         type=Path,
@@ -261,8 +240,13 @@ def main(argv=None) -> int:
         "command": "tools/trust_families.py " + " ".join(argv or sys.argv[1:]),
         "wrong": f"> {WRONG_M} m or > {WRONG_SIGMAS} published position sigmas",
         "wall_width_m": list(args.width),
-        "stereo": run_stereo(args.scenes, rng, tuple(args.width)),
     }
+    if not args.skip_stereo:
+        over = {}
+        if args.max_position_error is not None:
+            over["max_position_error_m"] = args.max_position_error or math.inf
+        bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
+        doc["stereo"] = run_stereo(args.scenes, rng, tuple(args.width), over, bins)
     if not args.skip_range:
         doc["range"] = run_range(args.scenes, rng)
     doc["seconds"] = time.time() - t0

@@ -60,6 +60,18 @@ class EstimatorConfig:
     min_trusted_measurements: int = 4  # stereo: fewer landmarks are never trusted (3 landmarks
     #                                       with one wrong-row keypoint: 23 % trusted and wrong,
     #                                       tools/small_frame_trust.py; docs/trust.md)
+    # stereo: trusted only when ``error_bound_sigmas`` published position sigmas (widest axis of
+    # the covariance) lie within ``max_position_error_m`` (default inf: no such gate; 0.5 removes
+    # every trusted wrong tag-wall pose but STAR-loc loop-3d_s1 keeps 10 % trusted, its
+    # covariance is pessimistic); with a limit a planar twin within delta-chi2 is covered by
+    # the covariance instead of refused (docs/trust.md)
+    max_position_error_m: float = float("inf")
+    error_bound_sigmas: float = 5.0
+    # stereo: declared calibration uncertainty (1 sigma; 0 = exact): focal length fu = fv [px],
+    # principal point cu, cv [px], baseline [m]; enters the covariance and the pixel test
+    calib_sigma_focal_px: float = 0.0
+    calib_sigma_principal_px: float = 0.0
+    calib_sigma_baseline_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -85,5 +97,12 @@ class EstimatorConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.min_trusted_measurements < 1:
             raise ValueError("min_trusted_measurements must be >= 1")
+        for name in ("max_position_error_m", "error_bound_sigmas"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0 (inf: no limit), got {getattr(self, name)}")
+        for name in ("calib_sigma_focal_px", "calib_sigma_principal_px", "calib_sigma_baseline_m"):
+            v = getattr(self, name)
+            if not (v >= 0 and v < float("inf")):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
         if self.range_lifting not in ("z", "y"):
             raise ValueError("range_lifting must be 'z' or 'y'")

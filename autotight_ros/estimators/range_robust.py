@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autotight_ros.estimators import trust
 from autotight_ros.estimators.ambiguity import mirror_through_plane
 from autotight_ros.estimators.consistency import chi2_bound
 from autotight_ros.estimators.range import RangeLocalizer
@@ -174,6 +175,8 @@ class RobustRangeLocalizer:
         add_position_floor(est, self.config.position_sigma_m)
         if self.config.max_error_m > 0.0 and est.trusted:
             self._error_gate(est, anchor_ids, ranges, sigmas)
+        if self.config.enabled:  # another subset consistent elsewhere: not trusted (trust.py)
+            trust.assess_range_subsets(est, self, anchor_ids, ranges, sigmas)
         return est
 
     def _error_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:

@@ -18,6 +18,7 @@ freshly conditioned copy of the problem with the estimator's constraint set.
 
 from __future__ import annotations
 
+import itertools
 import math
 import weakref
 
@@ -25,10 +26,13 @@ import numpy as np
 
 from autotight_ros.estimators import pixel_consistency
 from autotight_ros.estimators.consistency import apply_test, chi2_bound
+from autotight_ros.geometry.so3 import exp_so3
+from autotight_ros.geometry.stereo import project
+from autotight_ros.kernels import range_consensus as _consensus
 from autotight_ros.problems.wahba import condition_wahba, wahba_cost_matrix
 from autotight_ros.sdp.confidence import block_confidence_radii
 from autotight_ros.sdp.radius import rotation_radius_deg
-from autotight_ros.types import Estimate, WahbaMeasurements
+from autotight_ros.types import Estimate, Pose, WahbaMeasurements
 
 #: pose parameters of a stereo pose / a range-only position (dof of the likelihood-ratio region)
 POSE_PARAMETERS = 6
@@ -115,13 +119,20 @@ def decide(
     max_rot_deg: float,
     min_measurements: int = 1,
     max_pixel_lr: float = math.inf,
+    max_error_m: float = math.inf,
+    error_sigmas: float = 5.0,
+    twin_covered: bool = False,
 ) -> Estimate:
     """Set ``est.confident`` from its confidence radius and the limits, from the number of
     measurements (fewer than ``min_measurements`` are never confident) and, for stereo, from the
     pixel likelihood ratio ``est.pixel_lr`` (pixel cost at the estimate minus that at the
     pixel-space optimum; above ``max_pixel_lr`` the pixels prefer another pose: not confident)
     and ``est.pixel_twin_lr`` (a second, distinct pixel-space minimum within ``max_pixel_lr`` of
-    the best: the data admit two poses, not confident);
+    the best: the data admit two poses, not confident unless ``twin_covered``: the published
+    covariance was widened to hold the twin and the error bound below is finite);
+    with a finite ``max_error_m``, ``error_sigmas`` published position sigmas along the
+    covariance's widest axis must lie within it (:func:`position_error_bound`), so that a
+    trusted pose more than ``max_error_m`` off is also more than ``error_sigmas`` sigmas off;
     the reason names a certified estimate that is not confident."""
     if not est.ok:
         return est
@@ -134,11 +145,19 @@ def decide(
             f"pixel likelihood ratio {est.pixel_lr:.3g} > {max_pixel_lr:.3g}: "
             "the pixels prefer another pose"
         )
-    if math.isfinite(max_pixel_lr) and est.pixel_twin_lr <= max_pixel_lr:
+    covered = twin_covered and math.isfinite(max_error_m)
+    if math.isfinite(max_pixel_lr) and est.pixel_twin_lr <= max_pixel_lr and not covered:
         over.append(
             f"a second pixel-space minimum (planar twin) within {est.pixel_twin_lr:.3g} "
             f"<= {max_pixel_lr:.3g} of the best"
         )
+    if math.isfinite(max_error_m):
+        bound = position_error_bound(est.covariance, error_sigmas)
+        if not bound <= max_error_m:
+            over.append(
+                f"{PRECISION_NOTE}: {error_sigmas:g} position sigmas = {bound:.3g} m > "
+                f"max_position_error_m {max_error_m:g} m"
+            )
     if math.isfinite(max_pos_m) and not pos <= max_pos_m:
         over.append(f"confidence radius {pos:.3g} m > {max_pos_m:g} m")
     if math.isfinite(max_rot_deg) and not (rot <= max_rot_deg or math.isnan(rot)):
@@ -148,6 +167,21 @@ def decide(
         note = f"{NOT_CONFIDENT_NOTE} ({', '.join(over)})"
         est.reason = f"{est.reason}; {note}" if est.reason else note
     return est
+
+
+PRECISION_NOTE = "position uncertainty above the error limit"
+
+
+def position_error_bound(covariance: np.ndarray | None, sigmas: float) -> float:
+    """``sigmas * sqrt(lambda_max(Sigma_pos))``: the position error at ``sigmas`` published
+    standard deviations along the widest axis (inf without a usable covariance)."""
+    if covariance is None:
+        return math.inf
+    P = np.asarray(covariance, dtype=float)[:3, :3]
+    if not np.all(np.isfinite(P)):
+        return math.inf
+    lam = float(np.linalg.eigvalsh(0.5 * (P + P.T))[-1])
+    return float(sigmas) * math.sqrt(lam) if lam >= 0 else math.inf
 
 
 def trust_reason(est: Estimate) -> str:
@@ -190,6 +224,103 @@ def rectified_rows(camera, ids, pixels, max_sigmas: float):
     return ids_a[ok], px[ok], int(np.sum(~ok))
 
 
+def twin_difference(camera, landmarks, pixels, fit: Pose, pose: Pose) -> np.ndarray | None:
+    """Chart difference from ``pose`` to the pixel-space minimum reached from the planar twin of
+    ``fit`` (``pixel_consistency.twin_start``), or None when there is no twin start or fit."""
+    start = pixel_consistency.twin_start(np.asarray(landmarks, float), fit.C, fit.position)
+    if start is None:
+        return None
+    twin = pixel_consistency.refine(camera, landmarks, pixels, start)
+    if twin.pose is None:
+        return None
+    return pixel_consistency.chart_difference(pose, twin.pose)
+
+
+def _chart_pose(C: np.ndarray, p: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C exp(-psi^), p + dp) for the chart ``xi = [dp, psi]`` of ``Estimate.covariance``."""
+    return C @ exp_so3(-np.asarray(xi[3:], float)), p + np.asarray(xi[:3], float)
+
+
+def _pixels(camera, m: np.ndarray, C: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Eq 38 pixels (N, 4) of world landmarks ``m`` seen from camera position p, rotation C."""
+    return project(camera, (m - p) @ C.T)
+
+
+#: central-difference step of the pose Jacobian [m, rad]
+JACOBIAN_STEP = 1e-6
+
+
+def calibration_terms(
+    camera, landmarks, pixels, fit: Pose, sigmas: tuple[float, float, float]
+) -> tuple[np.ndarray, float] | None:
+    """First-order effect of a declared calibration uncertainty at the pixel fit ``fit``.
+
+    ``sigmas`` = (focal length fu = fv [px], principal point cu, cv [px], baseline [m]), 1 sigma.
+    With h(xi, theta) the eq 38 pixels, J_x = dh/dxi (chart of ``Estimate.covariance``), J_t =
+    dh/dtheta, W = Sigma_p^-1 per landmark and I = J_x^T W J_x:
+
+    - covariance term ``G S_t G^T``, G = I^-1 J_x^T W J_t: how far the pixel-space optimum
+      moves for a calibration error theta ~ N(0, S_t);
+    - the pixel cost with theta as a nuisance parameter of prior S_t,
+      ``min_{xi, theta} |r - J_x xi - J_t theta|_W^2 + theta^T S_t^-1 theta``, is the cost at the
+      fit minus ``b^T M^-1 b`` (b = J_t^T W r, M = J_t^T W J_t - J_t^T W J_x I^-1 J_x^T W J_t +
+      S_t^-1; r the residual at the fit, J_x^T W r = 0): returned as the chi-square reduction.
+
+    None when nothing is declared or the information is singular."""
+    s_f, s_c, s_b = (float(v) for v in sigmas)
+    sig = np.array([s_f, s_c, s_c, s_b])
+    use = sig > 0
+    if not use.any():
+        return None
+    m = np.asarray(landmarks, float).reshape(-1, 3)
+    px = np.asarray(pixels, float).reshape(-1, 4)
+    C, p = fit.C, fit.position
+    q = (m - p) @ C.T
+    x, y, z = q[:, 0], q[:, 1], q[:, 2]
+    if not np.all(z > 0):
+        return None
+    # dh/dtheta per landmark, theta = [f, cu, cv, b]: h = [fu x/z + cu, fv y/z + cv,
+    # fu (x - b)/z + cu, fv y/z + cv]
+    Jt = np.zeros((len(m), 4, 4))
+    Jt[:, 0, 0], Jt[:, 1, 0], Jt[:, 2, 0], Jt[:, 3, 0] = (
+        x / z,
+        y / z,
+        (x - camera.baseline) / z,
+        y / z,
+    )
+    Jt[:, 0, 1] = Jt[:, 2, 1] = 1.0
+    Jt[:, 1, 2] = Jt[:, 3, 2] = 1.0
+    Jt[:, 2, 3] = -camera.fu / z
+    Jt = Jt.reshape(-1, 4)[:, use]
+    Jx = np.zeros((4 * len(m), 6))
+    for i in range(6):
+        e = np.zeros(6)
+        e[i] = JACOBIAN_STEP
+        hp = _pixels(camera, m, *_chart_pose(C, p, e)).reshape(-1)
+        hm = _pixels(camera, m, *_chart_pose(C, p, -e)).reshape(-1)
+        Jx[:, i] = (hp - hm) / (2.0 * JACOBIAN_STEP)
+    W = np.kron(np.eye(len(m)), pixel_consistency.pixel_information(camera))
+    r = (px - _pixels(camera, m, C, p)).reshape(-1)
+    if not (np.all(np.isfinite(Jx)) and np.all(np.isfinite(r))):
+        return None
+    info = Jx.T @ W @ Jx
+    try:
+        Iinv = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return None
+    B = Jx.T @ W @ Jt
+    G = Iinv @ B
+    St = np.diag(sig[use] ** 2)
+    cov = G @ St @ G.T
+    b = Jt.T @ W @ r - B.T @ Iinv @ (Jx.T @ W @ r)
+    M = Jt.T @ W @ Jt - B.T @ G + np.diag(1.0 / sig[use] ** 2)
+    try:
+        drop = float(b @ np.linalg.solve(M, b))
+    except np.linalg.LinAlgError:
+        return None
+    return 0.5 * (cov + cov.T), max(drop, 0.0)
+
+
 def assess_stereo(
     est: Estimate, meas: WahbaMeasurements, localizer, ids, pixels, outlier_ids
 ) -> Estimate:
@@ -203,6 +334,7 @@ def assess_stereo(
     if not est.ok or est.pose is None:
         return est
     config, camera = localizer.config, localizer.camera
+    twin_covered = False
     ids = np.asarray(ids).reshape(-1)
     px = np.asarray(pixels, dtype=float).reshape(-1, 4)
     landmarks, known = localizer.map.lookup(ids)
@@ -221,13 +353,32 @@ def assess_stereo(
         note = f"inconsistent with the noise model ({fit.reason})"
         est.reason = f"{est.reason}; {note}" if est.reason else note
     else:
-        apply_test(est, fit.chi2, fit.dof, config.consistency_level)
+        calib = calibration_terms(
+            camera,
+            landmarks[use],
+            px[use],
+            fit.pose,
+            (
+                config.calib_sigma_focal_px,
+                config.calib_sigma_principal_px,
+                config.calib_sigma_baseline_m,
+            ),
+        )
+        apply_test(est, fit.chi2 - (calib[1] if calib else 0.0), fit.dof, config.consistency_level)
         est.pixel_lr = float(max(fit.likelihood_ratio, 0.0))
         est.pixel_twin_lr = float(fit.twin_lr)
         P = fit.covariance_fit
         if P is not None and math.isfinite(fit.chi2_at_estimate):
             D = pixel_consistency.chart_difference(fit.pose, est.pose)
             est.covariance = P + np.outer(D, D)
+            if calib is not None:
+                est.covariance = est.covariance + calib[0]
+            if est.pixel_twin_lr <= lr_bound and math.isfinite(config.max_position_error_m):
+                # a second pose explains the pixels about as well: the covariance must hold it
+                Dt = twin_difference(camera, landmarks[use], px[use], fit.pose, est.pose)
+                if Dt is not None:
+                    est.covariance = est.covariance + np.outer(Dt, Dt)
+                    twin_covered = True
     est.gap_rel_cost = gap_rel_cost(est.cost, est.dual_cost)
     gated = math.isfinite(config.conf_radius_max_pos_m) or math.isfinite(
         config.conf_radius_max_rot_deg
@@ -244,4 +395,153 @@ def assess_stereo(
         config.conf_radius_max_rot_deg,
         config.min_trusted_measurements,
         max_pixel_lr=lr_bound,
+        max_error_m=config.max_position_error_m,
+        error_sigmas=config.error_bound_sigmas,
+        twin_covered=twin_covered,
     )
+
+
+#: reason of a range fix that another subset of the ranges explains elsewhere
+SUBSET_AMBIGUITY_NOTE = "ambiguous: another subset of the ranges is consistent elsewhere"
+
+
+def range_subset_alternative(
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    sigmas: np.ndarray,
+    position: np.ndarray,
+    covariance: np.ndarray | None,
+    rejected: np.ndarray,
+    max_rejected: int,
+    min_kept: int,
+    level: float,
+    far_m: float,
+) -> tuple[list[int], np.ndarray] | None:
+    """(rejected rows, position) of another explanation of the ranges, or None.
+
+    Candidates: every way of leaving out up to ``max_rejected`` ranges, keeping at least
+    ``min_kept``, whose least-squares fix passes the chi-square test at ``level`` and is distinct
+    from ``position``: more than ``far_m`` away or outside its ``chi2.ppf(level, 3)`` ellipse
+    (``covariance``, the published one of the fix). One is an explanation *about as good* as the fix (which left out the rows
+    ``rejected``, bool mask) when it leaves out no more ranges, or when its truncated
+    least-squares cost (paper 000 eq 36: inlier chi-square + cbar^2 per left-out range, cbar^2 the
+    chi-square(1) quantile at 0.99) is at most one cbar^2 above the fix's.
+
+    Unlike the consensus search it does not ask that a left-out range be too long (non line of
+    sight): a swapped or moved anchor gives one range too short and one too long, and the subset
+    without both is then a consistent explanation some distance from a fix that kept the short
+    one. Fits: the compiled batched trilateration + Levenberg-Marquardt of the consensus
+    (``kernels.range_consensus.fit_masks``), started at the subset's own trilateration and at
+    ``position``."""
+    A = np.ascontiguousarray(anchors, dtype=float).reshape(-1, 3)
+    r = np.ascontiguousarray(ranges, dtype=float).reshape(-1)
+    s = np.ascontiguousarray(sigmas, dtype=float).reshape(-1)
+    n = len(r)
+    x = np.asarray(position, dtype=float).reshape(3)
+    out = np.asarray(rejected, dtype=bool).reshape(n)
+    kmax = min(int(max_rejected), n - int(min_kept))
+    if kmax < 1 or not np.all(np.isfinite(x)):
+        return None
+    masks = []
+    for k in range(1, kmax + 1):
+        for drop in itertools.combinations(range(n), k):
+            mk = np.ones(n, dtype=bool)
+            mk[list(drop)] = False
+            if not np.array_equal(~mk, out):
+                masks.append(mk)
+    if not masks:
+        return None
+    M = np.ascontiguousarray(np.array(masks))
+    X, chi2, _ = _consensus.fit_masks(A, r, s, M, x, True, 8)
+    kept = M.sum(axis=1)
+    bound = np.array([chi2_bound(int(c) - 3, level) for c in kept])
+    d = X - x[None]
+    distinct = np.linalg.norm(d, axis=1) > far_m
+    if covariance is not None and np.all(np.isfinite(covariance)):
+        try:
+            m2 = np.einsum("ij,ji->i", d, np.linalg.solve(np.asarray(covariance, float), d.T))
+            distinct |= m2 > chi2_bound(3, level)
+        except np.linalg.LinAlgError:
+            pass
+    cb = chi2_bound(1, TLS_GATE_LEVEL)
+    e = (r - np.linalg.norm(A - x[None], axis=1)) / s
+    cost_fix = float(np.sum(e[~out] ** 2)) + cb * int(out.sum())
+    cost = chi2 + cb * (n - kept)
+    good = (n - kept <= int(out.sum())) | (cost <= cost_fix + cb)
+    hit = np.flatnonzero(distinct & good & (chi2 <= bound) & np.all(np.isfinite(X), axis=1))
+    if not len(hit):
+        return None
+    best = int(hit[np.argmin(cost[hit])])
+    return [int(i) for i in np.flatnonzero(~M[best])], X[best]
+
+
+#: one-range gate of the truncated least-squares cost (cbar^2 = its chi-square(1) quantile)
+TLS_GATE_LEVEL = 0.99
+
+
+def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -> Estimate:
+    """Another explanation of the window about as good (:func:`range_subset_alternative`,
+    leaving out up to the consensus' largest number of ranges, at least 2): the covariance of a
+    trusted fix is widened to hold it (``+ d d^T``, d the difference of the two positions, as for
+    the stereo planar twin) and the fix stays trusted only when the 99 % ellipse of the widened
+    covariance lies within ``max_error_m`` (the consensus' gate; without that gate: not
+    trusted). The reason names the other subset. ``localizer``: a ``RobustRangeLocalizer``."""
+    if not est.trusted or sigmas is None or est.position is None:
+        return est
+    try:
+        ids = np.asarray(anchor_ids).reshape(-1).astype(np.int64)
+        r = np.asarray(ranges, dtype=float).reshape(-1)
+        s = np.asarray(sigmas, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return est
+    if not len(ids) == len(r) == len(s):
+        return est
+    A, known = localizer.map.lookup(ids)
+    keep = known & np.isfinite(r) & (r > 0) & np.isfinite(s) & (s > 0)
+    _, first = np.unique(ids, return_index=True)
+    keep &= np.isin(np.arange(len(ids)), first)
+    ids, A, r, s = ids[keep], np.asarray(A, float)[keep], r[keep], s[keep]
+    rejected = np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+    kmax = max(2, int(rejected.sum()), localizer._kmax(len(r)))
+    other = range_subset_alternative(
+        A,
+        r,
+        s,
+        est.position,
+        est.covariance,
+        rejected,
+        kmax,
+        4,
+        localizer.level,
+        float(localizer.config.unique_m),
+    )
+    if other is None:
+        return est
+    rows, x2 = other
+    d = np.asarray(x2, float) - np.asarray(est.position, float).reshape(3)
+    gone = ", ".join(str(int(ids[k])) for k in rows) or "none"
+    what = (
+        f"{SUBSET_AMBIGUITY_NOTE} (without anchors {gone}: {np.round(x2, 3).tolist()}, "
+        f"{np.linalg.norm(d):.2f} m away)"
+    )
+    limit = float(localizer.config.max_error_m)
+    if est.covariance is not None and limit > 0.0:
+        est.covariance = np.asarray(est.covariance, float) + np.outer(d, d)
+        semi = math.sqrt(ELLIPSE_99_3 * float(np.linalg.eigvalsh(est.covariance)[-1]))
+        if semi <= limit:
+            note = f"{what}: covariance widened to hold it"
+        else:
+            est.confident = False
+            note = (
+                f"{what}: the 99 % ellipse of the covariance widened to hold it reaches "
+                f"{semi:.2f} m > max_error_m {limit:g} m; not trusted"
+            )
+    else:
+        est.confident = False
+        note = f"{what}; not trusted"
+    est.reason = f"{est.reason}; {note}" if est.reason else note
+    return est
+
+
+#: chi2(3) 0.99 quantile: the 99 % position ellipse of ``max_error_m``
+ELLIPSE_99_3 = 11.344866730144373
