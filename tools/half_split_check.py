@@ -3,6 +3,7 @@
 runs and starrynight under ``../shared/datasets``; writes JSON.
 
 Usage: ``tools/half_split_check.py [--datasets ../shared/datasets] [--max-frames 300]
+[--runs RUN ...] [--max-position-error M] [--skip-starrynight]
 [--out tools/results/half_split.json]``.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -18,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from autotight_ros.datasets import starloc
 from autotight_ros.datasets.starrynight import load_starrynight
+from autotight_ros.estimators import EstimatorConfig
 from autotight_ros.types import PointMap
 from autotight_ros.validation.half_split import half_split
 
@@ -28,26 +31,38 @@ def main(argv=None) -> int:
     ap.add_argument("--max-frames", type=int, default=300)
     ap.add_argument("--runs", nargs="*", default=None, help="STAR-loc runs (default: all stereo)")
     ap.add_argument(
+        "--max-position-error",
+        type=float,
+        default=0.0,
+        help="EstimatorConfig.max_position_error_m [m] (0: the default, no limit)",
+    )
+    ap.add_argument("--skip-starrynight", action="store_true")
+    ap.add_argument(
         "--out", type=Path, default=Path(__file__).resolve().parent / "results" / "half_split.json"
     )
     args = ap.parse_args(argv)
     out = {"command": "tools/half_split_check.py " + " ".join(argv or sys.argv[1:]), "runs": {}}
     t0 = time.time()
+    config = EstimatorConfig(max_position_error_m=args.max_position_error or math.inf)
     root = args.datasets / "starloc"
     if root.is_dir():
         runs = args.runs or [n for n, k in starloc.available_runs(root).items() if "stereo" in k]
         for name in runs:
             run = starloc.load_run(root, name)
             frames = ((ids, px, truth) for _, ids, px, truth in run.stereo_frames())
-            res = half_split(run.camera, run.landmarks, frames, max_frames=args.max_frames)
+            res = half_split(
+                run.camera, run.landmarks, frames, max_frames=args.max_frames, config=config
+            )
             out["runs"][f"starloc/{name}"] = res
             print(name, json.dumps(res), flush=True)
     sn = args.datasets / "starrynight" / "dataset3.mat"
-    if sn.is_file():
+    if sn.is_file() and not args.skip_starrynight:
         data = load_starrynight(sn)
         steps = data.steps_with_min_visible(4)[: args.max_frames]
         frames = ((*data.observations(k), data.camera_pose(k)) for k in steps)
-        res = half_split(data.camera, PointMap(data.landmark_ids, data.landmarks), frames)
+        res = half_split(
+            data.camera, PointMap(data.landmark_ids, data.landmarks), frames, config=config
+        )
         out["runs"]["starrynight"] = res
         print("starrynight", json.dumps(res), flush=True)
     out["seconds"] = time.time() - t0

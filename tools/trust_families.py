@@ -91,6 +91,7 @@ REASONS = (
     ("confidence radius", "confidence radius"),
     ("mirror", "mirror twin"),
     ("position uncertainty above the error limit", "position uncertainty above the error limit"),
+    ("ambiguous: another subset", "another subset of the ranges consistent elsewhere"),
 )
 
 

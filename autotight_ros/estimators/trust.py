@@ -425,7 +425,7 @@ def range_subset_alternative(
     (``covariance``, the published one of the fix). One is an explanation *about as good* as the fix (which left out the rows
     ``rejected``, bool mask) when it leaves out no more ranges, or when its truncated
     least-squares cost (paper 000 eq 36: inlier chi-square + cbar^2 per left-out range, cbar^2 the
-    chi-square(1) quantile at 0.99) is at most one cbar^2 above the fix's.
+    chi-square(1) quantile at 0.99) is at most the fix's.
 
     Unlike the consensus search it does not ask that a left-out range be too long (non line of
     sight): a swapped or moved anchor gives one range too short and one too long, and the subset
@@ -467,7 +467,7 @@ def range_subset_alternative(
     e = (r - np.linalg.norm(A - x[None], axis=1)) / s
     cost_fix = float(np.sum(e[~out] ** 2)) + cb * int(out.sum())
     cost = chi2 + cb * (n - kept)
-    good = (n - kept <= int(out.sum())) | (cost <= cost_fix + cb)
+    good = (n - kept <= int(out.sum())) | (cost <= cost_fix)
     hit = np.flatnonzero(distinct & good & (chi2 <= bound) & np.all(np.isfinite(X), axis=1))
     if not len(hit):
         return None
