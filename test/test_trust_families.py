@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from autotight_ros.estimators import (
     EstimatorConfig,
@@ -115,6 +116,12 @@ def test_subset_rule_keeps_most_right_rooms():
     assert wrong == 0 and trusted >= 32
 
 
+def _fix(A, r, s, x0):
+    """Least-squares range fix by scipy (shares nothing with the estimators)."""
+    res = least_squares(lambda p: (r - np.linalg.norm(A - p, axis=1)) / s, x0, xtol=1e-12)
+    return res.x
+
+
 def test_range_leave_one_out_names_the_short_range(monkeypatch):
     """One range 5 sigma short among 8: the chi-square test passes it, the leave-one-out test
     names the anchor; with the test removed the fix is consistent."""
@@ -125,7 +132,7 @@ def test_range_leave_one_out_names_the_short_range(monkeypatch):
     r = np.linalg.norm(A - x, axis=1) + 0.3 * s * rng.normal(size=8)
     ids = np.arange(10, 18)
     clean = RangeMeasurements(anchors=A, ranges=r, sigmas=s, ids=ids)
-    assert consistency.range_leave_one_out(clean, x) is None
+    assert consistency.range_leave_one_out(clean, _fix(A, r, s, x)) is None
     r_bad = r.copy()
     r_bad[6] -= 0.25
     e = RangeLocalizer(PointMap(ids, A)).localize(ids, r_bad, sigmas=s)
@@ -142,8 +149,9 @@ def test_range_leave_one_out_false_alarms_at_its_level():
     flagged = 0
     for _ in range(400):
         A, x, r = ts.uwb_room(rng)
-        m = RangeMeasurements(anchors=A, ranges=r, sigmas=np.full(len(A), ts.RANGE_SIGMA))
-        flagged += consistency.range_leave_one_out(m, x) is not None
+        s = np.full(len(A), ts.RANGE_SIGMA)
+        m = RangeMeasurements(anchors=A, ranges=r, sigmas=s)
+        flagged += consistency.range_leave_one_out(m, _fix(A, r, s, x)) is not None
     assert flagged <= 3
 
 

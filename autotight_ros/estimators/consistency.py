@@ -146,21 +146,20 @@ def check_range(
 
 #: reason of a range (or tag) that the rest of the measurements do not predict
 LOO_NOTE = "leave-one-out"
-#: Gauss-Newton steps of a leave-one-out fit (started at the full fix, a few mm away)
-LOO_ITERATIONS = 5
 
 
 def range_leave_one_out(
     meas: RangeMeasurements, position: np.ndarray, level: float = DEFAULT_CONSISTENCY_LEVEL
 ) -> tuple[int, float, float] | None:
     """(index, t^2, bound) of the worst anchor whose range the other anchors do not predict, or
-    None. For each anchor k the fix of the others ``x_k`` (Gauss-Newton from ``position``) and its
-    covariance ``S_k = (J^T W J)^-1`` predict ``|x_k - a_k|`` with variance
-    ``sigma_k^2 + g^T S_k g`` (g the unit vector from a_k to x_k; the externally studentised
-    deleted residual of linear regression, first order); ``t_k^2`` above the chi-square(1)
-    quantile at ``1 - (1 - level) / N`` (Bonferroni over the N anchors) fails. Needs at least 4
-    other anchors (with 3 the others fix the position exactly and the test is the chi-square
-    test itself) and known sigmas."""
+    None. At the fix x (linearised there: whitened Jacobian J with rows g_k^T / sigma_k, g_k the
+    unit vector from a_k to x, whitened residual e) the externally studentised deleted residual
+    of anchor k is ``t_k^2 = e_k^2 / (1 - h_kk)``, h the hat matrix ``J (J^T J)^-1 J^T`` (exact
+    for a linear model: the range minus its prediction by the fix of the other anchors, over
+    that prediction's variance ``sigma_k^2 + g_k^T S_-k g_k``); above the chi-square(1) quantile
+    at ``1 - (1 - level) / N`` (Bonferroni over the N anchors) it fails. Needs at least 4 other
+    anchors (with 3 the others fix the position exactly and the test is the chi-square test
+    itself) and known sigmas."""
     if meas.sigmas is None:
         return None
     A = np.asarray(meas.anchors, float).reshape(-1, 3)
@@ -169,42 +168,22 @@ def range_leave_one_out(
     n = len(r)
     if n < 5 or len(s) != n or not (np.all(np.isfinite(s)) and np.all(s > 0)):
         return None
-    x0 = np.asarray(position, float).reshape(3)
-    if not np.all(np.isfinite(x0)):
+    x = np.asarray(position, float).reshape(3)
+    d = x[None, :] - A
+    rho = np.linalg.norm(d, axis=1)
+    if not (np.all(np.isfinite(rho)) and np.all(rho > 0)):
         return None
+    J = d / (rho * s)[:, None]
+    e = (r - rho) / s
+    try:
+        h = np.einsum("ki,ij,kj->k", J, np.linalg.inv(J.T @ J), J)
+    except np.linalg.LinAlgError:
+        return None
+    ok = h < 1.0 - 1e-9
+    t2 = np.where(ok, e * e / np.where(ok, 1.0 - h, 1.0), 0.0)
+    k = int(np.argmax(t2))
     bound = chi2_bound(1, 1.0 - (1.0 - level) / n)
-    worst: tuple[int, float, float] | None = None
-    for k in range(n):
-        keep = np.arange(n) != k
-        Ak, rk, wk = A[keep], r[keep], 1.0 / s[keep] ** 2
-        x = x0.copy()
-        H = np.eye(3)
-        for _ in range(LOO_ITERATIONS):
-            d = x[None, :] - Ak
-            rho = np.linalg.norm(d, axis=1)
-            if not np.all(rho > 0):
-                return None
-            J = d / rho[:, None]
-            H = (J * wk[:, None]).T @ J
-            g = (J * wk[:, None]).T @ (rk - rho)
-            try:
-                x = x + np.linalg.solve(H, g)
-            except np.linalg.LinAlgError:
-                break
-        try:
-            S = np.linalg.inv(H)
-        except np.linalg.LinAlgError:
-            continue
-        dk = x - A[k]
-        rho_k = float(np.linalg.norm(dk))
-        if not rho_k > 0:
-            continue
-        gk = dk / rho_k
-        var = float(s[k] ** 2 + gk @ S @ gk)
-        t2 = (float(r[k]) - rho_k) ** 2 / var
-        if t2 > bound and (worst is None or t2 > worst[1]):
-            worst = (k, t2, bound)
-    return worst
+    return (k, float(t2[k]), bound) if t2[k] > bound else None
 
 
 def _note(estimate: Estimate, note: str) -> None:

@@ -18,6 +18,7 @@ freshly conditioned copy of the problem with the estimator's constraint set.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import weakref
@@ -416,11 +417,12 @@ def range_subset_alternative(
     min_kept: int,
     level: float,
     far_m: float,
+    max_subsets: int = 2000,
 ) -> tuple[list[int], np.ndarray] | None:
     """(rejected rows, position) of another explanation of the ranges, or None.
 
     Candidates: every way of leaving out up to ``max_rejected`` ranges, keeping at least
-    ``min_kept``, whose least-squares fix passes the chi-square test at ``level`` and is distinct
+    ``min_kept`` (fewer left out where that would be more than ``max_subsets`` subsets), whose least-squares fix passes the chi-square test at ``level`` and is distinct
     from ``position``: more than ``far_m`` away or outside its ``chi2.ppf(level, 3)`` ellipse
     (``covariance``, the published one of the fix). One is an explanation *about as good* as the fix (which left out the rows
     ``rejected``, bool mask) when it leaves out no more ranges, or when its truncated
@@ -440,21 +442,18 @@ def range_subset_alternative(
     x = np.asarray(position, dtype=float).reshape(3)
     out = np.asarray(rejected, dtype=bool).reshape(n)
     kmax = min(int(max_rejected), n - int(min_kept))
+    while kmax > 1 and sum(math.comb(n, k) for k in range(1, kmax + 1)) > max_subsets:
+        kmax -= 1  # bounded work: fewer left-out ranges where the subsets would be too many
     if kmax < 1 or not np.all(np.isfinite(x)):
         return None
-    masks = []
-    for k in range(1, kmax + 1):
-        for drop in itertools.combinations(range(n), k):
-            mk = np.ones(n, dtype=bool)
-            mk[list(drop)] = False
-            if not np.array_equal(~mk, out):
-                masks.append(mk)
-    if not masks:
+    M = _subset_masks(n, kmax)
+    M = np.ascontiguousarray(M[np.any(M != ~out[None, :], axis=1)])
+    if not len(M):
         return None
-    M = np.ascontiguousarray(np.array(masks))
     X, chi2, _ = _consensus.fit_masks(A, r, s, M, x, True, 8)
     kept = M.sum(axis=1)
-    bound = np.array([chi2_bound(int(c) - 3, level) for c in kept])
+    bounds = {int(c): chi2_bound(int(c) - 3, level) for c in np.unique(kept)}
+    bound = np.array([bounds[int(c)] for c in kept])
     d = X - x[None]
     distinct = np.linalg.norm(d, axis=1) > far_m
     if covariance is not None and np.all(np.isfinite(covariance)):
@@ -475,13 +474,25 @@ def range_subset_alternative(
     return [int(i) for i in np.flatnonzero(~M[best])], X[best]
 
 
+@functools.lru_cache(maxsize=64)
+def _subset_masks(n: int, kmax: int) -> np.ndarray:
+    """Read-only (M, n) keep-masks of every way of leaving out 1..kmax of n rows."""
+    drops = [c for k in range(1, kmax + 1) for c in itertools.combinations(range(n), k)]
+    rows = np.repeat(np.arange(len(drops)), [len(c) for c in drops])
+    cols = np.fromiter((i for c in drops for i in c), dtype=np.intp)
+    masks = np.ones((len(drops), n), dtype=bool)
+    masks[rows, cols] = False
+    masks.setflags(write=False)
+    return masks
+
+
 #: one-range gate of the truncated least-squares cost (cbar^2 = its chi-square(1) quantile)
 TLS_GATE_LEVEL = 0.99
 
 
 def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -> Estimate:
     """Another explanation of the window about as good (:func:`range_subset_alternative`,
-    leaving out up to the consensus' largest number of ranges, at least 2): the covariance of a
+    leaving out up to one range more than the fix did, at least 2): the covariance of a
     trusted fix is widened to hold it (``+ d d^T``, d the difference of the two positions, as for
     the stereo planar twin) and the fix stays trusted only when the 99 % ellipse of the widened
     covariance lies within ``max_error_m`` (the consensus' gate; without that gate: not
@@ -502,7 +513,7 @@ def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -
     keep &= np.isin(np.arange(len(ids)), first)
     ids, A, r, s = ids[keep], np.asarray(A, float)[keep], r[keep], s[keep]
     rejected = np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
-    kmax = max(2, int(rejected.sum()), localizer._kmax(len(r)))
+    kmax = max(2, int(rejected.sum()) + 1)
     other = range_subset_alternative(
         A,
         r,
@@ -514,6 +525,7 @@ def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -
         4,
         localizer.level,
         float(localizer.config.unique_m),
+        int(localizer.config.max_subsets),
     )
     if other is None:
         return est
