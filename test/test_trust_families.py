@@ -70,22 +70,15 @@ def test_error_bound_reason_and_value():
     assert trust.decide(e2, math.inf, math.inf, 4, max_error_m=0.5).trusted
 
 
-def _swapped_rooms(n, seed):
-    rng = np.random.default_rng(seed)
-    for _ in range(n):
-        A, x, r = ts.uwb_room(rng)
-        A, _ = ts.swap_two(rng, A)
-        yield A, x, r
-
-
-def _rooms_trust(rooms, config=None):
+def _rooms_trust(rooms, subset_check=True):
     trusted = wrong = 0
     est = None
+    cfg = EstimatorConfig(constraints="primary", range_subset_check=subset_check)
     for A, x, r in rooms:
         ids = np.arange(len(A))
-        base = RangeLocalizer(PointMap(ids, A), estimator=est)
+        base = RangeLocalizer(PointMap(ids, A), cfg, estimator=est)
         est = base.estimator
-        loc = RobustRangeLocalizer(base, config or RobustRangeConfig(max_error_m=1.0))
+        loc = RobustRangeLocalizer(base, RobustRangeConfig(max_error_m=1.0))
         e = loc.localize(ids, r, sigmas=np.full(len(A), ts.RANGE_SIGMA))
         if e.trusted:
             trusted += 1
@@ -105,6 +98,8 @@ def test_subset_alternative_removes_trusted_wrong_swapped_rooms(monkeypatch):
         A, _ = ts.swap_two(rng, A)
         rooms.append((A, x, r))
     assert _rooms_trust(rooms)[1] == 0
+    assert EstimatorConfig().range_subset_check is False  # default: off
+    assert _rooms_trust(rooms, subset_check=False)[1] >= 1
     monkeypatch.setattr(trust, "assess_range_subsets", lambda est, *a, **k: est)
     assert _rooms_trust(rooms)[1] >= 1
 

@@ -18,6 +18,7 @@ than 0.5 m from the truth or more than 5 published position sigmas
 trusted, wrong trusted (with the worst cases).
 
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
+[--max-position-error M] [--range-subset-check] [--max-distance D]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -92,6 +93,7 @@ REASONS = (
     ("mirror", "mirror twin"),
     ("position uncertainty above the error limit", "position uncertainty above the error limit"),
     ("ambiguous: another subset", "another subset of the ranges consistent elsewhere"),
+    ("> max_error_m", "99 % ellipse above max_error_m"),
 )
 
 
@@ -156,7 +158,8 @@ def run_stereo(
     return out
 
 
-def run_range(scenes: int, rng) -> dict:
+def run_range(scenes: int, rng, subset_check: bool = False) -> dict:
+    """UWB room families; ``subset_check``: EstimatorConfig.range_subset_check on."""
     params = _defaults(RANGE_PARAMS)
     out, est = {}, None
     for family in ("right", "swapped"):
@@ -169,6 +172,8 @@ def run_range(scenes: int, rng) -> dict:
                 A, swapped = swap_two(rng, A)
             ids = np.arange(na)
             base = make_range_localizer(params, PointMap(ids, A), estimator=est)
+            if subset_check:
+                base.config = dataclasses.replace(base.config, range_subset_check=True)
             est = base.estimator
             loc = RobustRangeLocalizer(
                 base,
@@ -227,6 +232,11 @@ def main(argv=None) -> int:
         "default: the node's)",
     )
     ap.add_argument(
+        "--range-subset-check",
+        action="store_true",
+        help="EstimatorConfig.range_subset_check for the UWB families (default off)",
+    )
+    ap.add_argument(
         "--max-distance", type=float, default=15.0, help="skip stereo bins starting beyond [m]"
     )
     ap.add_argument(
@@ -249,7 +259,7 @@ def main(argv=None) -> int:
         bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
         doc["stereo"] = run_stereo(args.scenes, rng, tuple(args.width), over, bins)
     if not args.skip_range:
-        doc["range"] = run_range(args.scenes, rng)
+        doc["range"] = run_range(args.scenes, rng, args.range_subset_check)
     doc["seconds"] = time.time() - t0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
