@@ -212,3 +212,28 @@ def test_camera_calibration_sigmas_are_validated():
 
 def test_camera_type_unchanged():
     assert StereoCamera(fu=1.0, fv=1.0, cu=0.0, cv=0.0, baseline=0.1).sigma_u == 1.0
+
+
+def test_planar_twin_is_covered_by_the_covariance_under_a_limit(stereo_estimator):
+    """A wall with a planar twin within delta-chi2: without a limit the pose is refused (twin);
+    with a (loose) limit the covariance is widened to hold the twin's pixel-space minimum and
+    the pose is trusted; the twin then lies within 1.01 published sigmas of the estimate."""
+    rng = np.random.default_rng(0)
+    loose = EstimatorConfig(max_position_error_m=1e3)
+    for _ in range(40):
+        _, pts, px = ts.tag_wall(rng, 2.0, 5.0)
+        ids = np.arange(len(pts))
+        plain = StereoLocalizer(ts.CAM, PointMap(ids, pts), EstimatorConfig(), stereo_estimator)
+        e0 = plain.localize(ids, px)
+        if e0.certified and e0.consistent and e0.pixel_twin_lr <= 22.46:
+            break
+    else:
+        pytest.fail("no planar twin among 40 walls")
+    assert not e0.trusted and "planar twin" in e0.reason
+    e1 = StereoLocalizer(ts.CAM, PointMap(ids, pts), loose, stereo_estimator).localize(ids, px)
+    assert e1.trusted and "planar twin" not in e1.reason
+    D = trust.twin_difference(ts.CAM, pts, px, e1.pose, e1.pose)
+    assert D is not None and np.linalg.norm(D) > 0
+    assert float(D @ np.linalg.solve(e1.covariance, D)) <= 1.01
+    # the twin's extra spread is in the covariance: not narrower than without the twin term
+    assert np.trace(e1.covariance) >= np.trace(e0.covariance) * (1 - 1e-9)
