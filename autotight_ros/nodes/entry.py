@@ -16,6 +16,7 @@ import hashlib
 import importlib
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -83,7 +84,12 @@ def console_main(name: str, args: list[str] | None = None) -> int:
             return 0
         except OSError:
             pass
-    return importlib.import_module(NODE_MODULES[name]).main(args)
+    try:
+        module = importlib.import_module(NODE_MODULES[name])
+    except KeyboardInterrupt:  # Ctrl-C while rclpy, numba, scipy... load (seconds)
+        print(f"[INFO] [{name}]: interrupted during start-up (imports): exiting", file=sys.stderr)
+        return 0
+    return module.main(args)
 
 
 def stereo_localizer() -> int:
@@ -168,7 +174,7 @@ def run_node(
         print(f"[FATAL] [{name}]: refusing to start: {str(err).split(', at ')[0]}", file=sys.stderr)
         return EXIT_BAD_CONFIGURATION
     try:
-        node = node_class()
+        node = construct_interruptibly(node_class, name)
     except (ParameterError, AdapterError, InvalidMeasurement, ValueError) as err:
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {err}")
         rclpy.try_shutdown()
@@ -189,6 +195,61 @@ def run_node(
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def construct_interruptibly(node_class, name: str):
+    """``node_class()`` in a worker thread while this (the main) thread watches for Ctrl-C /
+    SIGTERM: the constructor warms the kernels up (numba compiles them on the first start after
+    an install, a minute or more), which no signal can interrupt. rclpy's handler shuts the
+    context down on SIGINT / SIGTERM (and Python raises KeyboardInterrupt here when SIGINT is not
+    ignored); either way the process logs one line and exits 0 at once, without waiting for the
+    compiler. numba writes its cache files atomically, so an interrupted compile leaves no broken
+    entry. Exceptions of the constructor are raised here, in the caller's thread."""
+    import threading
+
+    import rclpy
+
+    box: dict = {}
+
+    def build() -> None:
+        try:
+            box["node"] = node_class()
+        except BaseException as err:  # noqa: BLE001 (re-raised in the main thread)
+            box["error"] = err
+
+    rclpy.logging.get_logger(name).info(
+        "starting (the first start after an install compiles the kernels, a minute or more)"
+    )
+    started = time.monotonic()
+    worker = threading.Thread(target=build, name=f"{name}-start", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(SIGNAL_POLL_S)
+            if worker.is_alive() and not rclpy.ok():
+                raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        _exit_during_start(name, time.monotonic() - started)
+    if "error" in box and not rclpy.ok():  # the constructor failed on the shut-down context
+        _exit_during_start(name, time.monotonic() - started)
+    if "error" in box:
+        raise box["error"]
+    return box["node"]
+
+
+def _exit_during_start(name: str, seconds: float) -> None:
+    """One log line, then exit 0 now (``os._exit``: the worker thread is still in the compiler,
+    which a normal interpreter exit would wait for or crash under)."""
+    import rclpy
+
+    rclpy.logging.get_logger(name).info(
+        f"interrupted during start-up (kernel warm-up, {seconds:.1f} s): exiting before the "
+        "node started"
+    )
+    sys.stdout.flush()
+    sys.stderr.flush()
+    rclpy.try_shutdown()
+    os._exit(0)
 
 
 def node_executor(node):
