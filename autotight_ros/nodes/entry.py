@@ -17,9 +17,9 @@ import importlib
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from .params import Param
@@ -197,7 +197,7 @@ def run_node(
     return 0
 
 
-def construct_interruptibly(node_class, name: str):
+def construct_interruptibly(node_class: Callable[[], Any], name: str) -> Any:
     """``node_class()`` in a worker thread while this (the main) thread watches for Ctrl-C /
     SIGTERM: the constructor warms the kernels up (numba compiles them on the first start after
     an install, a minute or more), which no signal can interrupt. rclpy's handler shuts the
