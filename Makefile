@@ -32,11 +32,12 @@ $(STAMP): requirements.txt
 	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
 	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
-	# the numba kernels of both nodes, one process per kernel group (2 cores: 2 at a time), and the
-	# nodes' --help texts; NODES=stereo or NODES=range compiles only that node's kernels; LLVM
-	# level 1 unless OPT=2|3|max (docs/robot.md, "First run")
-	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT))
-	$(PY) -m autotight_ros.nodes.entry --write-help-cache
+	# the numba kernels of both nodes, one process per kernel group (2 cores: 2 at a time), and,
+	# beside them, the nodes' --help texts; NODES=stereo or NODES=range compiles only that node's
+	# kernels; LLVM level 1 unless OPT=2|3|max (docs/robot.md, "First run")
+	$(PY) -m autotight_ros.nodes.entry --write-help-cache & help=$$!; \
+	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT)) \
+		&& wait $$help
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -2,19 +2,18 @@
 
 Two independent checks: exact rational arithmetic (``fractions``) of the raw cost against the
 package's Q (the forward-error bound of ``problems.base.CostRoundoff``, docs/certificate-radius.md
-"Round-off of building Q"), and the red-team tool ``tools/extreme_weights_redteam.py`` whose
-oracle (grid + multi-start LM, plain numpy/scipy) shares no code with the package."""
+"Round-off of building Q"), and the red team ``autotight_ros.validation.extreme_weights`` (CLI:
+``tools/extreme_weights_redteam.py``) whose oracle (grid + multi-start LM, plain numpy/scipy)
+shares no code with the package."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
 from autotight_ros.estimators.range_only import _condition, _RangeAdapter
@@ -22,16 +21,12 @@ from autotight_ros.estimators.wahba import _Checked, _Conditioned
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.types import RangeMeasurements, WahbaMeasurements
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "extreme_weights_redteam.py"
-
 
 @pytest.fixture(scope="module")
 def tool():
-    spec = importlib.util.spec_from_file_location("extreme_weights_redteam", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    from autotight_ros.validation import extreme_weights
+
+    return extreme_weights
 
 
 def _F(a) -> np.ndarray:
@@ -107,16 +102,7 @@ def test_wahba_cost_matrix_error_within_its_bound():
         cond = _Conditioned(meas, _Checked(meas, 4), shift="closed_form")
         cr = cond.cost_roundoff()
         for _ in range(3):
-            q = rng.normal(size=4)
-            q /= np.linalg.norm(q)
-            a, b, c, dd = q
-            C = np.array(
-                [
-                    [a * a + b * b - c * c - dd * dd, 2 * (b * c - a * dd), 2 * (b * dd + a * c)],
-                    [2 * (b * c + a * dd), a * a - b * b + c * c - dd * dd, 2 * (c * dd - a * b)],
-                    [2 * (b * dd - a * c), 2 * (c * dd + a * b), a * a - b * b - c * c + dd * dd],
-                ]
-            )
+            C = Rotation.from_quat(rng.normal(size=4)).as_matrix()  # normalised by scipy
             t2 = rng.normal(size=3) * 0.1
             x = np.concatenate([C.T.reshape(9), t2, [1.0]])
             Cf, s = _F(C), Fraction(cond.scale)

@@ -7,7 +7,9 @@ that later processes, including a colcon install of the same sources, only load 
 
 The kernels compiled here use LLVM optimisation level ``--opt`` (``NUMBA_OPT``; default 1, or the
 environment's ``NUMBA_OPT``): about 30 % less compile time than numba's default 3 for the same
-per-pose time of the small dense kernels (docs/robot.md, "First run")."""
+per-pose time of the small dense kernels (docs/robot.md, "First run"). ``--profile`` prints, per
+group, the kernels (numba dispatchers, numba's own library functions included) whose compile took
+the most CPU, exclusive of the kernels they call (numba's ``numba:compile`` events)."""
 
 from __future__ import annotations
 
@@ -16,7 +18,9 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from multiprocessing import get_context
+from typing import Any
 
 #: kernel groups (functions of this module run in a worker) of each node
 GROUPS = {"stereo": ("wahba", "front", "sdp"), "range": ("range", "sdp")}
@@ -36,8 +40,59 @@ def set_opt_level(level: str) -> None:
         config.reload_config()
 
 
-def compile_group(group: str) -> tuple[str, float, float]:
-    """Compile / load the kernels of ``group``; (group, wall s, CPU s of this process)."""
+class CompileProfile:
+    """CPU seconds of each numba compile (``numba:compile`` events, nested: a kernel's compile
+    includes those of the kernels it calls the first time), inclusive and exclusive."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, float, float]] = []
+        self._stack: list[list[Any]] = []
+
+    def __enter__(self) -> CompileProfile:
+        from numba.core import event
+
+        profile = self
+
+        class _Listener(event.Listener):
+            def on_start(self, ev: Any) -> None:
+                fn = ev.data["dispatcher"].py_func
+                name = f"{fn.__module__.rsplit('.', 1)[-1]}.{fn.__qualname__}"
+                profile._stack.append([name, time.process_time(), 0.0])
+
+            def on_end(self, ev: Any) -> None:
+                name, start, inner = profile._stack.pop()
+                took = time.process_time() - start
+                if profile._stack:
+                    profile._stack[-1][2] += took
+                profile.rows.append((name, took, took - inner))
+
+        self._listener = _Listener()
+        event.register("numba:compile", self._listener)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        from numba.core import event
+
+        event.unregister("numba:compile", self._listener)
+
+    def top(self, n: int) -> list[tuple[str, float, float]]:
+        """The ``n`` compiles of most exclusive CPU, summed per kernel name."""
+        total: dict[str, list[float]] = {}
+        for name, inclusive, exclusive in self.rows:
+            acc = total.setdefault(name, [0.0, 0.0])
+            acc[0] += inclusive
+            acc[1] += exclusive
+        ranked = sorted(total.items(), key=lambda kv: -kv[1][1])[:n]
+        return [(name, inc, exc) for name, (inc, exc) in ranked]
+
+
+def compile_group(group: str, profile: int = 0) -> tuple[str, float, float, list]:
+    """Compile / load the kernels of ``group``; (group, wall s, CPU s of this process, the
+    ``profile`` most expensive compiles as (kernel, inclusive CPU s, exclusive CPU s))."""
+    if profile:
+        with CompileProfile() as prof:
+            result = compile_group(group)
+        return (*result[:3], prof.top(profile))
     import numpy as np
 
     from autotight_ros.estimators import warmup
@@ -77,7 +132,7 @@ def compile_group(group: str) -> tuple[str, float, float]:
         warm_up_sdp_post()  # the fused per-pose call of sdp.fast
     else:
         raise ValueError(f"unknown kernel group {group!r}; one of {sorted(_all_groups())}")
-    return group, time.perf_counter() - wall, time.process_time() - cpu
+    return group, time.perf_counter() - wall, time.process_time() - cpu, []
 
 
 def _all_groups() -> set[str]:
@@ -108,6 +163,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{DEFAULT_OPT}, or the environment's NUMBA_OPT). 0 is refused: numba cannot cache "
         "those kernels",
     )
+    p.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="print the N kernels of each group whose compile took the most CPU (exclusive of "
+        "their callees); on a filled cache nothing compiles",
+    )
     args = p.parse_args(argv)
     if args.opt not in OPT_LEVELS:
         p.error(f"--opt / NUMBA_OPT must be one of {', '.join(OPT_LEVELS)}, got {args.opt!r}")
@@ -119,13 +182,19 @@ def main(argv: list[str] | None = None) -> int:
     groups = [g for g in order if any(g in GROUPS[node] for node in args.nodes)]
     jobs = max(1, min(args.jobs or (os.cpu_count() or 1), len(groups)))
     started = time.perf_counter()
+    task = partial(compile_group, profile=max(0, args.profile))
     if jobs == 1:
-        results = [compile_group(g) for g in groups]
+        results = [task(g) for g in groups]
     else:  # spawn: fresh interpreters (no forked numba / BLAS state)
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            results = list(pool.map(compile_group, groups))
+            results = list(pool.map(task, groups))
     wall = time.perf_counter() - started
-    parts = ", ".join(f"{g} {w:.1f} s ({c:.1f} s CPU)" for g, w, c in results)
+    for g, _, c, top in results:
+        if top:
+            print(f"{g} ({c:.1f} s CPU): kernel, compile CPU s inclusive / exclusive of callees")
+            for name, inclusive, exclusive in top:
+                print(f"  {name:<48} {inclusive:7.2f} {exclusive:7.2f}")
+    parts = ", ".join(f"{g} {w:.1f} s ({c:.1f} s CPU)" for g, w, c, _ in results)
     print(
         f"kernels of {' + '.join(args.nodes)} ready in {kernel_cache_dir()}: {wall:.1f} s with "
         f"{jobs} process{'es' if jobs > 1 else ''} ({parts})"
