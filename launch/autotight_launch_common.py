@@ -12,11 +12,14 @@ keeps the params file's ``map_file`` (else the node takes the map from its latch
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.launch_context import LaunchContext
+from launch.launch_description import LaunchDescription
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 PACKAGE = "autotight_ros"
@@ -116,3 +119,71 @@ def runtime_overrides(context: LaunchContext) -> dict[str, Any]:
 def log_arguments() -> list[Any]:
     """``--ros-args`` of every node: ``--log-level <log_level>``."""
     return ["--log-level", LaunchConfiguration("log_level")]
+
+
+def autotight_node(
+    executable: str, namespace: Any, parameters: list[Any], remappings: list[Any] | None = None
+) -> Node:
+    """A node of this package named after its executable, its output on the screen and
+    ``--log-level <log_level>``; ``parameters``: the params file first, inline overrides after."""
+    return Node(
+        package=PACKAGE,
+        executable=executable,
+        name=executable,
+        namespace=namespace,
+        output="screen",
+        parameters=parameters,
+        remappings=remappings or [],
+        ros_arguments=log_arguments(),
+    )
+
+
+def single_node_launch(
+    executable: str,
+    *,
+    namespace: str,
+    params_file: str,
+    map_description: str,
+    topics: dict[str, str],
+    describe: Callable[[str], str],
+    takes_map: bool = True,
+) -> LaunchDescription:
+    """The launch description of one node alone: the common arguments (``namespace`` default
+    ``namespace``, the shipped ``params_file``), one argument per topic (``topics``: argument ->
+    the node's own topic name, also the default; relative to ``namespace`` or absolute) and the
+    node in ``namespace``. ``takes_map=False`` (the detector): a non-empty ``map_file`` stops
+    the launch with the reason."""
+
+    def nodes(context: LaunchContext) -> list[Node]:
+        if takes_map:
+            overrides = runtime_overrides(context)
+        elif LaunchConfiguration("map_file").perform(context):
+            raise RuntimeError(
+                f"{executable} takes no map: give map_file to stereo_localizer "
+                "(stereo_localizer.launch.py or stereo_pipeline.launch.py)"
+            )
+        else:
+            overrides = sim_time_override()
+        remaps = [(topic, LaunchConfiguration(arg)) for arg, topic in topics.items()]
+        return [
+            autotight_node(
+                executable,
+                LaunchConfiguration("namespace"),
+                [LaunchConfiguration("params_file"), overrides],
+                remaps,
+            )
+        ]
+
+    return LaunchDescription(
+        [
+            *common_arguments(
+                namespace=namespace,
+                namespace_description="namespace of the node and its topics",
+                params_default=shipped_params(params_file),
+                params_description=f"parameters of {executable} (the shipped file by default)",
+                map_description=map_description,
+            ),
+            *topic_arguments(topics, describe),
+            OpaqueFunction(function=nodes),
+        ]
+    )

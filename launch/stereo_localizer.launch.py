@@ -11,54 +11,22 @@ map_file it takes the landmarks from its map topic (``landmarks``).
 import sys
 from pathlib import Path
 
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-from launch import LaunchDescription
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # autotight_launch_common.py
-from autotight_launch_common import (
-    common_arguments,
-    log_arguments,
-    map_description,
-    runtime_overrides,
-    shipped_params,
-)
+from autotight_launch_common import map_description, single_node_launch
 
-
-def _nodes(context):
-    overrides = runtime_overrides(context)
-    return [
-        Node(
-            package="autotight_ros",
-            executable="stereo_localizer",
-            name="stereo_localizer",
-            namespace=LaunchConfiguration("namespace"),
-            output="screen",
-            parameters=[LaunchConfiguration("params_file"), overrides],
-            remappings=[("keypoints", LaunchConfiguration("keypoints"))],
-            ros_arguments=log_arguments(),
-        )
-    ]
+#: launch argument -> the node's topic (and the argument's default)
+TOPICS = {"keypoints": "keypoints"}
 
 
 def generate_launch_description():
-    return LaunchDescription(
-        [
-            *common_arguments(
-                namespace="stereo",
-                namespace_description="namespace of the node and its topics",
-                params_default=shipped_params("stereo_localizer.yaml"),
-                params_description="parameters of stereo_localizer (the shipped file by default)",
-                map_description=map_description("landmark", "landmarks"),
-            ),
-            DeclareLaunchArgument(
-                "keypoints",
-                default_value="keypoints",
-                description="PointCloud2 keypoint input topic (id, u_l, v_l, u_r, "
-                "v_r; relative to <namespace>, or absolute)",
-            ),
-            OpaqueFunction(function=_nodes),
-        ]
+    return single_node_launch(
+        "stereo_localizer",
+        namespace="stereo",
+        params_file="stereo_localizer.yaml",
+        map_description=map_description("landmark", "landmarks"),
+        topics=TOPICS,
+        describe=lambda name: (
+            "PointCloud2 keypoint input topic (id, u_l, v_l, u_r, v_r; relative to "
+            "<namespace>, or absolute)"
+        ),
     )

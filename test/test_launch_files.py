@@ -85,13 +85,31 @@ def _constant_args(tree, func: str, index: int = 0) -> set:
 
 
 def _helper_calls(tree) -> set:
-    """Names of the helper's functions that ``tree`` calls."""
+    """Names of the helper's functions that ``tree`` calls, and those they call."""
     helpers = _helper_functions()
-    return {
-        c.func.id
-        for c in ast.walk(tree)
-        if isinstance(c, ast.Call) and getattr(c.func, "id", "") in helpers
-    }
+
+    def direct(t) -> set:
+        return {
+            c.func.id
+            for c in ast.walk(t)
+            if isinstance(c, ast.Call) and getattr(c.func, "id", "") in helpers
+        }
+
+    found, todo = set(), direct(tree)
+    while todo:
+        name = todo.pop()
+        found.add(name)
+        todo |= direct(helpers[name]) - found
+    return found
+
+
+def _single_node_calls(tree) -> list:
+    """The ``single_node_launch(executable, ...)`` calls of a one-node file."""
+    return [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "single_node_launch"
+    ]
 
 
 def _dict_keys(tree, name: str | None = None) -> set:
@@ -146,7 +164,7 @@ def test_the_helper_imports_only_launch_and_is_installed():
     tree = ast.parse(HELPER.read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.module != "__future__":
-            assert node.module.split(".")[0] in ("launch", "launch_ros", "typing"), node.module
+            assert node.module.split(".")[0] in ("launch", "launch_ros", "typing", "collections")
         if isinstance(node, ast.Import):
             assert all(a.name.split(".")[0] in ("launch", "launch_ros") for a in node.names)
     _, data_files = _setup_py()
@@ -209,8 +227,23 @@ def test_launch_file_matches_setup_py_and_the_nodes(path, node_topics):
                 used_args |= {e.value for e in loop.iter.elts if isinstance(e, ast.Constant)}
     assert used_args <= declared_args, used_args - declared_args
     assert {"namespace", "params_file", "map_file", "use_sim_time", "log_level"} <= declared_args
-    nodes = _nodes(tree)
-    assert nodes
+    nodes, singles = _nodes(tree), _single_node_calls(tree)
+    assert nodes or singles
+    declared_topics = {}
+    for c in ast.walk(tree):  # TOPICS = {argument: the node's topic}
+        if isinstance(c, ast.Assign) and getattr(c.targets[0], "id", "").endswith("TOPICS"):
+            declared_topics = ast.literal_eval(c.value)
+    for call in singles:  # the helper starts the node: its topics, inline overrides, params
+        exe = ast.literal_eval(call.args[0])
+        assert exe in scripts and exe in NODES
+        kw = {k.arg: k.value for k in call.keywords}
+        assert ast.literal_eval(kw["params_file"]) == f"{exe}.yaml"
+        assert ast.unparse(kw["topics"]) == "TOPICS"
+        assert set(declared_topics.values()) <= node_topics[exe], (exe, declared_topics)
+        declared = {p.name for p in NODES[exe][1]} | {"use_sim_time"}
+        takes_map = "takes_map" not in kw or ast.literal_eval(kw["takes_map"])
+        for name in ("runtime_overrides",) if takes_map else ("sim_time_override",):
+            assert _dict_keys(helpers[name]) <= declared, (exe, name)
     for call in nodes:
         kw = {k.arg: k.value for k in call.keywords}
         assert ast.literal_eval(kw["package"]) == "autotight_ros"
@@ -449,7 +482,7 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         while missing and time.monotonic() < deadline and proc.poll() is None:
             missing = {t: k for t, k in missing.items() if not _graph(probe, t, k)}
             time.sleep(0.2)
-        # stop once every node spins (a SIGINT during a warm-up waits for its end)
+        # stop once every node spins (answers its parameter service: part of the check)
         prefix = "/" + next(a for a in args if a.startswith("namespace:=")).split(":=")[1]
         not_spinning = _not_spinning(probe, prefix, deadline) if not missing else set()
         running = proc.poll() is None
