@@ -417,6 +417,12 @@ def test_every_argument_is_described(launch_env, name):
         assert description.strip() and description != "no description given", arg
 
 
+def _ctrl_c(proc: subprocess.Popen) -> None:
+    """SIGINT to the launch's process group, as Ctrl-C in a terminal: launch then does not
+    signal its processes itself (they got the SIGINT too) and escalates to SIGTERM after 5 s."""
+    os.killpg(proc.pid, signal.SIGINT)
+
+
 def _graph(node, topic: str, kind: str) -> bool:
     count = node.count_subscribers if kind == "sub" else node.count_publishers
     return count(topic) > 0
@@ -467,6 +473,7 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        start_new_session=True,  # a process group of its own: Ctrl-C is sent to all of it
     )
     # read the output while waiting: a full pipe (log_level:=debug writes a lot) would block
     # launch and the nodes it relays, and then they cannot stop in time
@@ -486,11 +493,11 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         prefix = "/" + next(a for a in args if a.startswith("namespace:=")).split(":=")[1]
         not_spinning = _not_spinning(probe, prefix, deadline) if not missing else set()
         running = proc.poll() is None
-        proc.send_signal(signal.SIGINT)
+        _ctrl_c(proc)
         proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # launch and the nodes it started
             proc.wait()
         reader.join(timeout=10)
         probe.destroy_node()
@@ -502,3 +509,48 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
     assert proc.returncode == 0, output
     assert "process has died" not in output and "Traceback" not in output, output
     assert output.count("process has finished cleanly") == output.count("process started"), output
+    assert "escalating to 'SIGTERM'" not in output, output  # stopped by the Ctrl-C itself
+
+
+def test_launch_stopped_during_the_kernel_warm_up_exits_cleanly(launch_env, tmp_path):
+    """Ctrl-C to a launch whose node is still compiling its kernels (an empty kernel cache):
+    the node exits 0 with its "interrupted during start-up" line within launch's SIGINT grace
+    period (launch escalates to SIGTERM after 5 s: it must not here), launch ends 0."""
+    env, share, runner = launch_env
+    env = dict(env, AUTOTIGHT_KERNEL_CACHE=str(tmp_path / "kernels"), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, str(runner), "run", str(share / "range_localizer.launch.py")],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any("starting (the first start after an install" in line for line in lines):
+                break
+            time.sleep(0.2)
+        time.sleep(3.0)  # well inside the warm-up: it compiles for a minute or more
+        warming = proc.poll() is None and not any("ready:" in line for line in lines)
+        sent = time.monotonic()
+        _ctrl_c(proc)
+        proc.wait(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # launch and the nodes it started
+            proc.wait()
+        reader.join(timeout=10)
+    output = "".join(lines)
+    assert warming, output
+    assert proc.returncode == 0, output
+    assert took < 30.0, (took, output)  # launch's own shutdown included (a loaded machine)
+    assert "interrupted during start-up (kernel warm-up" in output, output
+    assert "process has finished cleanly" in output, output
+    assert "Traceback" not in output and "process has died" not in output, output
+    assert "escalating to 'SIGTERM'" not in output, output

@@ -242,9 +242,12 @@ def _exit_during_start(name: str, seconds: float) -> None:
     which a normal interpreter exit would wait for or crash under)."""
     import rclpy
 
-    rclpy.logging.get_logger(name).info(
-        f"interrupted during start-up (kernel warm-up, {seconds:.1f} s): exiting before the "
-        "node started"
+    # written as rcutils would, not through rclpy's logger: with the context shut down by the
+    # signal, its /rosout publisher would add "Failed to publish log message to rosout"
+    print(
+        f"[INFO] [{time.time():.9f}] [{name}]: interrupted during start-up (kernel warm-up, "
+        f"{seconds:.1f} s): exiting before the node started",
+        file=sys.stderr,
     )
     sys.stdout.flush()
     sys.stderr.flush()
