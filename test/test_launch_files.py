@@ -532,7 +532,7 @@ def test_launch_stopped_during_the_kernel_warm_up_exits_cleanly(launch_env, tmp_
     try:
         deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline and proc.poll() is None:
-            if any("starting (the first start after an install" in line for line in lines):
+            if any("starting (a localizer compiles its kernels" in line for line in lines):
                 break
             time.sleep(0.2)
         time.sleep(3.0)  # well inside the warm-up: it compiles for a minute or more

@@ -19,7 +19,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 #: the line nodes/entry.py logs before it constructs the node (and so before the warm-up)
-STARTING = "starting (the first start after an install compiles the kernels"
+STARTING = "starting (a localizer compiles its kernels on its first start after an install"
 #: the warm-up must still be running this long after the line (it compiles for a minute or more)
 IN_WARM_UP_S = 3.0
 #: the node must be gone this long after the signal (polls every 0.1 s)

@@ -218,7 +218,8 @@ def construct_interruptibly(node_class: Callable[[], Any], name: str) -> Any:
             box["error"] = err
 
     rclpy.logging.get_logger(name).info(
-        "starting (the first start after an install compiles the kernels, a minute or more)"
+        "starting (a localizer compiles its kernels on its first start after an install: a "
+        "minute or more)"
     )
     started = time.monotonic()
     worker = threading.Thread(target=build, name=f"{name}-start", daemon=True)
