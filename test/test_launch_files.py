@@ -85,13 +85,31 @@ def _constant_args(tree, func: str, index: int = 0) -> set:
 
 
 def _helper_calls(tree) -> set:
-    """Names of the helper's functions that ``tree`` calls."""
+    """Names of the helper's functions that ``tree`` calls, and those they call."""
     helpers = _helper_functions()
-    return {
-        c.func.id
-        for c in ast.walk(tree)
-        if isinstance(c, ast.Call) and getattr(c.func, "id", "") in helpers
-    }
+
+    def direct(t) -> set:
+        return {
+            c.func.id
+            for c in ast.walk(t)
+            if isinstance(c, ast.Call) and getattr(c.func, "id", "") in helpers
+        }
+
+    found, todo = set(), direct(tree)
+    while todo:
+        name = todo.pop()
+        found.add(name)
+        todo |= direct(helpers[name]) - found
+    return found
+
+
+def _single_node_calls(tree) -> list:
+    """The ``single_node_launch(executable, ...)`` calls of a one-node file."""
+    return [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "single_node_launch"
+    ]
 
 
 def _dict_keys(tree, name: str | None = None) -> set:
@@ -146,7 +164,7 @@ def test_the_helper_imports_only_launch_and_is_installed():
     tree = ast.parse(HELPER.read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.module != "__future__":
-            assert node.module.split(".")[0] in ("launch", "launch_ros", "typing"), node.module
+            assert node.module.split(".")[0] in ("launch", "launch_ros", "typing", "collections")
         if isinstance(node, ast.Import):
             assert all(a.name.split(".")[0] in ("launch", "launch_ros") for a in node.names)
     _, data_files = _setup_py()
@@ -209,8 +227,23 @@ def test_launch_file_matches_setup_py_and_the_nodes(path, node_topics):
                 used_args |= {e.value for e in loop.iter.elts if isinstance(e, ast.Constant)}
     assert used_args <= declared_args, used_args - declared_args
     assert {"namespace", "params_file", "map_file", "use_sim_time", "log_level"} <= declared_args
-    nodes = _nodes(tree)
-    assert nodes
+    nodes, singles = _nodes(tree), _single_node_calls(tree)
+    assert nodes or singles
+    declared_topics = {}
+    for c in ast.walk(tree):  # TOPICS = {argument: the node's topic}
+        if isinstance(c, ast.Assign) and getattr(c.targets[0], "id", "").endswith("TOPICS"):
+            declared_topics = ast.literal_eval(c.value)
+    for call in singles:  # the helper starts the node: its topics, inline overrides, params
+        exe = ast.literal_eval(call.args[0])
+        assert exe in scripts and exe in NODES
+        kw = {k.arg: k.value for k in call.keywords}
+        assert ast.literal_eval(kw["params_file"]) == f"{exe}.yaml"
+        assert ast.unparse(kw["topics"]) == "TOPICS"
+        assert set(declared_topics.values()) <= node_topics[exe], (exe, declared_topics)
+        declared = {p.name for p in NODES[exe][1]} | {"use_sim_time"}
+        takes_map = "takes_map" not in kw or ast.literal_eval(kw["takes_map"])
+        for name in ("runtime_overrides",) if takes_map else ("sim_time_override",):
+            assert _dict_keys(helpers[name]) <= declared, (exe, name)
     for call in nodes:
         kw = {k.arg: k.value for k in call.keywords}
         assert ast.literal_eval(kw["package"]) == "autotight_ros"
@@ -384,6 +417,12 @@ def test_every_argument_is_described(launch_env, name):
         assert description.strip() and description != "no description given", arg
 
 
+def _ctrl_c(proc: subprocess.Popen) -> None:
+    """SIGINT to the launch's process group, as Ctrl-C in a terminal: launch then does not
+    signal its processes itself (they got the SIGINT too) and escalates to SIGTERM after 5 s."""
+    os.killpg(proc.pid, signal.SIGINT)
+
+
 def _graph(node, topic: str, kind: str) -> bool:
     count = node.count_subscribers if kind == "sub" else node.count_publishers
     return count(topic) > 0
@@ -434,6 +473,7 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        start_new_session=True,  # a process group of its own: Ctrl-C is sent to all of it
     )
     # read the output while waiting: a full pipe (log_level:=debug writes a lot) would block
     # launch and the nodes it relays, and then they cannot stop in time
@@ -449,15 +489,15 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
         while missing and time.monotonic() < deadline and proc.poll() is None:
             missing = {t: k for t, k in missing.items() if not _graph(probe, t, k)}
             time.sleep(0.2)
-        # stop once every node spins (a SIGINT during a warm-up waits for its end)
+        # stop once every node spins (answers its parameter service: part of the check)
         prefix = "/" + next(a for a in args if a.startswith("namespace:=")).split(":=")[1]
         not_spinning = _not_spinning(probe, prefix, deadline) if not missing else set()
         running = proc.poll() is None
-        proc.send_signal(signal.SIGINT)
+        _ctrl_c(proc)
         proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # launch and the nodes it started
             proc.wait()
         reader.join(timeout=10)
         probe.destroy_node()
@@ -469,3 +509,48 @@ def test_launch_file_runs_without_a_map_file_and_stops_cleanly(launch_env, name)
     assert proc.returncode == 0, output
     assert "process has died" not in output and "Traceback" not in output, output
     assert output.count("process has finished cleanly") == output.count("process started"), output
+    assert "escalating to 'SIGTERM'" not in output, output  # stopped by the Ctrl-C itself
+
+
+def test_launch_stopped_during_the_kernel_warm_up_exits_cleanly(launch_env, tmp_path):
+    """Ctrl-C to a launch whose node is still compiling its kernels (an empty kernel cache):
+    the node exits 0 with its "interrupted during start-up" line within launch's SIGINT grace
+    period (launch escalates to SIGTERM after 5 s: it must not here), launch ends 0."""
+    env, share, runner = launch_env
+    env = dict(env, AUTOTIGHT_KERNEL_CACHE=str(tmp_path / "kernels"), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, str(runner), "run", str(share / "range_localizer.launch.py")],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any("starting (a localizer compiles its kernels" in line for line in lines):
+                break
+            time.sleep(0.2)
+        time.sleep(3.0)  # well inside the warm-up: it compiles for a minute or more
+        warming = proc.poll() is None and not any("ready:" in line for line in lines)
+        sent = time.monotonic()
+        _ctrl_c(proc)
+        proc.wait(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # launch and the nodes it started
+            proc.wait()
+        reader.join(timeout=10)
+    output = "".join(lines)
+    assert warming, output
+    assert proc.returncode == 0, output
+    assert took < 30.0, (took, output)  # launch's own shutdown included (a loaded machine)
+    assert "interrupted during start-up (kernel warm-up" in output, output
+    assert "process has finished cleanly" in output, output
+    assert "Traceback" not in output and "process has died" not in output, output
+    assert "escalating to 'SIGTERM'" not in output, output
