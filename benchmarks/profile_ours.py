@@ -9,6 +9,9 @@ the one compiled call of the fused path (``kernels.wahba_fused.local_certify_wah
 and the arithmetic it cannot avoid, each primitive in a compiled loop: the cost matrix of the
 landmarks, one 13x13 symmetric eigen-decomposition (the certificate and the radius share it),
 one 3x3 SVD (the closed-form start), one 10x10 Cholesky solve (a Newton step).
+
+``--stages`` (``--case wahba|range``, ``local_certify``) times each stage of the route
+(:data:`STAGES`: the validation, the compiled call, the judge, the verdict, the assembly) per pose.
 """
 
 from __future__ import annotations
@@ -160,6 +163,93 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     return "\n".join(lines)
 
 
+#: (module, qualified name) of the stages of one ``local_certify`` pose, outermost first
+STAGES = {
+    "wahba": (
+        ("autotight_ros.estimators.wahba", "WahbaEstimator._estimate"),
+        ("autotight_ros.estimators.wahba", "_Checked.__init__"),
+        ("autotight_ros.estimators.core", "SolverCore.run_local_certify"),
+        ("autotight_ros.estimators.wahba", "_WahbaAdapter.local_step"),
+        ("autotight_ros.kernels.wahba_fused", "local_certify_wahba"),
+        ("autotight_ros.sdp.certificate", "Certifier.certify"),
+        ("autotight_ros.sdp.judge", "Judge.evaluate"),
+        ("autotight_ros.sdp.judge", "Judge.certificate"),
+        ("autotight_ros.estimators.wahba", "_WahbaAdapter.cost_roundoff"),
+        ("autotight_ros.estimators.core", "local_certify_verdict"),
+        ("autotight_ros.estimators.wahba", "finish_estimate"),
+    ),
+    "range": (
+        ("autotight_ros.estimators.range_only", "RangeOnlyEstimator._estimate"),
+        ("autotight_ros.estimators.core", "SolverCore.run_local_certify"),
+        ("autotight_ros.estimators.range_only", "_RangeAdapter.local_step"),
+        ("autotight_ros.estimators.range_only", "certified_fix"),
+        ("autotight_ros.sdp.certificate", "Certifier.certify"),
+        ("autotight_ros.sdp.judge", "Judge.evaluate"),
+        ("autotight_ros.sdp.judge", "Judge.certificate"),
+        ("autotight_ros.estimators.range_only", "_RangeAdapter.cost_roundoff"),
+        ("autotight_ros.estimators.core", "local_certify_verdict"),
+        ("autotight_ros.estimators.range_only", "published_cost"),
+    ),
+}
+
+
+def stage_profile(case: str, calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
+    """Median us per pose of each stage of ``STAGES`` (inclusive; each wrapped in a timer,
+    ~0.2 us added per stage), ``--stages``: where the Python around the compiled call goes."""
+    import importlib
+    import time
+
+    times: dict[str, list[int]] = {}
+    saved = []
+
+    def timed(name, fn):
+        rec = times.setdefault(name, [])
+
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter_ns()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                rec.append(time.perf_counter_ns() - t0)
+
+        return wrapper
+
+    for mod_name, qual in STAGES[case]:
+        owner = importlib.import_module(mod_name)
+        *path, attr = qual.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        saved.append((owner, attr, owner.__dict__[attr] if path else getattr(owner, attr)))
+        setattr(owner, attr, timed(qual, getattr(owner, attr)))
+    try:
+        if case == "wahba":
+            solve = ours.make_ours_wahba("local_certify")
+            insts = stereo_instances(1, 20, n_landmarks)
+        else:
+            solve = ours.make_ours_range("local_certify")
+            insts = range_instances(1, 20, RANGE_HEADLINE_ANCHORS)
+        for inst in insts[:5]:
+            solve(inst)
+        for rec in times.values():
+            rec.clear()
+        total = []
+        for k in range(calls):
+            t0 = time.perf_counter_ns()
+            solve(insts[k % len(insts)])
+            total.append(time.perf_counter_ns() - t0)
+    finally:
+        for owner, attr, fn in saved:
+            setattr(owner, attr, fn)
+    lines = [
+        f"{case} / local_certify, {calls} poses: median us per pose (calls per pose)",
+        f"  {'estimate, whole pose':<44s}{np.median(total) / 1e3:8.1f}",
+    ]
+    for name, rec in times.items():
+        if rec:
+            lines.append(f"  {name:<44s}{np.median(rec) / 1e3:8.1f}  ({len(rec) / calls:.2f})")
+    return "\n".join(lines)
+
+
 def sdp_route_ab(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     """Wahba ``sdp`` per pose with the one compiled SDP call of ``sdp.fast`` against the Python
     route (``IpmSdp`` + numpy assembly), interleaved pose by pose (``--sdp-ab``)."""
@@ -218,7 +308,13 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--sdp-ab", action="store_true", help="Wahba sdp: compiled SDP call vs Python route"
     )
+    parser.add_argument(
+        "--stages", action="store_true", help="local_certify: median time of each stage"
+    )
     args = parser.parse_args(argv)
+    if args.stages:
+        print(stage_profile(args.case, args.calls, args.landmarks))
+        return 0
     if args.sdp_ab:
         print(sdp_route_ab(args.calls, args.landmarks))
         return 0

@@ -23,7 +23,6 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
-from autotight_ros.kernels import certificate as _kc
 from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
@@ -68,13 +67,12 @@ class _RangeStepKernel:
     """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
     ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
 
-    __slots__ = ("core", "args", "mats_rows", "norm0", "rank_min", "h_target")
+    __slots__ = ("core", "args", "norm0", "rank_min")
 
     def __init__(self, core: SolverCore):
         self.core = core
         judge = core.certifier.judge
-        self.mats_rows, self.norm0 = judge.mats_rows, float(judge.constraints.norms[0])
-        self.h_target = float(judge.h_target)
+        self.norm0 = float(judge.constraints.norms[0])
         self.args = (
             judge.mats_rows,
             judge.mats_flat,
@@ -205,13 +203,9 @@ class _RangeAdapter:
         """Forward error of building :attr:`Q` from the conditioned data as stored
         (``problems.range_only.range_cost_roundoff``; docs/certificate-radius.md); for the Q
         of the compiled step, :func:`compiled_cost_roundoff` of its raw data."""
-        if self.step_out is not None and self.step_arrays is not None and self.raw is not None:
-            assert self.cond is not None  # set with step_out
-            a, r, sig = self.step_arrays
-            weighted = self.raw.sigmas is not None
-            return compiled_cost_roundoff(
-                a, r, sig if weighted else None, self.cond.abar, self.cond.scale
-            )
+        if self.step_out is not None and self.step_arrays is not None:
+            # sigma of ``compiled_cost_roundoff``, computed in the compiled step's own call
+            return step_cost_roundoff(self._step_sigma, len(self.step_arrays[1]))
         return range_cost_roundoff(
             self.meas.anchors, self.meas.ranges, self.weights, self.lifter._norm_sq_coeffs()
         )
@@ -264,16 +258,14 @@ class _RangeAdapter:
             *k.args,
         )
         (ok, abar, s, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev, round_off) = out[:14]
-        B, rad, info_ev, cov_c, twin, twin_cost, q_norm, Q = out[14:]
+        B, rad, info_ev, cov_c, twin, twin_cost, q_norm, Q, Qn, Qnx, MX, sigma = out[14:]
         if not ok:
             return None
         self.cond, self.scale, self._Q = RangeConditioning(abar=abar, scale=s), s, Q
         self.step_out = (theta, info_ev, cov_c, twin, twin_cost, q_norm)
-        self._step_x = x
+        self._step_x, self._step_sigma = x, float(sigma)
         if not (d[-1] > k.rank_min * d[0]):
             return []  # the min-norm multipliers are computed by the certifier (rank cut-offs)
-        # the preamble the kernel computed inside (the same compiled function, one call)
-        _, Qn, Qnx, _, MX, _ = _kc.preamble(Q, x, k.mats_rows, k.h_target)
         rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
         return [
             Evaluated(
@@ -341,9 +333,14 @@ def compiled_cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
     (``problems.range_only.range_cost_roundoff``) from the data conditioned as the kernel does
     (centred on abar, scaled by 1/s; sigma in one call, ``kernels.roundoff.range_sigma``): its
     rows differ from these by round-off only, covered by the margin of sigma (gamma_8)."""
-    n = len(r)
     weighted = sig is not None
     sigma = _kro.range_sigma(a, r, sig if weighted else _EMPTY, weighted, abar, float(s))
+    return step_cost_roundoff(float(sigma), len(r))
+
+
+def step_cost_roundoff(sigma: float, n: int) -> CostRoundoff:
+    """:func:`compiled_cost_roundoff` of ``n`` ranges for its ``sigma`` (``range_sigma``, also
+    returned by ``certified_fix``)."""
     return CostRoundoff(sigma * (1.0 + gamma(8)), gamma(12), gamma(n + 24) + gamma(12))
 
 

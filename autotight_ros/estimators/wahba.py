@@ -104,10 +104,10 @@ class _Checked:
             raise InvalidMeasurement("no measurements")
         # contiguous float64: the kernels are compiled for that layout only (a strided view
         # would otherwise compile a second specialisation on the first such message)
-        m, p, W = (
-            np.ascontiguousarray(a, dtype=float)
-            for a in (meas.landmarks, meas.points, meas.weights)
-        )
+        asc = np.ascontiguousarray
+        m = asc(meas.landmarks, dtype=float)
+        p = asc(meas.points, dtype=float)
+        W = asc(meas.weights, dtype=float)
         n = len(m)
         if m.shape != (n, 3) or p.shape != (n, 3) or W.shape != (n, 3, 3):
             raise InvalidMeasurement(
@@ -130,7 +130,8 @@ class _Checked:
             raise InvalidMeasurement("weights W_k must be positive definite")
         ev = ev.tolist()  # squared singular values of mc
         sv = [math.sqrt(max(v, 0.0)) for v in ev]
-        self.rank = sum(v > RANK_TOL * sv[-1] for v in sv) if (sv[-1] > 0 and n >= 2) else 0
+        cut = RANK_TOL * sv[-1]
+        self.rank = [v > cut for v in sv].count(True) if (sv[-1] > 0 and n >= 2) else 0
         if self.rank < 2:
             raise InvalidMeasurement(
                 "landmarks are collinear (rank of centred landmarks < 2): "
@@ -163,6 +164,7 @@ class _Conditioned:
         s = self.scale = ck.scale
         self.mbar = ck.mbar
         self.Q1: np.ndarray | None = None
+        self._sigma = math.nan  # set by at_solution (there Q1 is None)
         self._m_c, self._p_c, self._W = ck.mc / s, ck.p / s, ck.W
         self._raw = (ck.mc, ck.p)  # centred, unscaled (cost_roundoff)
         self.Q1 = wahba_cost_matrix(self._m_c, self._p_c, ck.W) * (s * s)  # W' = s^2 W
@@ -184,11 +186,14 @@ class _Conditioned:
             self.shift_to(-self._t0)
 
     @classmethod
-    def at_solution(cls, ck: _Checked, p_bar: np.ndarray, Q: np.ndarray) -> _Conditioned:
+    def at_solution(
+        cls, ck: _Checked, p_bar: np.ndarray, Q: np.ndarray, sigma: float
+    ) -> _Conditioned:
         """The conditioning a compiled local step ended in: shifted by ``p_bar`` onto its
-        solution (t'' = 0), ``Q`` the shifted cost matrix it computed."""
+        solution (t'' = 0), ``Q`` the shifted cost matrix it computed, ``sigma`` its
+        ``kernels.roundoff.wahba_sigma`` (computed in the same call)."""
         self = cls.__new__(cls)
-        self.scale, self.mbar, self.Q1 = ck.scale, ck.mbar, None
+        self.scale, self.mbar, self.Q1, self._sigma = ck.scale, ck.mbar, None, sigma
         self._W, self._raw = ck.W, (ck.mc, ck.p)  # _m_c, _p_c: on first use (meas)
         self.C0, self._t0, self._starts = _C0_AT_SOLUTION, _T0_AT_SOLUTION, []
         self.p_bar, self.Q, self._meas = p_bar, Q, None
@@ -209,7 +214,10 @@ class _Conditioned:
         compiled local step built (:meth:`at_solution`) conditions the data in its own call: its
         rows differ from these by round-off only, covered by a gamma_8 margin."""
         mc, p = self._raw
-        sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
+        if self.Q1 is None:  # at_solution: the step's kernel computed sigma of its shift
+            sigma = self._sigma
+        else:
+            sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
         margin = 1.0 if self.Q1 is not None else 1.0 + gamma(8)
         n = len(mc)
         return CostRoundoff(sigma * self.scale**2 * margin, gamma(8), gamma(n + 28) + gamma(4))
@@ -353,10 +361,10 @@ class _WahbaAdapter:
         if code == _kf.CLOSED_FORM:
             raise InvalidMeasurement(_CLOSED_FORM_ERRORS[int(nums[_kf.N_CLOSED])])
         p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
-        self._cond = _Conditioned.at_solution(ck, p_bar, Q)
+        self._cond = _Conditioned.at_solution(ck, p_bar, Q, float(nums[_kf.N_SIGMA]))
         theta = Pose(C=C, t=np.zeros(3))
         x = np.zeros(13)  # self.lift(theta): (vec(C^T), t = 0, 1)
-        x[:9] = C.T.reshape(9)
+        x[:9] = C.T.ravel()
         x[12] = 1.0
         evaluated = None
         if k.has_frame and code in _kf.FRAME_COMPLETE:

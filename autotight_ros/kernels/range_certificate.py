@@ -29,6 +29,7 @@ from autotight_ros.kernels.certificate import certificate_matrix, preamble
 from autotight_ros.kernels.radius import all_finite as _finite
 from autotight_ros.kernels.radius import mirror_through_plane, radius_of_eigh, roundoff
 from autotight_ros.kernels.range_newton import information_z, levenberg_marquardt_range
+from autotight_ros.kernels.roundoff import range_sigma
 from autotight_ros.kernels.small import spd_solve
 
 
@@ -191,7 +192,9 @@ def certified_fix(
     the LM constants of ``local.q_solvers``; ``tol = sdp.radius.DELTA_FACTOR * EPS``.
 
     Returns ``(ok, abar, scale, theta, x, q_scale, cost_n, max_viol, d, y, Hn, eps, ev,
-    round_off, B, radius, info_ev, cov_c, twin, twin_cost, q_norm, Q)``; conditioned units throughout
+    round_off, B, radius, info_ev, cov_c, twin, twin_cost, q_norm, Q, Qn, Qnx, MX, sigma)``
+    (``Qn, Qnx, MX``: the certificate preamble at x; ``sigma``: ``kernels.roundoff.range_sigma``
+    of the data as conditioned here, the forward error of building Q); conditioned units throughout
     (``theta``, ``twin``; ``Hn`` and ``cost_n`` on Q / q_scale). ok False: data not finite,
     negative ranges, sigmas not > 0, or the Q start does not apply (coplanar anchors): the
     caller then validates the data (its error) or starts from the linear trilateration."""
@@ -222,6 +225,10 @@ def certified_fix(
         np.nan,
         np.nan,
         z5,
+        z5,
+        np.zeros(5),
+        np.zeros((m, 5)),
+        np.nan,
     )
     if N < 1 or m > 5:
         return bad
@@ -346,4 +353,8 @@ def certified_fix(
         twin_cost,
         q_norm,
         Q,
+        Qn,
+        Qnx,
+        MX,
+        range_sigma(anchors, ranges, sigmas, has_sigmas, abar, s),
     )

@@ -23,7 +23,8 @@ Return ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)``: ``code`` (``OK`
 far it got; ``C`` the conditioned rotation of the local solution (t = 0 after the re-centring)
 and ``Q`` the re-centred cost matrix; ``nums`` the scalars of ``NUMS``; the candidates in the
 order the frame source evaluates them; the certificate preamble ``Qn, Qnx, MX``; ``cov`` the
-6x6 covariance of the last candidate (code ``OK`` only).
+6x6 covariance of the last candidate (code ``OK`` only); ``nums[N_SIGMA]`` the sigma of the
+forward error of building ``Q`` (``kernels.roundoff.wahba_sigma``: no second pass over the data).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from autotight_ros.kernels.certificate import (
     to_original,
 )
 from autotight_ros.kernels.radius import all_finite, max_rotation_variance, radius_of_eigh, roundoff
+from autotight_ros.kernels.roundoff import wahba_sigma
 from autotight_ros.kernels.wahba_newton import gauss_newton_wahba
 from autotight_ros.kernels.wahba_terms import (
     closed_form,
@@ -82,9 +84,11 @@ NUMS = (
     "p_bar1",
     "p_bar2",
     "closed_status",
+    "sigma",
 )
 N_PBAR = 11
 N_CLOSED = 14
+N_SIGMA = 15  # ``kernels.roundoff.wahba_sigma`` of the final shift (``CostRoundoff.sigma``)
 #: columns of ``trials``: 0 least squares / 1 family Newton, lambda_min(H), second eigenvalue,
 #: |H x|_inf, rho = y_0 / |A0|, round-off allowance of the inconsistency test
 TRIAL = ("family", "min_eig", "second_eig", "eps", "rho", "roundoff")
@@ -212,6 +216,7 @@ def local_certify_wahba(
     Q = shifted(Q1, p_bar)
     for i in range(3):
         nums[N_PBAR + i] = p_bar[i]
+    nums[N_SIGMA] = wahba_sigma(mc, p, Ws, s, p_bar)  # the round-off of building this Q
     # --- Certifier.certify at x = lift(C, 0)
     x = np.zeros(13)
     for j in range(3):

@@ -9,6 +9,7 @@ H(rho, lam) unchanged. Multipliers are mapped back to the caller's units.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -55,9 +56,16 @@ class ConstraintSet:
     def multipliers(self, y, q_scale: float) -> tuple[float, np.ndarray]:
         """(rho, lam) in the caller's units from solver multipliers y of the conditioned problem."""
         y = np.asarray(y, dtype=float) * q_scale / self.norms
+        if self._keeps_all:  # every constraint kept, in order: lam is y[1:] as it stands
+            return float(y[0]), y[1:]
         lam = np.zeros(self.n_input)
         lam[self.kept] = y[1:]
         return float(y[0]), lam
+
+    @cached_property
+    def _keeps_all(self) -> bool:
+        k = np.asarray(self.kept)
+        return bool(len(k) == self.n_input and np.array_equal(k, np.arange(self.n_input)))
 
     def certificate_matrix(self, Q, y_scaled) -> np.ndarray:
         """H = Q/q + sum_i y_i M_i in the conditioned units (one (k,) x (k, n^2) product, what

@@ -81,6 +81,13 @@ class Trial:
 
 BoundSource = float | Callable[[], float | None] | None
 _GAMMA_16 = gamma(16)  # the scaling back to the caller's units (allowance_terms)
+_ABS, _ADD = np.abs, np.add.reduce  # ``(1 + |y|_1)`` without ndarray.sum's Python wrapper
+
+
+def h_scale(y: np.ndarray) -> float:
+    """``scale_h = 1 + sum_k |y_k|`` of multipliers y (the round-off scale of H; the same
+    pairwise sum as ``np.abs(y).sum()``)."""
+    return 1.0 + float(_ADD(_ABS(y)))
 
 
 class LazyBound:
@@ -267,6 +274,7 @@ class Judge:
         self.mats_rows = np.ascontiguousarray(mats.reshape(m * n, n))
         self.h_target = float(1.0 / constraints.norms[0])  # <A0/|A0|, x x^T> of a feasible x
         self.h_index = int(np.argmax(np.abs(mats[0].diagonal())))  # A0 = e_h e_h^T
+        self.norm0 = constraints.norms[0]  # |A0|: rho = y_0 / |A0|
 
     def certificate_matrix(self, Qn: np.ndarray, y: np.ndarray) -> np.ndarray:
         """H = sym(Qn + sum_k y_k M_k) (conditioned units)."""
@@ -309,13 +317,13 @@ class Judge:
             eps_k, ev = _kc.residual_and_eigenvalues(Hn, x)
             eps = float(eps_k)
         min_eig = float(ev[0])
-        rho = float(y[0] / self.constraints.norms[0])
+        rho = float(y[0] / self.norm0)
         if round_off is None:
             round_off = self.roundoff(cost_n, y, x)
         lower_n, gap_rdg, inconsistent, certified = trial_verdict(
             cost_n, min_eig, rho, eps, round_off, bound, Hn, self.thresholds
         )
-        scale_h = 1.0 + float(np.abs(y).sum())
+        scale_h = h_scale(y)
         cost_up, allowance = allowance_terms(
             cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n
         )
@@ -353,8 +361,7 @@ class Judge:
         sum |y_k|)) + the forward error of building Q (``cost_roundoff``, None: Q exact) +
         gamma_16 |lower_n| (the scaling back). Without a finite B only the exact-arithmetic bound
         is known (a caller-supplied exact Q, no B: allowance 0)."""
-        scale_h = 1.0 + float(np.abs(y).sum())
-        return allowance_terms(cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n)
+        return allowance_terms(cost_roundoff, q_scale, cost_n, h_scale(y), bound(), lower_n)
 
     def roundoff(self, cost_n: float, y: np.ndarray, x: np.ndarray) -> float:
         """Largest amount by which a sound lower bound may exceed the cost of the feasible x
@@ -382,7 +389,7 @@ class Judge:
     ) -> float:
         """The radius bound (sdp/radius.py, docs/certificate-radius.md) for the conditioned
         certificate matrix Hn (||Qn||_F = 1), in one compiled call (kernels/radius.py)."""
-        B, scale_h = bound(), 1.0 + float(np.abs(y).sum())
+        B, scale_h = bound(), h_scale(y)
         return float(
             _kr.eigh_radius(
                 np.ascontiguousarray(Hn, dtype=float),
@@ -417,8 +424,8 @@ class Judge:
                 f"lambda_min(H) {tr.min_eig:.2e}"
             )
         )
-        share = allowance_share(tr, cost_n, thr)
-        if not tr.certified and share > thr.rdg_max:
+        share = 0.0 if tr.certified else allowance_share(tr, cost_n, thr)
+        if share > thr.rdg_max:
             reason += (
                 f"; the round-off allowance of building Q and of H alone is {share:.2e} of the "
                 "cost scale (badly scaled weights or data): no certificate is possible"
@@ -444,12 +451,10 @@ class Judge:
             inconsistent=tr.inconsistent,
         )
         if lifted is None:
-            lifted = self.lifted_radius(
-                tr.Hn, x, cost_n, float(tr.y[0] / self.constraints.norms[0]), tr.y, bound
-            )
+            lifted = self.lifted_radius(tr.Hn, x, cost_n, float(tr.y[0] / self.norm0), tr.y, bound)
         scale_h = tr.scale_h
         if not math.isfinite(scale_h):
-            scale_h = 1.0 + float(np.abs(tr.y).sum())
+            scale_h = h_scale(tr.y)
         B = bound()
         extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, B)
         cert.radius = float(raised_radius(lifted, extra, scale_h, B))
@@ -495,7 +500,7 @@ class Judge:
         y = self.conditioned_multipliers((rho, lam), q_scale)
         Hn = self.certificate_matrix(Qn, y)
         cost_n = float(x @ Qn @ x)
-        rho_n = float(y[0] / self.constraints.norms[0])
+        rho_n = float(y[0] / self.norm0)
         lazy = LazyBound(bound)
         w = lapack.eigvalsh(Hn)
         lower_n = -rho_n if w[0] >= 0 else lower_bound_from_min_eig(w[0], rho_n, lazy(), Hn)
@@ -505,7 +510,7 @@ class Judge:
         cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, lazy, lower_n)
         lower_n, gap, _ = with_roundoff(lower_n, gap, True, cost_n, cost_up, allowance, thr)
         lifted = self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy)
-        scale_h = 1.0 + float(np.abs(y).sum())
+        scale_h = h_scale(y)
         extra = radius_extra(cost_n, cost_up, allowance, scale_h, lazy())
         return lower_n * q_scale, gap, raised_radius(lifted, extra, scale_h, lazy()), inconsistent
 
@@ -516,6 +521,7 @@ __all__ = [
     "allowance_terms",
     "LazyBound",
     "Trial",
+    "h_scale",
     "radius_extra",
     "radius_verdict",
     "raised_radius",
