@@ -12,6 +12,8 @@ one 3x3 SVD (the closed-form start), one 10x10 Cholesky solve (a Newton step).
 
 ``--stages`` (``--case wahba|range``, ``local_certify``) times each stage of the route
 (:data:`STAGES`: the validation, the compiled call, the judge, the verdict, the assembly) per pose.
+``--ab COMMIT`` times ``local_certify`` of this tree against COMMIT's (``git archive``, imported as
+``autotight_ros_ref``), alternated pose by pose in one process.
 """
 
 from __future__ import annotations
@@ -250,6 +252,81 @@ def stage_profile(case: str, calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> 
     return "\n".join(lines)
 
 
+def _reference_package(commit: str, where: str) -> str:
+    """``autotight_ros`` of ``commit`` (``git archive``) as the package ``autotight_ros_ref``
+    under ``where``, with its own kernel cache (``AUTOTIGHT_REF_KERNEL_CACHE``, default
+    ``where/kernels``) so that both trees' kernels stay cached side by side."""
+    import os
+    import re
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    out = Path(where)
+    pkg = out / "autotight_ros_ref"
+    if not pkg.is_dir():
+        out.mkdir(parents=True, exist_ok=True)
+        tar = subprocess.run(
+            ["git", "archive", commit, "autotight_ros", "config"],
+            cwd=root,
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(out)], input=tar, check=True)
+        (out / "autotight_ros").rename(pkg)
+        for f in pkg.rglob("*.py"):
+            text = re.sub(r"\bautotight_ros\b", "autotight_ros_ref", f.read_text())
+            if f.name == "backend.py" and f.parent.name == "kernels":
+                text = text.replace("AUTOTIGHT_KERNEL_CACHE", "AUTOTIGHT_REF_KERNEL_CACHE")
+                text = text.replace("_KernelCacheLocator", "_RefKernelCacheLocator")
+            f.write_text(text)
+    os.environ.setdefault("AUTOTIGHT_REF_KERNEL_CACHE", str(out / "kernels"))
+    return str(out)
+
+
+def ab_profile(commit: str, calls: int, where: str) -> str:
+    """p50 per pose of ``local_certify`` (Wahba, range-only) of this tree against ``commit``,
+    alternated pose by pose in one process on the benchmark instances (``--ab``); the first run
+    compiles the reference's kernels (minutes)."""
+    import importlib
+    import sys
+    import time
+
+    sys.path.insert(0, _reference_package(commit, where))
+    ref = importlib.import_module("autotight_ros_ref.estimators")
+    from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
+
+    lines = [f"local_certify, this tree against {commit}, {calls} poses each, interleaved:"]
+    for case in ("wahba", "range"):
+        if case == "wahba":
+            cur = WahbaEstimator(EstimatorConfig(strategy="local_certify"))
+            old = ref.WahbaEstimator(ref.EstimatorConfig(strategy="local_certify"))
+            insts = stereo_instances(1, 20, WAHBA_LANDMARKS)
+        else:
+            cur = RangeOnlyEstimator(EstimatorConfig(strategy="local_certify"))
+            old = ref.RangeOnlyEstimator(ref.EstimatorConfig(strategy="local_certify"))
+            insts = range_instances(1, 20, RANGE_HEADLINE_ANCHORS)
+        for inst in insts:  # warm-up, and the same decision on every instance
+            a, b = cur.estimate(inst.meas), old.estimate(inst.meas)
+            if (str(a.status), a.certified, str(a.method)) != (
+                str(b.status),
+                b.certified,
+                str(b.method),
+            ):
+                raise RuntimeError(f"{case}: decisions differ: {a} / {b}")
+        times: dict[str, list[float]] = {"ref": [], "cur": []}
+        for k in range(calls):
+            meas = insts[k % len(insts)].meas
+            pair = (("ref", old), ("cur", cur)) if k % 2 else (("cur", cur), ("ref", old))
+            for name, est in pair:
+                t0 = time.perf_counter()
+                est.estimate(meas)
+                times[name].append((time.perf_counter() - t0) * 1e3)
+        r, c = float(np.median(times["ref"])), float(np.median(times["cur"]))
+        lines.append(f"  {case}: p50 {r:.4f} ms at {commit}, {c:.4f} ms now ({c / r:.2f}x)")
+    return "\n".join(lines)
+
+
 def sdp_route_ab(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     """Wahba ``sdp`` per pose with the one compiled SDP call of ``sdp.fast`` against the Python
     route (``IpmSdp`` + numpy assembly), interleaved pose by pose (``--sdp-ab``)."""
@@ -311,7 +388,16 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--stages", action="store_true", help="local_certify: median time of each stage"
     )
+    parser.add_argument(
+        "--ab", metavar="COMMIT", help="local_certify: this tree against COMMIT, interleaved"
+    )
+    parser.add_argument(
+        "--ab-dir", default="/tmp/autotight_ab", help="where --ab keeps COMMIT's package"
+    )
     args = parser.parse_args(argv)
+    if args.ab:
+        print(ab_profile(args.ab, args.calls, args.ab_dir))
+        return 0
     if args.stages:
         print(stage_profile(args.case, args.calls, args.landmarks))
         return 0
