@@ -153,7 +153,7 @@ class Pose:
     @property
     def position(self) -> np.ndarray:
         """Camera origin in world coordinates."""
-        return self.C.T @ self.t
+        return self.C.T.dot(self.t)  # ndarray.dot: the same BLAS call without matmul's overhead
 
     @property
     def R_world_cam(self) -> np.ndarray:

@@ -73,7 +73,7 @@ def mirror_verdict(
     its cost ``twin_cost`` on the conditioned Q (Frobenius norm ``q_norm``): (twin, delta
     chi-square) when ambiguous, else None."""
     step = twin - theta_c
-    if math.sqrt(float(step @ step)) * scale <= thresholds.radius_pos_max_m:
+    if math.sqrt(float(step.dot(step))) * scale <= thresholds.radius_pos_max_m:
         return None
     delta = float(twin_cost) - float(cost_c)
     if not weighted:  # unweighted eq 26: chi-square units through the residual variance

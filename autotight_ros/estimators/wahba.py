@@ -255,10 +255,10 @@ class _Conditioned:
 
     def to_original(self, pose: Pose) -> Pose:
         t1 = pose.t - self.p_bar
-        return Pose(C=pose.C.copy(), t=self.scale * t1 + pose.C @ self.mbar)
+        return Pose(C=pose.C.copy(), t=self.scale * t1 + pose.C.dot(self.mbar))
 
     def to_conditioned(self, pose: Pose) -> Pose:
-        t1 = (pose.t - pose.C @ self.mbar) / self.scale
+        t1 = (pose.t - pose.C.dot(self.mbar)) / self.scale
         return Pose(C=pose.C.copy(), t=t1 + self.p_bar)
 
 

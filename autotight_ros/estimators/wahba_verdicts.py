@@ -29,7 +29,7 @@ __all__ = [
 
 def wahba_radius_units(scale: float, u: np.ndarray, lifted_radius: float) -> tuple[float, float]:
     """(metres, degrees) of a lifted radius, u = t'' - p_bar (:meth:`_WahbaAdapter.radius_units`)."""
-    pos = scale * lifted_radius * math.sqrt(1.0 + float(u @ u))
+    pos = scale * lifted_radius * math.sqrt(1.0 + float(u.dot(u)))  # dot: matmul's overhead
     return pos, radius.rotation_radius_deg(lifted_radius)
 
 
