@@ -96,18 +96,20 @@ def _stereo(rec, args) -> tuple[dict, dict]:
     return params, report
 
 
-def _range(rec, args) -> tuple[dict, dict]:
+def range_calibration(rec, position_floor: bool = True):
+    """(RangeNoise, RangeCalibration, PositionFloor or None) of a recording, as this CLI writes
+    it: per-anchor bias and sigma (calibration/range_noise.py) and, when the recording carries a
+    ground-truth tag position and ``position_floor``, the position floor
+    (calibration/range_position_floor.py)."""
     from autotight_ros.calibration.range_noise import calibrate_ranges
 
     if rec.anchors is None or not rec.ranges:
-        raise ValueError(f"{args.bag} has no ranges and anchor map")
+        raise ValueError(f"{rec.name or 'recording'} has no ranges and anchor map")
     noise = calibrate_ranges(
         rec.anchors, [r.anchor_id for r in rec.ranges], [r.range for r in rec.ranges]
     )
-    from autotight_ros.calibration.range_calibration_file import write_range_calibration
-
     cal, floor = noise.calibration(), None
-    if any(r.gt_position is not None for r in rec.ranges):  # a mocap run: fit the position floor
+    if position_floor and any(r.gt_position is not None for r in rec.ranges):  # a mocap run
         import numpy as np
 
         from autotight_ros.calibration.range_position_floor import measure_position_floor
@@ -130,6 +132,15 @@ def _range(rec, args) -> tuple[dict, dict]:
             print(f"autotight-calibrate: no position floor: {err}", file=sys.stderr)
         if floor is not None and floor.sigma_m > 0:
             cal = dataclasses.replace(cal, position_sigma=floor.sigma_m)
+    return noise, cal, floor
+
+
+def _range(rec, args) -> tuple[dict, dict]:
+    from autotight_ros.calibration.range_calibration_file import write_range_calibration
+
+    if rec.anchors is None or not rec.ranges:
+        raise ValueError(f"{args.bag} has no ranges and anchor map")
+    noise, cal, floor = range_calibration(rec)
     cal_path = args.calibration_out or args.out.with_name(args.out.stem + ".calibration.yaml")
     cal_path = write_range_calibration(cal_path, cal).resolve()
     params = {"range_sigma": float(noise.sigma), "calibration_file": str(cal_path)}
