@@ -386,3 +386,52 @@ def test_error_gate_refuses_a_fix_whose_own_ellipse_exceeds_the_limit():
         ).localize(amap.ids, r, sigmas=sig)
         assert e.trusted == trusted and e.certified
         assert trusted or "99 % ellipse of the covariance" in e.reason
+
+
+def test_influence_gate_refuses_a_fix_two_in_gate_nlos_ranges_pulled_along_its_weak_axis():
+    """A STAR-loc window (loop-2d-fast_s1 at 4.11 s, ranges less the whole run's per-anchor
+    bias, one sigma 0.096 m): at the mocap tag position [1.35, -0.15, 1.63] the ranges to anchors
+    7 and 4 are 0.45 and 0.37 m long (NLOS); every range still passes its gate, the chi-square
+    passes, and the fix sits 1 m higher, inside the 1 m gate of its (offset-free) ellipse."""
+    from autotight_ros.estimators.range_robust import leave_one_out_shift
+
+    ids = np.array([5, 6, 7, 9, 11, 12, 4])
+    r = np.array([1.8291, 3.5818, 5.9078, 3.3802, 5.3600, 3.3703, 5.6654])
+    pts = np.array(
+        [
+            [0.1978, -0.8908, 2.8442],
+            [3.0047, 2.9590, 0.9364],
+            [-2.9704, 3.0834, 0.8213],
+            [2.9894, -3.0017, 2.0689],
+            [-3.0335, 3.0422, 2.0744],
+            [2.9867, 2.9770, 2.1950],
+            [-3.0641, -3.0515, 2.0136],
+        ]
+    )
+    truth = np.array([1.3500, -0.1546, 1.6324])
+    amap = PointMap(ids=ids, points=pts)
+    sig = np.full(7, 0.0959)
+    out = {}
+    for gate in (False, True):
+        out[gate] = RobustRangeLocalizer(
+            RangeLocalizer(amap, EstimatorConfig()),
+            RobustRangeConfig(max_error_m=1.0, uncalibrated=True, influence_gate=gate),
+        ).localize(ids, r, sigmas=sig)
+    before, after = out[False], out[True]
+    assert before.trusted and np.linalg.norm(before.position - truth) > 1.0
+    assert after.certified and not after.trusted and after.confident is False
+    assert "error bound" in after.reason and "leave-one-out shift" in after.reason
+    # the shift is that of a real fit without one range: dropping anchor 7 moves z down
+    shift, k = leave_one_out_shift(pts, r, sig, np.asarray(before.position))
+    assert ids[k] == 7 and 0.2 < shift < 1.0
+    assert leave_one_out_shift(pts[:4], r[:4], sig[:4], truth) == (0.0, -1)
+    # a clean window of the same geometry keeps its trust
+    clean = np.linalg.norm(pts - truth, axis=1)
+    assert (
+        RobustRangeLocalizer(
+            RangeLocalizer(amap, EstimatorConfig()),
+            RobustRangeConfig(max_error_m=1.0, position_sigma_m=0.05, influence_gate=True),
+        )
+        .localize(ids, clean, sigmas=sig)
+        .trusted
+    )

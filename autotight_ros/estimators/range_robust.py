@@ -74,6 +74,10 @@ class RobustRangeConfig:
     # (offset_free_semi_axis: no per-anchor calibration removed the antenna delay)
     max_error_m: float = 0.0
     uncalibrated: bool = False
+    # the gate bounds semi-axis + the largest leave-one-range-out shift of the fix (an NLOS
+    # range the gates let through moves the fix; the ellipse does not model it); off by
+    # default: on STAR-loc it cost 20-77 % of the trusted fixes (docs/range-robust.md)
+    influence_gate: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -195,6 +199,30 @@ class RobustRangeLocalizer:
         if not semi <= limit:
             est.confident = False
             _note(est, f"{what} reaches {semi:.2f} m > max_error_m {limit:g} m; not trusted")
+            return
+        if self.config.influence_gate:
+            self._influence_gate(est, anchor_ids, ranges, sigmas, semi)
+
+    def _influence_gate(self, est: Estimate, anchor_ids, ranges, sigmas, semi: float) -> None:
+        """Not trusted when semi-axis + the largest leave-one-inlier-out shift of the fix exceeds
+        ``max_error_m``: an NLOS range inside every gate biases the fix along its weak axis, an
+        error the ellipse does not contain; dropping the range moves the fix by about that error
+        (:func:`leave_one_out_shift`). Fixes of fewer than 5 inliers are left to the ellipse."""
+        data = self._clean(anchor_ids, ranges, sigmas)
+        if data is None or est.position is None:
+            return
+        ids, A, r, s = data
+        keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+        shift, k = leave_one_out_shift(A[keep], r[keep], s[keep], np.asarray(est.position, float))
+        limit = self.config.max_error_m
+        if not semi + shift <= limit:
+            est.confident = False
+            who = int(ids[keep][k]) if k >= 0 else -1
+            _note(
+                est,
+                f"error bound: 99 % semi-axis {semi:.2f} m + leave-one-out shift {shift:.2f} m "
+                f"(without anchor {who}) > max_error_m {limit:g} m; not trusted",
+            )
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         cfg = self.config
@@ -447,3 +475,23 @@ def add_position_floor(est: Estimate, sigma_m: float) -> None:
 
 def _note(est: Estimate, text: str) -> None:
     est.reason = f"{est.reason}; {text}" if est.reason else text
+
+
+def leave_one_out_shift(anchors, ranges, sigmas, position) -> tuple[float, int]:
+    """(largest |x_-k - x| [m], k): how far the fix moves when one range is left out, over the
+    ranges (>= 5; else (0, -1)); each x_-k is the weighted eq 26 fit of the other ranges from x
+    (compiled Levenberg-Marquardt). A range with bias b moves the fix by about its
+    sensitivity times b (Baarda's external reliability); leaving it out undoes that shift."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    n = len(A)
+    if n < 5:
+        return 0.0, -1
+    x = np.asarray(position, float).reshape(3)
+    X, _, _ = fit_subsets(
+        A, np.asarray(ranges, float), np.asarray(sigmas, float), leave_k_out(n, 1), x
+    )
+    d = np.linalg.norm(X - x[None], axis=1)
+    if not np.all(np.isfinite(d)):
+        return math.inf, -1
+    k = int(np.argmax(d))  # row k of leave_k_out(n, 1) leaves out range k
+    return float(d[k]), k

@@ -105,6 +105,12 @@ RANGE_PARAMS = (
             at_least=0.0,
             at_most=1e3,
         ),
+        Param(
+            "influence_gate",
+            False,
+            "max_error_m also bounds 99 % semi-axis + the largest leave-one-range-out shift "
+            "of the fix (an in-gate NLOS range; docs/range-robust.md)",
+        ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 )
@@ -215,6 +221,7 @@ class RangeLocalizerNode(LocalizerNode):
                     ),
                     max_error_m=float(self.params["max_error_m"]),
                     uncalibrated=self._calibration is None,
+                    influence_gate=bool(self.params["influence_gate"]),
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
