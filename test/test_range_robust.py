@@ -23,6 +23,23 @@ from autotight_ros.estimators.range_robust import (
 )
 from autotight_ros.types import PointMap
 
+# loop-2d-fast_s1 at 4.11 s: ranges less the whole run's per-anchor bias (sigma 0.096 m), the anchors
+# heard (anchor 10 was not); at the mocap tag position the ranges to 7 and 4 are 0.45 / 0.37 m long
+NLOS_WINDOW_IDS = np.array([5, 6, 7, 9, 11, 12, 4])
+NLOS_WINDOW_RANGES = np.array([1.8291, 3.5818, 5.9078, 3.3802, 5.3600, 3.3703, 5.6654])
+NLOS_WINDOW_ANCHORS = np.array(
+    [
+        [0.1978, -0.8908, 2.8442],
+        [3.0047, 2.9590, 0.9364],
+        [-2.9704, 3.0834, 0.8213],
+        [2.9894, -3.0017, 2.0689],
+        [-3.0335, 3.0422, 2.0744],
+        [2.9867, 2.9770, 2.1950],
+        [-3.0641, -3.0515, 2.0136],
+    ]
+)
+NLOS_WINDOW_TRUTH = np.array([1.3500, -0.1546, 1.6324])
+
 GOOD = {
     "format": "autotight_range_calibration",
     "version": 1,
@@ -395,20 +412,8 @@ def test_influence_gate_refuses_a_fix_two_in_gate_nlos_ranges_pulled_along_its_w
     passes, and the fix sits 1 m higher, inside the 1 m gate of its (offset-free) ellipse."""
     from autotight_ros.estimators.range_robust import leave_one_out_shift
 
-    ids = np.array([5, 6, 7, 9, 11, 12, 4])
-    r = np.array([1.8291, 3.5818, 5.9078, 3.3802, 5.3600, 3.3703, 5.6654])
-    pts = np.array(
-        [
-            [0.1978, -0.8908, 2.8442],
-            [3.0047, 2.9590, 0.9364],
-            [-2.9704, 3.0834, 0.8213],
-            [2.9894, -3.0017, 2.0689],
-            [-3.0335, 3.0422, 2.0744],
-            [2.9867, 2.9770, 2.1950],
-            [-3.0641, -3.0515, 2.0136],
-        ]
-    )
-    truth = np.array([1.3500, -0.1546, 1.6324])
+    ids, r, pts = NLOS_WINDOW_IDS, NLOS_WINDOW_RANGES, NLOS_WINDOW_ANCHORS
+    truth = NLOS_WINDOW_TRUTH
     amap = PointMap(ids=ids, points=pts)
     sig = np.full(7, 0.0959)
     out = {}

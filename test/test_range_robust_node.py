@@ -4,9 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_harness import NodeHarness, range_scene
+from node_harness import NodeHarness, RangeScene, range_scene
 from rclpy.parameter import Parameter
 from test_nodes import RangeRig, _values
+from test_range_robust import (
+    NLOS_WINDOW_ANCHORS,
+    NLOS_WINDOW_IDS,
+    NLOS_WINDOW_RANGES,
+    NLOS_WINDOW_TRUTH,
+)
 
 from autotight_ros.calibration.range_calibration_file import (
     RangeCalibration,
@@ -14,6 +20,7 @@ from autotight_ros.calibration.range_calibration_file import (
 )
 from autotight_ros.nodes.params import ParameterError
 from autotight_ros.nodes.range_localizer import RangeLocalizerNode
+from autotight_ros.types import PointMap
 
 
 def _scene_with_sigma():
@@ -106,5 +113,26 @@ def test_position_floor_and_uncalibrated_gate_reach_the_topics(tmp_path):
         v = _values(cert)
         assert v["trusted"] is False and v["certified"] is True
         assert "common range offset unknown" in str(v["reason"])
+    finally:
+        rig.h.close()
+
+
+@pytest.mark.parametrize("gate", [False, True])
+def test_influence_gate_parameter_reaches_the_fix(tmp_path, gate):
+    """The STAR-loc window whose two in-gate NLOS ranges lift the fix 1 m (test_range_robust):
+    trusted with the node defaults, refused with ``influence_gate``, the reason says why."""
+    scene = RangeScene(
+        NLOS_WINDOW_TRUTH,
+        PointMap(ids=NLOS_WINDOW_IDS, points=NLOS_WINDOW_ANCHORS),
+        NLOS_WINDOW_RANGES,
+    )
+    params = {"range_sigma": 0.0959, "influence_gate": gate}
+    rig = RangeRig(scene, tmp_path, **params)
+    try:
+        cert, _ = rig.wait(rig.send_window(50.0))
+        v = _values(cert)
+        assert v["certified"] is True
+        assert v["trusted"] is (not gate), v["reason"]
+        assert ("error bound" in str(v["reason"])) is gate
     finally:
         rig.h.close()

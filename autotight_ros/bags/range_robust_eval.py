@@ -65,7 +65,7 @@ def _sigmas(variances, range_sigma: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ methods
-def _package(anchor_map, robust: bool, calibration):
+def _package(anchor_map, robust: bool, calibration, influence_gate: bool = False):
     from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
     from autotight_ros.estimators.range_robust import (
         RobustRangeConfig,
@@ -80,6 +80,7 @@ def _package(anchor_map, robust: bool, calibration):
             position_sigma_m=floor,
             max_error_m=MAX_ERROR_M,
             uncalibrated=calibration is None,
+            influence_gate=influence_gate,
         ),
     )
 
@@ -243,6 +244,8 @@ def evaluate_run(
         "package_robust": lambda: _package(rec.anchors, True, None),
         "package+calib": lambda: _package(rec.anchors, False, cal),
         "package_robust+calib": lambda: _package(rec.anchors, True, cal),
+        "package_robust+influence": lambda: _package(rec.anchors, True, None, True),
+        "package_robust+calib+influence": lambda: _package(rec.anchors, True, cal, True),
         "scipy_linear+calib": lambda: _scipy(rec.anchors, "linear", cal),
         "scipy_soft_l1+calib": lambda: _scipy(rec.anchors, "soft_l1", cal),
         "scipy_cauchy+calib": lambda: _scipy(rec.anchors, "cauchy", cal),

@@ -204,24 +204,29 @@ class RobustRangeLocalizer:
             self._influence_gate(est, anchor_ids, ranges, sigmas, semi)
 
     def _influence_gate(self, est: Estimate, anchor_ids, ranges, sigmas, semi: float) -> None:
-        """Not trusted when semi-axis + the largest leave-one-inlier-out shift of the fix exceeds
-        ``max_error_m``: an NLOS range inside every gate biases the fix along its weak axis, an
-        error the ellipse does not contain; dropping the range moves the fix by about that error
-        (:func:`leave_one_out_shift`). Fixes of fewer than 5 inliers are left to the ellipse."""
+        """Not trusted when the 99 % semi-axis of the published covariance + the largest shift of
+        the fix when one inlier range *longer than the other inliers predict* is left out exceeds
+        ``max_error_m``: an NLOS range (too long) inside every gate biases the fix along its weak
+        axis, an error the ellipse does not contain; dropping it undoes about that shift
+        (:func:`leave_one_out_shift`). Without a calibration file the offset-free semi-axis has
+        been gated before (``semi``). Fixes of fewer than 5 inliers are left to the ellipse."""
         data = self._clean(anchor_ids, ranges, sigmas)
         if data is None or est.position is None:
             return
         ids, A, r, s = data
         keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
-        shift, k = leave_one_out_shift(A[keep], r[keep], s[keep], np.asarray(est.position, float))
+        x = np.asarray(est.position, float)
+        shift, k = leave_one_out_shift(A[keep], r[keep], s[keep], x, nlos_only=True)
+        published = ellipse_semi_axis(est.covariance)
         limit = self.config.max_error_m
-        if not semi + shift <= limit:
+        if not published + shift <= limit:
             est.confident = False
             who = int(ids[keep][k]) if k >= 0 else -1
             _note(
                 est,
-                f"error bound: 99 % semi-axis {semi:.2f} m + leave-one-out shift {shift:.2f} m "
-                f"(without anchor {who}) > max_error_m {limit:g} m; not trusted",
+                f"error bound: 99 % semi-axis {published:.2f} m + leave-one-out shift "
+                f"{shift:.2f} m (without anchor {who}, a range longer than the others predict) "
+                f"> max_error_m {limit:g} m; not trusted",
             )
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
@@ -477,21 +482,25 @@ def _note(est: Estimate, text: str) -> None:
     est.reason = f"{est.reason}; {text}" if est.reason else text
 
 
-def leave_one_out_shift(anchors, ranges, sigmas, position) -> tuple[float, int]:
+def leave_one_out_shift(
+    anchors, ranges, sigmas, position, nlos_only: bool = False
+) -> tuple[float, int]:
     """(largest |x_-k - x| [m], k): how far the fix moves when one range is left out, over the
     ranges (>= 5; else (0, -1)); each x_-k is the weighted eq 26 fit of the other ranges from x
     (compiled Levenberg-Marquardt). A range with bias b moves the fix by about its
-    sensitivity times b (Baarda's external reliability); leaving it out undoes that shift."""
+    sensitivity times b (Baarda's external reliability); leaving it out undoes that shift.
+    ``nlos_only``: only ranges longer than the others' fit predicts (r_k > |x_-k - a_k|)."""
     A = np.asarray(anchors, float).reshape(-1, 3)
     n = len(A)
     if n < 5:
         return 0.0, -1
     x = np.asarray(position, float).reshape(3)
-    X, _, _ = fit_subsets(
-        A, np.asarray(ranges, float), np.asarray(sigmas, float), leave_k_out(n, 1), x
-    )
-    d = np.linalg.norm(X - x[None], axis=1)
+    r = np.asarray(ranges, float).reshape(-1)
+    X, _, _ = fit_subsets(A, r, np.asarray(sigmas, float), leave_k_out(n, 1), x)
+    d = np.linalg.norm(X - x[None], axis=1)  # row k of leave_k_out(n, 1) leaves out range k
     if not np.all(np.isfinite(d)):
         return math.inf, -1
-    k = int(np.argmax(d))  # row k of leave_k_out(n, 1) leaves out range k
-    return float(d[k]), k
+    if nlos_only:
+        d = np.where(r > np.linalg.norm(A - X, axis=1), d, 0.0)
+    k = int(np.argmax(d))
+    return (float(d[k]), k) if d[k] > 0.0 else (0.0, -1)
