@@ -430,6 +430,15 @@ def test_influence_gate_refuses_a_fix_two_in_gate_nlos_ranges_pulled_along_its_w
     shift, k = leave_one_out_shift(pts, r, sig, np.asarray(before.position))
     assert ids[k] == 7 and 0.2 < shift < 1.0
     assert leave_one_out_shift(pts[:4], r[:4], sig[:4], truth) == (0.0, -1)
+    # four ranges: nothing to leave out, the bound is untestable: not trusted (with the gate)
+    four = np.linalg.norm(pts[:4] - truth, axis=1)
+    for gate in (False, True):
+        e4 = RobustRangeLocalizer(
+            RangeLocalizer(PointMap(ids=ids[:4], points=pts[:4]), EstimatorConfig()),
+            RobustRangeConfig(max_error_m=1.0, position_sigma_m=0.05, influence_gate=gate),
+        ).localize(ids[:4], four, sigmas=sig[:4])
+        assert e4.certified and e4.trusted is (not gate), e4.reason
+        assert ("leave none out" in e4.reason) is gate
     # a clean window of the same geometry keeps its trust
     clean = np.linalg.norm(pts - truth, axis=1)
     assert (

@@ -209,12 +209,22 @@ class RobustRangeLocalizer:
         ``max_error_m``: an NLOS range (too long) inside every gate biases the fix along its weak
         axis, an error the ellipse does not contain; dropping it undoes about that shift
         (:func:`leave_one_out_shift`). Without a calibration file the offset-free semi-axis has
-        been gated before (``semi``). Fixes of fewer than 5 inliers are left to the ellipse."""
+        been gated before (``semi``). With fewer than 5 inliers no range can be left out (the
+        chi-square has 1 dof: one NLOS range is not detectable), so the bound is untestable and
+        the fix is not trusted."""
         data = self._clean(anchor_ids, ranges, sigmas)
         if data is None or est.position is None:
             return
         ids, A, r, s = data
         keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+        if int(keep.sum()) < 5:
+            est.confident = False
+            _note(
+                est,
+                f"error bound: {int(keep.sum())} inlier ranges leave none out to test "
+                "(influence_gate needs >= 5); not trusted",
+            )
+            return
         x = np.asarray(est.position, float)
         shift, k = leave_one_out_shift(A[keep], r[keep], s[keep], x, nlos_only=True)
         published = ellipse_semi_axis(est.covariance)
