@@ -117,16 +117,17 @@ def test_position_floor_and_uncalibrated_gate_reach_the_topics(tmp_path):
         rig.h.close()
 
 
-@pytest.mark.parametrize("gate", [False, True])
-def test_influence_gate_parameter_reaches_the_fix(tmp_path, gate):
-    """The STAR-loc window whose two in-gate NLOS ranges lift the fix 1 m (test_range_robust):
-    trusted with the node defaults, refused with ``influence_gate``, the reason says why."""
+@pytest.mark.parametrize(("mode", "gate"), [("auto", False), ("off", False), ("on", True)])
+def test_influence_gate_parameter_reaches_the_fix(tmp_path, mode, gate):
+    """The STAR-loc window whose two in-gate NLOS ranges lift the fix 1 m (test_range_robust),
+    no calibration file: trusted with the node defaults (auto: off without a file), refused with
+    ``influence_gate`` on, the reason says why."""
     scene = RangeScene(
         NLOS_WINDOW_TRUTH,
         PointMap(ids=NLOS_WINDOW_IDS, points=NLOS_WINDOW_ANCHORS),
         NLOS_WINDOW_RANGES,
     )
-    params = {"range_sigma": 0.0959, "influence_gate": gate}
+    params = {"range_sigma": 0.0959, "influence_gate": mode}
     rig = RangeRig(scene, tmp_path, **params)
     try:
         cert, _ = rig.wait(rig.send_window(50.0))
@@ -136,3 +137,22 @@ def test_influence_gate_parameter_reaches_the_fix(tmp_path, gate):
         assert ("error bound" in str(v["reason"])) is gate
     finally:
         rig.h.close()
+
+
+def test_influence_gate_auto_is_on_with_a_calibration_file(tmp_path):
+    """auto + calibration file: a 4-anchor window (nothing to leave out) is not trusted."""
+    scene = range_scene(seed=2, n_anchors=4, noise=0.001)
+    ids = scene.anchors.ids
+    cal = write_range_calibration(
+        tmp_path / "cal.yaml",
+        RangeCalibration(bias={int(a): 0.0 for a in ids}, sigma={int(a): 0.01 for a in ids}),
+    )
+    for mode, trusted in (("off", True), ("auto", False)):
+        rig = RangeRig(scene, tmp_path, calibration_file=str(cal), influence_gate=mode)
+        try:
+            cert, _ = rig.wait(rig.send_window(50.0))
+            v = _values(cert)
+            assert v["certified"] is True and v["trusted"] is trusted, v["reason"]
+            assert ("leave none out" in str(v["reason"])) is not trusted
+        finally:
+            rig.h.close()

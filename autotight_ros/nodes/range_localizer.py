@@ -107,9 +107,11 @@ RANGE_PARAMS = (
         ),
         Param(
             "influence_gate",
-            False,
-            "max_error_m also bounds 99 % semi-axis + the largest leave-one-range-out shift "
-            "of the fix (an in-gate NLOS range; docs/range-robust.md)",
+            "auto",
+            "max_error_m also bounds 99 % semi-axis + the largest leave-one-out shift of an "
+            "NLOS-like range, fewer than 5 inliers untrusted (docs/range-robust.md); auto: on "
+            "with a calibration_file",
+            choices=("auto", "on", "off"),
         ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
@@ -221,7 +223,8 @@ class RangeLocalizerNode(LocalizerNode):
                     ),
                     max_error_m=float(self.params["max_error_m"]),
                     uncalibrated=self._calibration is None,
-                    influence_gate=bool(self.params["influence_gate"]),
+                    influence_gate=self.params["influence_gate"] == "on"
+                    or (self.params["influence_gate"] == "auto" and self._calibration is not None),
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
