@@ -58,7 +58,7 @@ def oracle_min(A, r, s):
     return best, f
 
 
-def run(n: int, seed: int) -> dict:
+def run(n: int, seed: int, node_gates: bool = False) -> dict:
     from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
     from autotight_ros.estimators.range_robust import RobustRangeConfig, RobustRangeLocalizer
     from autotight_ros.types import PointMap
@@ -91,7 +91,11 @@ def run(n: int, seed: int) -> dict:
         ids = np.arange(na)
         loc = RobustRangeLocalizer(
             RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig()),
-            RobustRangeConfig(max_error_m=1.0 if uncal else 0.0, uncalibrated=uncal),
+            RobustRangeConfig(
+                max_error_m=1.0 if (uncal or node_gates) else 0.0,
+                uncalibrated=uncal,
+                influence_gate=node_gates and not uncal,  # the node's auto: on with a file
+            ),
         )
         e = loc.localize(ids, r, sigmas=s)
         fam = f"N={na} out={int(100 * frac)}%" + (" uncal" if uncal else "")
@@ -137,8 +141,13 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--node-gates",
+        action="store_true",
+        help="calibrated families with the node's max_error_m 1 and influence_gate (auto)",
+    )
     a = p.parse_args(argv)
-    res = run(a.n, a.seed)
+    res = run(a.n, a.seed, a.node_gates)
     res["command"] = "tools/range_robust_soundness.py " + " ".join(argv or sys.argv[1:])
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(res, indent=1))
