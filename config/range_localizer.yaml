@@ -34,7 +34,7 @@
     robust: true                 # NLOS-robust consensus over anchors (docs/range-robust.md)
     max_outlier_fraction: 0.4    # robust: at most this fraction of a window's ranges rejected
     max_error_m: 1.0             # trusted only if the 99 % ellipse is within this [m] (no calibration_file: common range offset unknown)
-    influence_gate: auto         # auto | on | off: max_error_m also bounds semi-axis + leave-one-out shift of an NLOS-like range (auto: on with calibration_file)
+    influence_gate: auto         # auto | always | never: max_error_m also bounds semi-axis + leave-one-out shift of an NLOS-like range (auto: always with calibration_file)
     # Frames (REP-103/105): the position published is tag_frame's (base_frame when set).
     tag_frame: uwb_tag
     base_frame: ""

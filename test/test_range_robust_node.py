@@ -117,11 +117,11 @@ def test_position_floor_and_uncalibrated_gate_reach_the_topics(tmp_path):
         rig.h.close()
 
 
-@pytest.mark.parametrize(("mode", "gate"), [("auto", False), ("off", False), ("on", True)])
+@pytest.mark.parametrize(("mode", "gate"), [("auto", False), ("never", False), ("always", True)])
 def test_influence_gate_parameter_reaches_the_fix(tmp_path, mode, gate):
     """The STAR-loc window whose two in-gate NLOS ranges lift the fix 1 m (test_range_robust),
     no calibration file: trusted with the node defaults (auto: off without a file), refused with
-    ``influence_gate`` on, the reason says why."""
+    ``influence_gate`` always, the reason says why."""
     scene = RangeScene(
         NLOS_WINDOW_TRUTH,
         PointMap(ids=NLOS_WINDOW_IDS, points=NLOS_WINDOW_ANCHORS),
@@ -147,7 +147,7 @@ def test_influence_gate_auto_is_on_with_a_calibration_file(tmp_path):
         tmp_path / "cal.yaml",
         RangeCalibration(bias={int(a): 0.0 for a in ids}, sigma={int(a): 0.01 for a in ids}),
     )
-    for mode, trusted in (("off", True), ("auto", False)):
+    for mode, trusted in (("never", True), ("auto", False)):
         rig = RangeRig(scene, tmp_path, calibration_file=str(cal), influence_gate=mode)
         try:
             cert, _ = rig.wait(rig.send_window(50.0))

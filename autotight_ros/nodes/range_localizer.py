@@ -109,9 +109,9 @@ RANGE_PARAMS = (
             "influence_gate",
             "auto",
             "max_error_m also bounds 99 % semi-axis + the largest leave-one-out shift of an "
-            "NLOS-like range, fewer than 5 inliers untrusted (docs/range-robust.md); auto: on "
-            "with a calibration_file",
-            choices=("auto", "on", "off"),
+            "NLOS-like range, fewer than 5 inliers untrusted (docs/range-robust.md); auto: "
+            "always with a calibration_file, else never",
+            choices=("auto", "always", "never"),
         ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
@@ -223,7 +223,7 @@ class RangeLocalizerNode(LocalizerNode):
                     ),
                     max_error_m=float(self.params["max_error_m"]),
                     uncalibrated=self._calibration is None,
-                    influence_gate=self.params["influence_gate"] == "on"
+                    influence_gate=self.params["influence_gate"] == "always"
                     or (self.params["influence_gate"] == "auto" and self._calibration is not None),
                 ),
             )
