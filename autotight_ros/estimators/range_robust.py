@@ -75,6 +75,10 @@ class RobustRangeConfig:
     # (offset_free_semi_axis: no per-anchor calibration removed the antenna delay)
     max_error_m: float = 0.0
     uncalibrated: bool = False
+    # the gate bounds semi-axis + the largest leave-one-range-out shift of the fix (an NLOS
+    # range the gates let through moves the fix; the ellipse does not model it); off by
+    # default: on STAR-loc it cost 20-77 % of the trusted fixes (docs/range-robust.md)
+    influence_gate: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.max_outlier_fraction < 0.5:
@@ -198,6 +202,45 @@ class RobustRangeLocalizer:
         if not semi <= limit:
             est.confident = False
             _note(est, f"{what} reaches {semi:.2f} m > max_error_m {limit:g} m; not trusted")
+            return
+        if self.config.influence_gate:
+            self._influence_gate(est, anchor_ids, ranges, sigmas, semi)
+
+    def _influence_gate(self, est: Estimate, anchor_ids, ranges, sigmas, semi: float) -> None:
+        """Not trusted when the 99 % semi-axis of the published covariance + the largest shift of
+        the fix when one inlier range *longer than the other inliers predict* is left out exceeds
+        ``max_error_m``: an NLOS range (too long) inside every gate biases the fix along its weak
+        axis, an error the ellipse does not contain; dropping it undoes about that shift
+        (:func:`leave_one_out_shift`). Without a calibration file the offset-free semi-axis has
+        been gated before (``semi``). With fewer than 5 inliers no range can be left out (the
+        chi-square has 1 dof: one NLOS range is not detectable), so the bound is untestable and
+        the fix is not trusted."""
+        data = self._clean(anchor_ids, ranges, sigmas)
+        if data is None or est.position is None:
+            return
+        ids, A, r, s = data
+        keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+        if int(keep.sum()) < 5:
+            est.confident = False
+            _note(
+                est,
+                f"error bound: {int(keep.sum())} inlier ranges leave none out to test "
+                "(influence_gate needs >= 5); not trusted",
+            )
+            return
+        x = np.asarray(est.position, float)
+        shift, k = leave_one_out_shift(A[keep], r[keep], s[keep], x, nlos_only=True)
+        published = ellipse_semi_axis(est.covariance)
+        limit = self.config.max_error_m
+        if not published + shift <= limit:
+            est.confident = False
+            who = int(ids[keep][k]) if k >= 0 else -1
+            _note(
+                est,
+                f"error bound: 99 % semi-axis {published:.2f} m + leave-one-out shift "
+                f"{shift:.2f} m (without anchor {who}, a range longer than the others predict) "
+                f"> max_error_m {limit:g} m; not trusted",
+            )
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         cfg = self.config
@@ -450,3 +493,27 @@ def add_position_floor(est: Estimate, sigma_m: float) -> None:
 
 def _note(est: Estimate, text: str) -> None:
     est.reason = f"{est.reason}; {text}" if est.reason else text
+
+
+def leave_one_out_shift(
+    anchors, ranges, sigmas, position, nlos_only: bool = False
+) -> tuple[float, int]:
+    """(largest |x_-k - x| [m], k): how far the fix moves when one range is left out, over the
+    ranges (>= 5; else (0, -1)); each x_-k is the weighted eq 26 fit of the other ranges from x
+    (compiled Levenberg-Marquardt). A range with bias b moves the fix by about its
+    sensitivity times b (Baarda's external reliability); leaving it out undoes that shift.
+    ``nlos_only``: only ranges longer than the others' fit predicts (r_k > |x_-k - a_k|)."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    n = len(A)
+    if n < 5:
+        return 0.0, -1
+    x = np.asarray(position, float).reshape(3)
+    r = np.asarray(ranges, float).reshape(-1)
+    X, _, _ = fit_subsets(A, r, np.asarray(sigmas, float), leave_k_out(n, 1), x)
+    d = np.linalg.norm(X - x[None], axis=1)  # row k of leave_k_out(n, 1) leaves out range k
+    if not np.all(np.isfinite(d)):
+        return math.inf, -1
+    if nlos_only:
+        d = np.where(r > np.linalg.norm(A - X, axis=1), d, 0.0)
+    k = int(np.argmax(d))
+    return (float(d[k]), k) if d[k] > 0.0 else (0.0, -1)

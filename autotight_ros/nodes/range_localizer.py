@@ -105,6 +105,14 @@ RANGE_PARAMS = (
             at_least=0.0,
             at_most=1e3,
         ),
+        Param(
+            "influence_gate",
+            "auto",
+            "max_error_m also bounds 99 % semi-axis + the largest leave-one-out shift of an "
+            "NLOS-like range, fewer than 5 inliers untrusted (docs/range-robust.md); auto: "
+            "always with a calibration_file, else never",
+            choices=("auto", "always", "never"),
+        ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 )
@@ -215,6 +223,8 @@ class RangeLocalizerNode(LocalizerNode):
                     ),
                     max_error_m=float(self.params["max_error_m"]),
                     uncalibrated=self._calibration is None,
+                    influence_gate=self.params["influence_gate"] == "always"
+                    or (self.params["influence_gate"] == "auto" and self._calibration is not None),
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
