@@ -4,7 +4,8 @@ Subscribes ``left/image_rect`` and ``right/image_rect`` (``sensor_msgs/Image`` m
 rectified) and, optionally, ``left/camera_info`` / ``right/camera_info`` (used to check the image
 size); pairs left and right by exact stamp (each side keeps at most ``pair_buffer`` unpaired
 images; older ones are dropped and counted); detects AprilTags with OpenCV's aruco module
-(``family``) and publishes ``keypoints`` (PointCloud2 ``id, u_l, v_l, u_r, v_r``, the layout of
+(``family``; near last frame's tags, the right image on the left tags' rows, see
+``autotight_ros.vision.tag_tracker``) and publishes ``keypoints`` (PointCloud2 ``id, u_l, v_l, u_r, v_r``, the layout of
 ``msg_adapters.keypoints``) with the image stamp and the left image's frame id: one point per tag
 centre (id = tag id) or, with ``corners``, four per tag (id = 4 * tag + k, see
 ``autotight_ros.vision.apriltags``). The landmark map of the localizer must use the same ids.
@@ -23,7 +24,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header
 
-from autotight_ros.vision.apriltags import FAMILIES, detect_tags, make_detector, stereo_keypoints
+from autotight_ros.vision.apriltags import FAMILIES, stereo_keypoints
+from autotight_ros.vision.tag_tracker import StereoTagTracker, TrackerConfig
 from msg_adapters.camera_info import camera_info_problem
 from msg_adapters.errors import AdapterError
 from msg_adapters.images import gray_from_image
@@ -50,6 +52,44 @@ DETECTOR_PARAMS = [
         "largest left/right row difference of an associated tag point in the rectified pair [px]",
         at_least=1e-3,
         at_most=1e3,
+    ),
+    Param(
+        "roi_tracking",
+        True,
+        "search near last frame's tags (whole image every full_frame_period frames and when a "
+        "tag is lost) and the right image on the left tags' rows; false: both images whole",
+    ),
+    Param(
+        "full_frame_period",
+        10,
+        "with roi_tracking: search the whole left image every this many pairs (new tags)",
+        at_least=1,
+        at_most=100_000,
+    ),
+    Param(
+        "roi_margin_px",
+        40.0,
+        "with roi_tracking: margin around a tag's last box [px] (at least half its side)",
+        at_least=0.0,
+        at_most=10_000.0,
+    ),
+    Param(
+        "decimate",
+        1,
+        "find tags on the image shrunk by this factor, corners refined at full resolution "
+        "(faster; misses tags below about decimate x 30 px)",
+        at_least=1,
+        at_most=4,
+    ),
+    Param(
+        "threshold_window_px",
+        13,
+        "adaptive threshold window [px, odd, at the detection scale]; 0: OpenCV's sweep 3, 13, 23",
+        check=lambda v: (
+            None if v == 0 or (v >= 3 and v % 2 == 1) else "must be 0 or an odd number >= 3"
+        ),
+        at_least=0,
+        at_most=255,
     ),
     Param(
         "pair_buffer",
@@ -82,7 +122,16 @@ class StereoTagDetectorNode(Node):
         self._guard = CallbackGuard(self.get_logger(), self.counters, self._report)
         try:
             self.params = declare_params(self, DETECTOR_PARAMS)
-            self._detector = make_detector(self.params["family"])
+            self._tracker = StereoTagTracker(
+                self.params["family"],
+                TrackerConfig(
+                    roi_tracking=self.params["roi_tracking"],
+                    full_frame_period=self.params["full_frame_period"],
+                    roi_margin_px=self.params["roi_margin_px"],
+                    decimate=self.params["decimate"],
+                    threshold_window_px=self.params["threshold_window_px"],
+                ),
+            )
             depth = self.params["qos_depth"]
             self.keypoints_pub = self.create_publisher(PointCloud2, "keypoints", output_qos(depth))
             self.diagnostics_pub = self.create_publisher(
@@ -194,15 +243,17 @@ class StereoTagDetectorNode(Node):
             self.get_logger().warning(f"image pair skipped: {err}", throttle_duration_sec=1.0)
             self.report_problem("image", f"image pair skipped: {err}")
             return None
+        found_l, found_r = self._tracker.detect_pair(gray_l, gray_r)
         tags = stereo_keypoints(
-            detect_tags(self._detector, gray_l),
-            detect_tags(self._detector, gray_r),
+            found_l,
+            found_r,
             corners=self.params["corners"],
             max_row_diff_px=self.params["max_row_diff_px"],
         )
         self.counters["pairs"] += 1
         self.counters["tags_one_side_only"] += tags.left_only + tags.right_only
         self.counters["tags_off_epipolar"] += tags.off_epipolar
+        self.counters.update(self._tracker.take_counters())
         cloud = cloud_from_keypoints(
             tags.ids, tags.pixels, stamp=left.header.stamp, frame_id=left.header.frame_id
         )

@@ -1,0 +1,301 @@
+"""Fast AprilTag detection in a rectified stereo pair: regions of interest from the last frame,
+the right image searched on the left's rows, optional decimation with full-resolution corners.
+
+Per pair (``StereoTagTracker.detect_pair``):
+
+- Left image: searched in boxes around last frame's left detections (each box the tag's bounding
+  box grown by ``max(roi_margin_px, side / 2)``; boxes merged where one box costs less than two,
+  see ``merge_boxes``), for markers of perimeter 0.5x to 2x those tracked in the box. The whole image is
+  searched instead on the first frame, every ``full_frame_period``-th frame (tags that entered the
+  view), when no tag was tracked, and again in the same frame when a tracked tag was not found in
+  its box (lost or moved further than the margin).
+- Right image: a rectified pair sees a point on the same row in both images with positive
+  disparity ``u_l - u_r`` (``apriltags`` module docstring), so a tag seen on the left is searched
+  on the right only in a box at its left position shifted by last frame's left-right offset of that
+  tag, and, when it has none or was not found there, in the band of the tag's rows left of its
+  left-image columns. Tags not seen on the left are never associated, so they are not searched.
+- ``decimate`` > 1: candidates are found on the image shrunk by that factor (pixel-area mean) and
+  their corners refined at full resolution by ``cv2.cornerSubPix`` (window scaled to the tag's
+  module size, as OpenCV's own refinement does). Faster, but tags below about
+  ``decimate`` x 30 px side are missed (docs/performance.md).
+- ``threshold_window_px`` > 0: one adaptive-threshold window of that size instead of OpenCV's
+  sweep of windows 3, 13, 23 px (at the detection scale).
+
+With ``roi_tracking`` off both images are searched whole every frame (the plain detector).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from autotight_ros.vision.apriltags import FAMILIES
+
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+# Merge two boxes when their union has at most this many more pixels than the two (one
+# detectMarkers call costs about as much as thresholding this many pixels, measured).
+MERGE_SLACK_PX = 40_000
+# A tracked tag's perimeter may change by this factor between frames.
+PERIMETER_CHANGE = 2.0
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Search settings of ``StereoTagTracker`` (module docstring)."""
+
+    roi_tracking: bool = True
+    full_frame_period: int = 10
+    roi_margin_px: float = 40.0
+    decimate: int = 1
+    threshold_window_px: int = 13
+    refine_corners: bool = True
+
+    def __post_init__(self) -> None:
+        if self.full_frame_period < 1:
+            raise ValueError(f"full_frame_period must be >= 1, got {self.full_frame_period}")
+        if not self.roi_margin_px >= 0:
+            raise ValueError(f"roi_margin_px must be >= 0, got {self.roi_margin_px}")
+        if not 1 <= self.decimate <= 4:
+            raise ValueError(f"decimate must be in 1..4, got {self.decimate}")
+        if self.threshold_window_px != 0 and (
+            self.threshold_window_px < 3 or self.threshold_window_px % 2 == 0
+        ):
+            raise ValueError(
+                f"threshold_window_px must be 0 (OpenCV's sweep) or odd >= 3, "
+                f"got {self.threshold_window_px}"
+            )
+
+
+@dataclass(frozen=True)
+class Region:
+    """Search box ``[x0, x1) x [y0, y1)`` for markers of perimeter ``lo`` .. ``hi`` [px]."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    lo: float
+    hi: float
+
+    @property
+    def area(self) -> int:
+        return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+    def union(self, other: Region) -> Region:
+        return Region(
+            min(self.x0, other.x0),
+            min(self.y0, other.y0),
+            max(self.x1, other.x1),
+            max(self.y1, other.y1),
+            min(self.lo, other.lo),
+            max(self.hi, other.hi),
+        )
+
+
+def merge_boxes(regions: list[Region], slack_px: int = MERGE_SLACK_PX) -> list[Region]:
+    """Regions merged pairwise (greedily) while the union costs at most ``slack_px`` more
+    pixels than the two, or the two overlap; all in one when that costs at most ``slack_px``
+    per region saved."""
+    if len(regions) < 2:
+        return list(regions)
+    whole = regions[0]
+    for r in regions[1:]:
+        whole = whole.union(r)
+    if whole.area <= sum(r.area for r in regions) + slack_px * (len(regions) - 1):
+        return [whole]
+    out = list(regions)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                u = a.union(b)
+                overlap = a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+                if overlap or u.area <= a.area + b.area + slack_px:
+                    out[i] = u
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
+def _perimeter(quad: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
+
+
+class StereoTagTracker:
+    """AprilTag detections ``{tag id: corners (4, 2)}`` of each image of a stereo pair, frame to
+    frame (module docstring). ``counters``: ``full_frames``, ``roi_frames``, ``lost_fallbacks``
+    (full-frame searches because a tracked tag was not found), ``right_band_searches``."""
+
+    def __init__(self, family: str = "36h11", config: TrackerConfig | None = None) -> None:
+        if family not in FAMILIES:
+            raise ValueError(f"unknown AprilTag family '{family}' (one of {sorted(FAMILIES)})")
+        self.config = config or TrackerConfig()
+        dictionary = cv2.aruco.getPredefinedDictionary(FAMILIES[family])
+        self._params = cv2.aruco.DetectorParameters()
+        if self.config.threshold_window_px:
+            self._params.adaptiveThreshWinSizeMin = self.config.threshold_window_px
+            self._params.adaptiveThreshWinSizeMax = self.config.threshold_window_px
+        if self.config.refine_corners and self.config.decimate == 1:
+            self._params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        self._min_rate = float(self._params.minMarkerPerimeterRate)
+        self._max_rate = float(self._params.maxMarkerPerimeterRate)
+        self._detector = cv2.aruco.ArucoDetector(dictionary, self._params)
+        self._cells = int(dictionary.markerSize) + 2  # one border cell each side
+        self._rates: tuple[float, float] | None = None
+        self.counters: Counter = Counter()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last frame: the next pair is searched whole."""
+        self._left: dict[int, np.ndarray] = {}
+        self._offset: dict[int, np.ndarray] = {}  # right - left corners of the last pair
+        self._since_full = 0
+        self._shape: tuple[int, ...] | None = None
+
+    def take_counters(self) -> Counter:
+        """The counters since the last call (and zero them)."""
+        out, self.counters = self.counters, Counter()
+        return out
+
+    # -- one search ------------------------------------------------------------------------------
+    def detect(self, gray: np.ndarray, region: Region | None = None) -> dict[int, np.ndarray]:
+        """Tags in ``gray`` (or in ``region`` of it), full-image corners; a tag seen twice is left
+        out. Without a region: OpenCV's perimeter limits relative to the whole image."""
+        height, width = gray.shape
+        size = max(width, height)
+        if region is None:
+            region = Region(0, 0, width, height, self._min_rate * size, self._max_rate * size)
+        x0, y0, x1, y1 = region.x0, region.y0, region.x1, region.y1
+        f = self.config.decimate
+        if f > 1:  # whole decimated pixels
+            x0, y0 = x0 - x0 % f, y0 - y0 % f
+            x1, y1 = x0 + (x1 - x0) // f * f, y0 + (y1 - y0) // f * f
+        if x1 - x0 < 8 * f or y1 - y0 < 8 * f:
+            return {}
+        crop_size = max(x1 - x0, y1 - y0)  # the rates are relative to the crop's larger side
+        rates = (max(region.lo, self._min_rate * size) / crop_size, region.hi / crop_size)
+        if rates != self._rates:
+            self._params.minMarkerPerimeterRate, self._params.maxMarkerPerimeterRate = rates
+            self._detector.setDetectorParameters(self._params)
+            self._rates = rates
+        crop = gray[y0:y1, x0:x1]
+        if f > 1:
+            crop = cv2.resize(crop, ((x1 - x0) // f, (y1 - y0) // f), interpolation=cv2.INTER_AREA)
+        corners, ids, _ = self._detector.detectMarkers(crop)
+        if ids is None:
+            return {}
+        found: dict[int, np.ndarray] = {}
+        repeated = set()
+        for tag, quad in zip(ids.reshape(-1), corners):
+            q = np.asarray(quad, dtype=np.float64).reshape(4, 2)
+            if f > 1:  # decimated pixel i covers full pixels f*i .. f*i + f - 1
+                q = q * f + (f - 1) / 2
+            q += (x0, y0)
+            if int(tag) in found:
+                repeated.add(int(tag))
+            found[int(tag)] = q
+        for tag in repeated:
+            del found[tag]
+        if f > 1 and self.config.refine_corners:
+            for tag, q in found.items():
+                found[tag] = self._refine(gray, q)
+        return found
+
+    def _refine(self, gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
+        """Corners refined at full resolution; half window 0.3 module, 1 to 5 px (the rule of
+        OpenCV's own sub-pixel refinement)."""
+        module = _perimeter(quad) / (4 * self._cells)
+        half = int(max(1, min(5, round(0.3 * module))))
+        pts = np.ascontiguousarray(quad, dtype=np.float32)
+        cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), _SUBPIX_CRITERIA)
+        return pts.astype(np.float64)
+
+    def detect_in(self, gray: np.ndarray, regions: list[Region]) -> dict[int, np.ndarray]:
+        """Tags found in the merged ``regions`` (a tag found in two of them is left out)."""
+        found: dict[int, np.ndarray] = {}
+        seen: Counter = Counter()
+        for region in merge_boxes(regions):
+            for tag, quad in self.detect(gray, region).items():
+                seen[tag] += 1
+                found[tag] = quad
+        return {tag: q for tag, q in found.items() if seen[tag] == 1}
+
+    # -- regions ---------------------------------------------------------------------------------
+    def regions(self, quads: list[np.ndarray], shape: tuple[int, ...], band: bool = False):
+        """Boxes around ``quads`` grown by ``max(roi_margin_px, side / 2)``, for markers of 0.5x
+        to 2x their perimeter; ``band``: the quads' rows, columns from 0 to their right edge (a
+        right-image search from left detections)."""
+        if not quads:
+            return []
+        q = np.asarray(quads, dtype=np.float64).reshape(-1, 4, 2)
+        perimeter = np.linalg.norm(q - np.roll(q, 1, axis=1), axis=2).sum(axis=1)
+        m = np.maximum(self.config.roi_margin_px, perimeter / 8)[:, None]
+        lo = np.floor(q.min(axis=1) - m).clip(0, None).astype(int)
+        hi = np.ceil(q.max(axis=1) + m).astype(int)
+        hi[:, 0] = hi[:, 0].clip(None, shape[1])
+        hi[:, 1] = hi[:, 1].clip(None, shape[0])
+        if band:
+            lo[:, 0] = 0
+        return [
+            Region(
+                int(a[0]),
+                int(a[1]),
+                int(b[0]),
+                int(b[1]),
+                p / PERIMETER_CHANGE,
+                p * PERIMETER_CHANGE,
+            )
+            for a, b, p in zip(lo, hi, perimeter.tolist())
+        ]
+
+    # -- a pair ----------------------------------------------------------------------------------
+    def detect_pair(
+        self, left: np.ndarray, right: np.ndarray
+    ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+        """Detections in the left and the right image of one rectified pair (module docstring);
+        images of different sizes are searched whole."""
+        if not self.config.roi_tracking or left.shape != right.shape:
+            self.counters["full_frames"] += 1
+            return self.detect(left), self.detect(right)
+        if left.shape != self._shape:
+            self.reset()
+            self._shape = left.shape
+        found_l = self._detect_left(left)
+        found_r = self._detect_right(right, found_l)
+        self._left = found_l
+        self._offset = {t: found_r[t] - found_l[t] for t in found_r}
+        return found_l, found_r
+
+    def _detect_left(self, gray: np.ndarray) -> dict[int, np.ndarray]:
+        due = self._since_full + 1 >= self.config.full_frame_period
+        if self._left and not due:
+            found = self.detect_in(gray, self.regions(list(self._left.values()), gray.shape))
+            if set(self._left) <= set(found):
+                self._since_full += 1
+                self.counters["roi_frames"] += 1
+                return found
+            self.counters["lost_fallbacks"] += 1
+        self._since_full = 0
+        self.counters["full_frames"] += 1
+        return self.detect(gray)
+
+    def _detect_right(self, gray: np.ndarray, left: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        shape = gray.shape
+        tracked = [left[t] + self._offset[t] for t in left if t in self._offset]
+        predicted = self.regions(tracked, shape)
+        found = self.detect_in(gray, predicted) if predicted else {}
+        missing = [t for t in left if t not in found]
+        if missing:
+            self.counters["right_band_searches"] += 1
+            more = self.detect_in(gray, self.regions([left[t] for t in missing], shape, band=True))
+            for tag, quad in more.items():
+                found.setdefault(tag, quad)
+        return {t: q for t, q in found.items() if t in left}
