@@ -143,7 +143,7 @@ class StereoTagTracker:
         if self.config.threshold_window_px:
             self._params.adaptiveThreshWinSizeMin = self.config.threshold_window_px
             self._params.adaptiveThreshWinSizeMax = self.config.threshold_window_px
-        if self.config.refine_corners and self.config.decimate == 1:
+        if self.config.refine_corners:  # decimated: refined again at full resolution
             self._params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         self._min_rate = float(self._params.minMarkerPerimeterRate)
         self._max_rate = float(self._params.maxMarkerPerimeterRate)
@@ -193,27 +193,29 @@ class StereoTagTracker:
         if ids is None:
             return {}
         found: dict[int, np.ndarray] = {}
-        repeated = set()
-        for tag, quad in zip(ids.reshape(-1), corners):
+        repeated: set[int] = set()
+        for tag, quad in zip(ids.reshape(-1).tolist(), corners):
+            tag_id = int(tag)
             q = np.asarray(quad, dtype=np.float64).reshape(4, 2)
             if f > 1:  # decimated pixel i covers full pixels f*i .. f*i + f - 1
                 q = q * f + (f - 1) / 2
             q += (x0, y0)
-            if int(tag) in found:
-                repeated.add(int(tag))
-            found[int(tag)] = q
-        for tag in repeated:
-            del found[tag]
+            if tag_id in found:
+                repeated.add(tag_id)
+            found[tag_id] = q
+        for tag_id in repeated:
+            del found[tag_id]
         if f > 1 and self.config.refine_corners:
-            for tag, q in found.items():
-                found[tag] = self._refine(gray, q)
+            for tag_id, q in found.items():
+                found[tag_id] = self._refine(gray, q)
         return found
 
     def _refine(self, gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
-        """Corners refined at full resolution; half window 0.3 module, 1 to 5 px (the rule of
-        OpenCV's own sub-pixel refinement)."""
+        """Corners refined at full resolution; half window half a module (the nearest other
+        corner of the marker is a module away), 1 to 5 px: the decimated corners may be off by
+        more than OpenCV's 0.3 module."""
         module = _perimeter(quad) / (4 * self._cells)
-        half = int(max(1, min(5, round(0.3 * module))))
+        half = int(max(1, min(5, round(0.5 * module))))
         pts = np.ascontiguousarray(quad, dtype=np.float32)
         cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), _SUBPIX_CRITERIA)
         return pts.astype(np.float64)
@@ -229,7 +231,9 @@ class StereoTagTracker:
         return {tag: q for tag, q in found.items() if seen[tag] == 1}
 
     # -- regions ---------------------------------------------------------------------------------
-    def regions(self, quads: list[np.ndarray], shape: tuple[int, ...], band: bool = False):
+    def regions(
+        self, quads: list[np.ndarray], shape: tuple[int, ...], band: bool = False
+    ) -> list[Region]:
         """Boxes around ``quads`` grown by ``max(roi_margin_px, side / 2)``, for markers of 0.5x
         to 2x their perimeter; ``band``: the quads' rows, columns from 0 to their right edge (a
         right-image search from left detections)."""
