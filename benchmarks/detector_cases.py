@@ -1,16 +1,27 @@
-"""Detector latency: one rectified 1280x720 stereo pair -> keypoint cloud, as the
+"""Detector latency and accuracy: one rectified 1280x720 stereo pair -> keypoint cloud, as the
 ``stereo_tag_detector`` node does it per pair (Image -> grey, AprilTag 36h11 detection in both
-images, stereo association, cloud). The pair is rendered by ``autotight_ros.sim.tag_images``."""
+images, stereo association, cloud). The pairs are rendered by ``autotight_ros.sim.tag_images``.
+
+``mono8`` / ``bgr8``: the node's default search (``autotight_ros.vision.tag_tracker``, tags
+tracked from the last pair) on one static pair. ``side_by_side``: the search variants timed
+interleaved pair by pair in one process (so the load of a shared machine hits all alike) on a
+sequence of pairs with the camera moving sideways 4 mm per pair (about 1 px), each with its
+accuracy against the rendered truth: tags found / in view, false ids, corner error [px].
+``opencv_plain`` is the detector before the tracker (OpenCV's default parameters, whole images).
+"""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
 
-from autotight_ros.sim.tag_images import render_stereo, tag_facing
+from autotight_ros.geometry.stereo import project
+from autotight_ros.sim.tag_images import Tag, render_stereo, tag_facing
 from autotight_ros.types import Pose, StereoCamera
 from autotight_ros.vision.apriltags import detect_tags, make_detector, stereo_keypoints
+from autotight_ros.vision.tag_tracker import StereoTagTracker, TrackerConfig
 from msg_adapters.images import gray_from_image, image_from_array
 from msg_adapters.keypoints import cloud_from_keypoints
 
@@ -20,38 +31,133 @@ from .timing import time_solver
 WIDTH, HEIGHT = 1280, 720
 CAMERA = StereoCamera(fu=700.0, fv=700.0, cu=640.0, cv=360.0, baseline=0.12)
 R_WORLD_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+GOAL_MS = 4.0  # node's detection per 1280x720 pair, p50
+SEQUENCE_PAIRS = 20
+STEP_M = 0.004  # camera motion per pair (sideways)
 
 
-def _pair(n_tags: int, bgr: bool):
+def _tags(n_tags: int) -> list[Tag]:
     cols = 4
-    tags = [
+    return [
         tag_facing(k, [3.0, (k % cols - 1.5) * 0.55, (k // cols - 1) * 0.55], [-1, 0, 0], 0.22)
         for k in range(n_tags)
     ]
-    pose = Pose.from_world(R_WORLD_OPTICAL, np.array([0.4, 0.0, 0.0]))
-    left, right = render_stereo(CAMERA, pose, tags, WIDTH, HEIGHT)
+
+
+def _pose(k: int = 0) -> Pose:
+    return Pose.from_world(R_WORLD_OPTICAL, np.array([0.4, STEP_M * k, 0.0]))
+
+
+def _pair(n_tags: int, bgr: bool, k: int = 0):
+    tags = _tags(n_tags)
+    left, right = render_stereo(CAMERA, _pose(k), tags, WIDTH, HEIGHT)
     if bgr:
         left, right = (np.repeat(im[..., None], 3, axis=2) for im in (left, right))
     return image_from_array(left), image_from_array(right), tags
 
 
+def _truth(tags: list[Tag], pose: Pose) -> dict[int, np.ndarray]:
+    """{corner keypoint id 4*tag+k: [u_l, v_l, u_r, v_r]} (paper 001 eq 38)."""
+    out = {}
+    for t in tags:
+        pix = project(CAMERA, (pose.C @ t.corners.T).T - pose.t)
+        out.update({4 * t.id + k: pix[k] for k in range(4)})
+    return out
+
+
+def variants() -> dict[str, Callable]:
+    """name -> ``detect_pair(gray_l, gray_r) -> (left tags, right tags)``, fresh state."""
+    plain = make_detector("36h11")
+    out: dict[str, Callable] = {
+        "opencv_plain": lambda gl, gr: (detect_tags(plain, gl), detect_tags(plain, gr))
+    }
+    for name, cfg in {
+        "node_default": TrackerConfig(),
+        "whole_image_window13": TrackerConfig(roi_tracking=False),
+        "tracked_window_sweep": TrackerConfig(threshold_window_px=0),
+        "tracked_decimate2": TrackerConfig(decimate=2),
+    }.items():
+        out[name] = StereoTagTracker("36h11", cfg).detect_pair
+    return out
+
+
+def _node_call(detect_pair: Callable) -> Callable:
+    def run(pair):
+        found = stereo_keypoints(
+            *detect_pair(gray_from_image(pair[0]), gray_from_image(pair[1])), corners=True
+        )
+        cloud_from_keypoints(found.ids, found.pixels)
+        return found
+
+    return run
+
+
+def side_by_side(cfg: SuiteConfig, log: Callable[[str], None] = print) -> dict:
+    """Every variant interleaved pair by pair on the moving sequence: p50/p95 [ms], accuracy."""
+    tags = _tags(12)
+    frames, truths = [], []
+    for k in range(SEQUENCE_PAIRS):
+        left, right, _ = _pair(12, False, k)
+        frames.append((left, right))
+        truths.append(_truth(tags, _pose(k)))
+    calls = {name: _node_call(f) for name, f in variants().items()}
+    samples: dict[str, list[float]] = {name: [] for name in calls}
+    acc = {name: {"found": 0, "expected": 0, "false_ids": 0, "errors": []} for name in calls}
+    plan = cfg.detector_plan
+    rounds = max(plan.repeats // 4, plan.min_repeats, 1)
+    started = time.perf_counter()
+    for r in range(rounds + 1):  # round 0: warm-up and accuracy
+        k = r % SEQUENCE_PAIRS
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            found = call(frames[k])
+            t1 = time.perf_counter()
+            if r:
+                samples[name].append((t1 - t0) * 1e3)
+            if r <= SEQUENCE_PAIRS:  # accuracy: each pair of the sequence once
+                a = acc[name]
+                a["expected"] += len(truths[k])
+                for kp, px in zip(found.ids.tolist(), found.pixels):
+                    if kp in truths[k]:
+                        a["found"] += 1
+                        a["errors"].append(float(np.abs(px - truths[k][kp]).max()))
+                    else:
+                        a["false_ids"] += 1
+        if r >= max(plan.min_repeats, SEQUENCE_PAIRS) and time.perf_counter() - started > (
+            4 * plan.max_seconds
+        ):
+            break
+    out = {}
+    for name in calls:
+        s, a = np.asarray(samples[name]), acc[name]
+        err = np.asarray(a.pop("errors")) if a["errors"] else np.array([np.nan])
+        out[name] = {
+            "p50": float(np.percentile(s, 50)),
+            "p95": float(np.percentile(s, 95)),
+            "n": int(len(s)),
+            "keypoints_found": a["found"],
+            "keypoints_expected": a["expected"],
+            "false_ids": a["false_ids"],
+            "corner_error_px_median": float(np.median(err)),
+            "corner_error_px_max": float(np.max(err)),
+        }
+        e = out[name]
+        log(
+            f"detector side by side {name}: p50 {e['p50']:.2f} ms, p95 {e['p95']:.2f} ms, "
+            f"{e['keypoints_found']}/{e['keypoints_expected']} corners, {e['false_ids']} false, "
+            f"error median {e['corner_error_px_median']:.3f} max {e['corner_error_px_max']:.3f} px"
+        )
+    return out
+
+
 def detector_latency(cfg: SuiteConfig, log: Callable[[str], None] = print) -> dict:
-    """p50/p95 [ms] per stereo pair for mono8 and bgr8 input with 12 tags in view."""
-    detector = make_detector("36h11")
-    out = {"resolution": f"{WIDTH}x{HEIGHT}"}
+    """p50/p95 [ms] per stereo pair for mono8 and bgr8 input with 12 tags in view (the node's
+    default search), and the variants side by side (module docstring)."""
+    out: dict = {"resolution": f"{WIDTH}x{HEIGHT}", "goal_p50_ms": GOAL_MS}
     for encoding in ("mono8", "bgr8"):
         left, right, tags = _pair(12, encoding == "bgr8")
-
-        def run(pair):
-            found = stereo_keypoints(
-                detect_tags(detector, gray_from_image(pair[0])),
-                detect_tags(detector, gray_from_image(pair[1])),
-                corners=True,
-            )
-            cloud_from_keypoints(found.ids, found.pixels)
-            return len(found.ids)
-
-        res = time_solver(run, [(left, right)], cfg.detector_plan)
+        run = _node_call(StereoTagTracker("36h11").detect_pair)
+        res = time_solver(lambda pair: len(run(pair).ids), [(left, right)], cfg.detector_plan)
         out[encoding] = {
             "p50": res.p50,
             "p95": res.p95,
@@ -63,10 +169,13 @@ def detector_latency(cfg: SuiteConfig, log: Callable[[str], None] = print) -> di
             f"detector {encoding} {WIDTH}x{HEIGHT}: p50 {res.p50:.2f} ms, p95 {res.p95:.2f} ms, "
             f"{out[encoding]['keypoints']} keypoints"
         )
+    out["side_by_side"] = side_by_side(cfg, log)
     return out
 
 
-if __name__ == "__main__":  # python -m benchmarks.detector_cases: the full-run case alone
+if __name__ == "__main__":  # python -m benchmarks.detector_cases [--quick]: the detector alone
     import json
+    import sys
 
-    print(json.dumps(detector_latency(SuiteConfig()), indent=1))
+    config = SuiteConfig.quick() if "--quick" in sys.argv else SuiteConfig()
+    print(json.dumps(detector_latency(config), indent=1))

@@ -118,6 +118,15 @@ def evaluate_goals(results: dict) -> list[dict]:
         1.0,
         True,
     )
+    det = results.get("detector_latency_ms", {})
+    det_p50 = _p50(det.get("mono8")) if isinstance(det, dict) and not is_missing(det) else None
+    goal_ms = det.get("goal_p50_ms", 4.0) if isinstance(det, dict) else 4.0
+    row(
+        f"stereo_tag_detector mono8 1280x720 p50 <= {goal_ms:g} ms (measured p50 / {goal_ms:g} ms)",
+        det_p50 / goal_ms if det_p50 else None,
+        1.0,
+        True,
+    )
     return rows
 
 
@@ -230,6 +239,23 @@ def markdown(results: dict) -> str:
             for k in ("mono8", "bgr8")
             if k in det
         ]
+        side = det.get("side_by_side", {})
+        if side:
+            out += [
+                "",
+                "Side by side (interleaved pair by pair, camera moving ~1 px per pair, mono8; "
+                "opencv_plain: the detector before the tracker):",
+                "",
+                "| search | p50 [ms] | p95 [ms] | corners found | false ids | "
+                "corner error median / max [px] |",
+                "|---|---|---|---|---|---|",
+            ]
+            out += [
+                f"| {k} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | {e['keypoints_found']}/"
+                f"{e['keypoints_expected']} | {e['false_ids']} | "
+                f"{_fmt(e['corner_error_px_median'])} / {_fmt(e['corner_error_px_max'])} |"
+                for k, e in side.items()
+            ]
     cold = results.get("cold_start", {})
     if cold and not is_missing(cold):
         out += [
