@@ -8,6 +8,8 @@ interleaved pair by pair in one process (so the load of a shared machine hits al
 sequence of pairs with the camera moving sideways 4 mm per pair (about 1 px), each with its
 accuracy against the rendered truth: tags found / in view, false ids, corner error [px].
 ``opencv_plain`` is the detector before the tracker (OpenCV's default parameters, whole images).
+Where ``pupil_apriltags`` is importable (not a dependency of this package), its detector joins
+the comparison (``pupil_apriltags_dec2``: ``quad_decimate=2``, one thread, whole images).
 """
 
 from __future__ import annotations
@@ -78,6 +80,16 @@ def variants() -> dict[str, Callable]:
         "tracked_decimate2": TrackerConfig(decimate=2),
     }.items():
         out[name] = StereoTagTracker("36h11", cfg).detect_pair
+    try:
+        import pupil_apriltags  # optional peer, measured only where installed
+    except ImportError:
+        return out
+    peer = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=2.0)
+
+    def pupil(gray):  # its corner order (checked on the rendered truth) -> OpenCV's
+        return {int(d.tag_id): d.corners[[1, 0, 3, 2]].astype(float) for d in peer.detect(gray)}
+
+    out["pupil_apriltags_dec2"] = lambda gl, gr: (pupil(gl), pupil(gr))
     return out
 
 

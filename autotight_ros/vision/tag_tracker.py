@@ -10,10 +10,13 @@ Per pair (``StereoTagTracker.detect_pair``):
   view), when no tag was tracked, and again in the same frame when a tracked tag was not found in
   its box (lost or moved further than the margin).
 - Right image: a rectified pair sees a point on the same row in both images with positive
-  disparity ``u_l - u_r`` (``apriltags`` module docstring), so a tag seen on the left is searched
-  on the right only in a box at its left position shifted by last frame's left-right offset of that
-  tag, and, when it has none or was not found there, in the band of the tag's rows left of its
-  left-image columns. Tags not seen on the left are never associated, so they are not searched.
+  disparity ``u_l - u_r`` (``apriltags`` module docstring). On a tracked pair a tag seen on the
+  left is followed into the right image without a search: its left corners shifted by last
+  pair's left-right offset, refined by ``cv2.cornerSubPix`` and kept when the corners moved
+  little and the right marker image matches the left one (``StereoTagTracker.follow``). Where
+  that fails, and on every pair whose left image was searched whole, the tag is searched on the
+  right in a box at that predicted position, and, when it has no offset or was not found there,
+  in the band of the tag's rows left of its left-image columns. Tags not seen on the left are never associated, so they are not searched.
 - ``decimate`` > 1: candidates are found on the image shrunk by that factor (pixel-area mean) and
   their corners refined at full resolution by ``cv2.cornerSubPix`` (window scaled to the tag's
   module size, as OpenCV's own refinement does). Faster, but tags below about
@@ -40,6 +43,11 @@ _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
 MERGE_SLACK_PX = 40_000
 # A tracked tag's perimeter may change by this factor between frames.
 PERIMETER_CHANGE = 2.0
+# Following a tag into the right image (StereoTagTracker.follow): largest corner correction from
+# the prediction [px], smallest image match, samples per side of the marker compared.
+FOLLOW_MAX_MOVE_PX = 1.5
+FOLLOW_MIN_NCC = 0.9
+FOLLOW_GRID = 16
 
 
 @dataclass(frozen=True)
@@ -132,7 +140,8 @@ def _perimeter(quad: np.ndarray) -> float:
 class StereoTagTracker:
     """AprilTag detections ``{tag id: corners (4, 2)}`` of each image of a stereo pair, frame to
     frame (module docstring). ``counters``: ``full_frames``, ``roi_frames``, ``lost_fallbacks``
-    (full-frame searches because a tracked tag was not found), ``right_band_searches``."""
+    (full-frame searches because a tracked tag was not found), ``right_followed`` (right tags
+    followed from the left without a search), ``right_band_searches``."""
 
     def __init__(self, family: str = "36h11", config: TrackerConfig | None = None) -> None:
         if family not in FAMILIES:
@@ -210,12 +219,12 @@ class StereoTagTracker:
                 found[tag_id] = self._refine(gray, q)
         return found
 
-    def _refine(self, gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
-        """Corners refined at full resolution; half window half a module (the nearest other
-        corner of the marker is a module away), 1 to 5 px: the decimated corners may be off by
-        more than OpenCV's 0.3 module."""
+    def _refine(self, gray: np.ndarray, quad: np.ndarray, modules: float = 0.5) -> np.ndarray:
+        """Corners refined at full resolution by ``cv2.cornerSubPix``; half window ``modules``
+        marker modules, 1 to 5 px. Decimated corners use half a module (the nearest other corner
+        of the marker is a module away; they may be off by more than OpenCV's 0.3 module)."""
         module = _perimeter(quad) / (4 * self._cells)
-        half = int(max(1, min(5, round(0.5 * module))))
+        half = int(max(1, min(5, round(modules * module))))
         pts = np.ascontiguousarray(quad, dtype=np.float32)
         cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), _SUBPIX_CRITERIA)
         return pts.astype(np.float64)
@@ -273,7 +282,7 @@ class StereoTagTracker:
             self.reset()
             self._shape = left.shape
         found_l = self._detect_left(left)
-        found_r = self._detect_right(right, found_l)
+        found_r = self._detect_right(right, found_l, left if self._since_full else None)
         self._left = found_l
         self._offset = {t: found_r[t] - found_l[t] for t in found_r}
         return found_l, found_r
@@ -291,11 +300,19 @@ class StereoTagTracker:
         self.counters["full_frames"] += 1
         return self.detect(gray)
 
-    def _detect_right(self, gray: np.ndarray, left: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    def _detect_right(
+        self, gray: np.ndarray, left: dict[int, np.ndarray], left_gray: np.ndarray | None
+    ) -> dict[int, np.ndarray]:
+        """Right-image tags of the left tags: followed from the left (``left_gray`` given: a
+        tracked pair), else or where that fails detected in predicted boxes, else in bands."""
         shape = gray.shape
-        tracked = [left[t] + self._offset[t] for t in left if t in self._offset]
-        predicted = self.regions(tracked, shape)
-        found = self.detect_in(gray, predicted) if predicted else {}
+        tracked = [t for t in left if t in self._offset]
+        found = self.follow(gray, left_gray, left, tracked) if left_gray is not None else {}
+        tracked = [t for t in tracked if t not in found]
+        if tracked:
+            boxes = self.regions([left[t] + self._offset[t] for t in tracked], shape)
+            for tag, quad in self.detect_in(gray, boxes).items():
+                found.setdefault(tag, quad)
         missing = [t for t in left if t not in found]
         if missing:
             self.counters["right_band_searches"] += 1
@@ -303,3 +320,70 @@ class StereoTagTracker:
             for tag, quad in more.items():
                 found.setdefault(tag, quad)
         return {t: q for t, q in found.items() if t in left}
+
+    def follow(
+        self,
+        right: np.ndarray,
+        left_gray: np.ndarray,
+        left: dict[int, np.ndarray],
+        tags: list[int],
+    ) -> dict[int, np.ndarray]:
+        """Right corners of ``tags`` without a search: the left corners plus last pair's
+        left-right offset (same rows in a rectified pair, disparity changing little between
+        pairs), refined by ``cv2.cornerSubPix`` (OpenCV's window rule, 0.3 module). Kept only
+        where no corner moved more than ``FOLLOW_MAX_MOVE_PX`` and the right marker matches the
+        left one (normalised cross-correlation of the two images sampled on the same
+        ``FOLLOW_GRID`` x ``FOLLOW_GRID`` grid of marker coordinates >= ``FOLLOW_MIN_NCC``)."""
+        height, width = right.shape
+        if not tags:
+            return {}
+        guess = np.array([left[t] + self._offset[t] for t in tags])  # (N, 4, 2)
+        inside = (guess.min(axis=(1, 2)) >= 1) & (guess[..., 0].max(axis=1) <= width - 2)
+        inside &= guess[..., 1].max(axis=1) <= height - 2
+        tags = [t for t, ok in zip(tags, inside) if ok]
+        if not tags:
+            return {}
+        guess = guess[inside]
+        sides = np.linalg.norm(guess - np.roll(guess, 1, axis=1), axis=2).mean(axis=1)
+        halves = np.clip(np.round(0.3 * sides / self._cells), 1, 5).astype(int)
+        quads = guess.astype(np.float32)
+        for half in np.unique(halves).tolist():  # one cornerSubPix call per window size
+            pick = halves == half
+            pts = np.ascontiguousarray(quads[pick].reshape(-1, 1, 2))
+            cv2.cornerSubPix(right, pts, (half, half), (-1, -1), _SUBPIX_CRITERIA)
+            quads[pick] = pts.reshape(-1, 4, 2)
+        refined = quads.astype(np.float64)
+        moved = np.abs(refined - guess).max(axis=(1, 2)) <= FOLLOW_MAX_MOVE_PX
+        left_quads = np.array([left[t] for t in tags])
+        ncc = _ncc_rows(_sample(left_gray, left_quads), _sample(right, refined))
+        keep = moved & (ncc >= FOLLOW_MIN_NCC)
+        out = {t: q for t, q, ok in zip(tags, refined, keep) if ok}
+        self.counters["right_followed"] += len(out)
+        return out
+
+
+def _grid_weights(n: int) -> np.ndarray:
+    """(n*n, 4) bilinear weights of the corners at marker coordinates ((i + 0.5) / n, ...)."""
+    g = (np.arange(n) + 0.5) / n
+    u, v = (a.ravel() for a in np.meshgrid(g, g))
+    return np.stack([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v], axis=1)
+
+
+_GRID_WEIGHTS = _grid_weights(FOLLOW_GRID)
+
+
+def _sample(gray: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """(N, FOLLOW_GRID**2) intensities of ``gray`` on a grid of bilinear marker coordinates of
+    each quad (N, 4, 2) (an affine-accurate stand-in for the homography over a small marker)."""
+    flat = (_GRID_WEIGHTS @ quads).astype(np.float32).reshape(-1, 1, 2)  # (N * G, 1, 2)
+    values = cv2.remap(gray, flat[..., 0], flat[..., 1], interpolation=cv2.INTER_LINEAR)
+    return values.reshape(len(quads), -1).astype(np.float64)
+
+
+def _ncc_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Normalised cross-correlation of each row of ``a`` with the same row of ``b`` (0 where
+    one is flat)."""
+    x = a - a.mean(axis=1, keepdims=True)
+    y = b - b.mean(axis=1, keepdims=True)
+    norm = np.sqrt((x * x).sum(axis=1) * (y * y).sum(axis=1))
+    return np.where(norm > 0, (x * y).sum(axis=1) / np.where(norm > 0, norm, 1.0), 0.0)
