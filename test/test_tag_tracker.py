@@ -47,6 +47,31 @@ def test_tracking_finds_what_the_whole_image_search_finds():
     assert counts["full_frames"] == 1 and counts["roi_frames"] == 2
     assert counts["lost_fallbacks"] == 0
     assert counts["right_band_searches"] == 1  # first pair only: no left-right offset yet
+    assert counts["right_followed"] == 2 * len(tags)  # tracked pairs: right followed from left
+
+
+def test_followed_right_corners_stay_on_the_truth_as_the_camera_moves():
+    tags = wall_tags(n_cols=4, n_rows=3, size=0.22)
+    tracker = StereoTagTracker(config=TrackerConfig(full_frame_period=100))
+    for k in range(6):  # 6 cm closer and 1.5 cm sideways per pair: disparity and size change
+        pose = camera_pose(position=(0.4 + 0.06 * k, 0.05 + 0.015 * k, 0.1), yaw_deg=2.0)
+        found_l, found_r = tracker.detect_pair(*render_stereo(CAMERA_720P, pose, tags))
+        assert set(found_l) == set(found_r) == {t.id for t in tags}
+        assert _max_error(found_l, found_r, _truth(pose, tags)) < 0.75
+    assert tracker.take_counters()["right_followed"] > 0
+
+
+def test_following_refuses_another_tag_at_the_predicted_place():
+    tags, pose = _scene(n_cols=3, n_rows=2, size=0.25)
+    tracker = StereoTagTracker(config=TrackerConfig(full_frame_period=100))
+    tracker.detect_pair(*render_stereo(CAMERA_720P, pose, tags))
+    swapped = [tag_facing(33, t.centre, [-1.0, 0.0, 0.0], 0.25) if t.id == 3 else t for t in tags]
+    left = render_stereo(CAMERA_720P, pose, tags)[0]
+    right = render_stereo(CAMERA_720P, pose, swapped)[1]  # tag 33 where the right sees tag 3
+    found_l, found_r = tracker.detect_pair(left, right)
+    assert 3 in found_l and 3 not in found_r and 33 not in found_r
+    assert set(found_r) == {t.id for t in tags} - {3}
+    assert tracker.take_counters()["right_followed"] == len(tags) - 1
 
 
 def test_a_tag_that_moves_past_its_box_is_found_by_the_fallback():

@@ -44,8 +44,9 @@ MERGE_SLACK_PX = 40_000
 # A tracked tag's perimeter may change by this factor between frames.
 PERIMETER_CHANGE = 2.0
 # Following a tag into the right image (StereoTagTracker.follow): largest corner correction from
-# the prediction [px], smallest image match, samples per side of the marker compared.
-FOLLOW_MAX_MOVE_PX = 1.5
+# the prediction [px], refinement window, smallest image match, samples per marker side.
+FOLLOW_MAX_MOVE_PX = 2.5
+FOLLOW_WINDOW_MODULES = 0.5  # half a module: the nearest other corner is a module away
 FOLLOW_MIN_NCC = 0.9
 FOLLOW_GRID = 16
 
@@ -330,8 +331,9 @@ class StereoTagTracker:
     ) -> dict[int, np.ndarray]:
         """Right corners of ``tags`` without a search: the left corners plus last pair's
         left-right offset (same rows in a rectified pair, disparity changing little between
-        pairs), refined by ``cv2.cornerSubPix`` (OpenCV's window rule, 0.3 module). Kept only
-        where no corner moved more than ``FOLLOW_MAX_MOVE_PX`` and the right marker matches the
+        pairs), refined by ``cv2.cornerSubPix`` (half window ``FOLLOW_WINDOW_MODULES`` module, at
+        most 5 px). Kept only where every corner converged, none moved more than
+        ``FOLLOW_MAX_MOVE_PX`` and the right marker matches the
         left one (normalised cross-correlation of the two images sampled on the same
         ``FOLLOW_GRID`` x ``FOLLOW_GRID`` grid of marker coordinates >= ``FOLLOW_MIN_NCC``)."""
         height, width = right.shape
@@ -345,15 +347,18 @@ class StereoTagTracker:
             return {}
         guess = guess[inside]
         sides = np.linalg.norm(guess - np.roll(guess, 1, axis=1), axis=2).mean(axis=1)
-        halves = np.clip(np.round(0.3 * sides / self._cells), 1, 5).astype(int)
+        halves = np.clip(np.round(FOLLOW_WINDOW_MODULES * sides / self._cells), 1, 5).astype(int)
         quads = guess.astype(np.float32)
         for half in np.unique(halves).tolist():  # one cornerSubPix call per window size
             pick = halves == half
             pts = np.ascontiguousarray(quads[pick].reshape(-1, 1, 2))
             cv2.cornerSubPix(right, pts, (half, half), (-1, -1), _SUBPIX_CRITERIA)
             quads[pick] = pts.reshape(-1, 4, 2)
+        # cornerSubPix hands back the start where it ran out of its window: not converged
+        stuck = np.any(np.all(quads == guess.astype(np.float32), axis=2), axis=1)
         refined = quads.astype(np.float64)
         moved = np.abs(refined - guess).max(axis=(1, 2)) <= FOLLOW_MAX_MOVE_PX
+        moved &= ~stuck
         left_quads = np.array([left[t] for t in tags])
         ncc = _ncc_rows(_sample(left_gray, left_quads), _sample(right, refined))
         keep = moved & (ncc >= FOLLOW_MIN_NCC)
