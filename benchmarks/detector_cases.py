@@ -75,7 +75,7 @@ def variants() -> dict[str, Callable]:
     }
     for name, cfg in {
         "node_default": TrackerConfig(),
-        "whole_image_window13": TrackerConfig(roi_tracking=False),
+        "whole_image_windows_3_13": TrackerConfig(roi_tracking=False),
         "tracked_window_sweep": TrackerConfig(threshold_window_px=0),
         "tracked_decimate2": TrackerConfig(decimate=2),
     }.items():
@@ -185,9 +185,84 @@ def detector_latency(cfg: SuiteConfig, log: Callable[[str], None] = print) -> di
     return out
 
 
-if __name__ == "__main__":  # python -m benchmarks.detector_cases [--quick]: the detector alone
+def hard_scenes(n_scenes: int = 24, seed: int = 1) -> dict:
+    """Recall and accuracy of each variant on harder rendered pairs: six tags at 1.2 to 8 m
+    (about 130 to 19 px), turned up to 50 deg, blur (sigma 0.5 to 1.5 px), a brightness ramp
+    across the image, noise (sigma 4), random background. Each pair is given twice (the second
+    time the trackers search from the first); the second answer is scored: left corners found /
+    in view (in all and per distance [m]: [found, in view]), false ids, largest corner error per
+    tag [px] (median, p95, max)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    pose = Pose.from_world(R_WORLD_OPTICAL, np.zeros(3))
+    names = list(variants())
+    score = {
+        n: {"found": 0, "in_view": 0, "false_ids": 0, "errors": [], "found_at_m": {}} for n in names
+    }
+
+    def degrade(image, blur, ramp):
+        im = cv2.GaussianBlur(image.astype(np.float32), (0, 0), blur) * ramp
+        return np.clip(im + rng.normal(0, 4, im.shape), 0, 255).astype(np.uint8)
+
+    for k in range(n_scenes):
+        dist = [1.2, 2.0, 3.0, 4.5, 6.0, 8.0][k % 6]
+        tags = []
+        for j in range(6):
+            yaw = np.deg2rad(rng.uniform(-50, 50))
+            centre = [
+                dist + rng.uniform(-0.2, 0.2),
+                (j % 3 - 1) * dist * 0.35,
+                (j // 3 - 0.5) * dist * 0.3,
+            ]
+            tags.append(tag_facing(10 + j, centre, [-np.cos(yaw), np.sin(yaw), 0.0], 0.22))
+        left, right = render_stereo(
+            CAMERA, pose, tags, WIDTH, HEIGHT, background=int(rng.integers(40, 200))
+        )
+        blur = rng.uniform(0.5, 1.5)
+        ramp = np.linspace(rng.uniform(0.4, 0.8), rng.uniform(1.0, 1.3), WIDTH)[None, :]
+        left, right = degrade(left, blur, ramp), degrade(right, blur, ramp)
+        truth = {t.id: project(CAMERA, (pose.C @ t.corners.T).T - pose.t)[:, :2] for t in tags}
+        in_view = [
+            t
+            for t, p in truth.items()
+            if (p[:, 0] > 5).all()
+            and (p[:, 0] < WIDTH - 5).all()
+            and (p[:, 1] > 5).all()
+            and (p[:, 1] < HEIGHT - 5).all()
+        ]
+        for name, detect_pair in variants().items():
+            detect_pair(left, right)
+            found = detect_pair(left, right)[0]
+            sc = score[name]
+            sc["in_view"] += len(in_view)
+            at = sc["found_at_m"].setdefault(f"{dist:g}", [0, 0])
+            at[1] += len(in_view)
+            for tag, quad in found.items():
+                if tag in truth:
+                    sc["found"] += 1
+                    at[0] += int(tag in in_view)
+                    sc["errors"].append(float(np.abs(quad - truth[tag]).max()))
+                else:
+                    sc["false_ids"] += 1
+    out = {}
+    for name, sc in score.items():
+        err = np.asarray(sc.pop("errors") or [np.nan])
+        out[name] = {
+            **sc,
+            "error_px_median": float(np.median(err)),
+            "error_px_p95": float(np.percentile(err, 95)),
+            "error_px_max": float(np.max(err)),
+        }
+    return out
+
+
+if __name__ == "__main__":  # python -m benchmarks.detector_cases [--quick | --hard]
     import json
     import sys
 
-    config = SuiteConfig.quick() if "--quick" in sys.argv else SuiteConfig()
-    print(json.dumps(detector_latency(config), indent=1))
+    if "--hard" in sys.argv:
+        print(json.dumps(hard_scenes(), indent=1))
+    else:
+        config = SuiteConfig.quick() if "--quick" in sys.argv else SuiteConfig()
+        print(json.dumps(detector_latency(config), indent=1))

@@ -11,5 +11,6 @@
     roi_margin_px: 40.0          # px, margin around a tag's last box (at least half its side)
     decimate: 1                  # >1: find tags on the shrunk image (misses tags < ~decimate*30 px)
     threshold_window_px: 13      # px, odd adaptive threshold window; 0: OpenCV's sweep 3, 13, 23
+    small_tag_px: 32.0           # px, whole images and boxes with a tag below this add a 3 px window
     pair_buffer: 5               # unpaired images kept per side
     qos_depth: 5

@@ -91,6 +91,13 @@ DETECTOR_PARAMS = [
         at_least=0,
         at_most=255,
     ),
+    positive(
+        "small_tag_px",
+        32.0,
+        "whole-image searches and boxes holding a tag of side below this [px] add the 3 px "
+        "threshold window (small tags)",
+        at_most=10_000.0,
+    ),
     Param(
         "pair_buffer",
         5,
@@ -130,6 +137,7 @@ class StereoTagDetectorNode(Node):
                     roi_margin_px=self.params["roi_margin_px"],
                     decimate=self.params["decimate"],
                     threshold_window_px=self.params["threshold_window_px"],
+                    small_tag_px=self.params["small_tag_px"],
                 ),
             )
             depth = self.params["qos_depth"]

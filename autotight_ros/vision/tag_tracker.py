@@ -22,7 +22,9 @@ Per pair (``StereoTagTracker.detect_pair``):
   module size, as OpenCV's own refinement does). Faster, but tags below about
   ``decimate`` x 30 px side are missed (docs/performance.md).
 - ``threshold_window_px`` > 0: one adaptive-threshold window of that size instead of OpenCV's
-  sweep of windows 3, 13, 23 px (at the detection scale).
+  sweep of windows 3, 13, 23 px (at the detection scale); whole-image searches and boxes that
+  hold a tag of side below ``small_tag_px`` add OpenCV's smallest window, 3 px (small tags are
+  found with it that the larger window misses).
 
 With ``roi_tracking`` off both images are searched whole every frame (the plain detector).
 """
@@ -60,6 +62,7 @@ class TrackerConfig:
     roi_margin_px: float = 40.0
     decimate: int = 1
     threshold_window_px: int = 13
+    small_tag_px: float = 32.0
     refine_corners: bool = True
 
     def __post_init__(self) -> None:
@@ -67,6 +70,8 @@ class TrackerConfig:
             raise ValueError(f"full_frame_period must be >= 1, got {self.full_frame_period}")
         if not self.roi_margin_px >= 0:
             raise ValueError(f"roi_margin_px must be >= 0, got {self.roi_margin_px}")
+        if not self.small_tag_px >= 0:
+            raise ValueError(f"small_tag_px must be >= 0, got {self.small_tag_px}")
         if not 1 <= self.decimate <= 4:
             raise ValueError(f"decimate must be in 1..4, got {self.decimate}")
         if self.threshold_window_px != 0 and (
@@ -149,17 +154,23 @@ class StereoTagTracker:
             raise ValueError(f"unknown AprilTag family '{family}' (one of {sorted(FAMILIES)})")
         self.config = config or TrackerConfig()
         dictionary = cv2.aruco.getPredefinedDictionary(FAMILIES[family])
-        self._params = cv2.aruco.DetectorParameters()
-        if self.config.threshold_window_px:
-            self._params.adaptiveThreshWinSizeMin = self.config.threshold_window_px
-            self._params.adaptiveThreshWinSizeMax = self.config.threshold_window_px
-        if self.config.refine_corners:  # decimated: refined again at full resolution
-            self._params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-        self._min_rate = float(self._params.minMarkerPerimeterRate)
-        self._max_rate = float(self._params.maxMarkerPerimeterRate)
-        self._detector = cv2.aruco.ArucoDetector(dictionary, self._params)
+        # [0]: one window of threshold_window_px; [1]: with OpenCV's smallest window (3 px) as
+        # well, for whole images and boxes holding small tags (their modules are a few px)
+        window = self.config.threshold_window_px
+        self._params = [cv2.aruco.DetectorParameters() for _ in range(2)]
+        for k, params in enumerate(self._params):
+            if window:
+                params.adaptiveThreshWinSizeMin = 3 if k and window > 3 else window
+                params.adaptiveThreshWinSizeMax = window
+                params.adaptiveThreshWinSizeStep = max(1, window - 3)
+            if self.config.refine_corners:  # decimated: refined again at full resolution
+                params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        self._min_rate = float(self._params[0].minMarkerPerimeterRate)
+        self._max_rate = float(self._params[0].maxMarkerPerimeterRate)
+        self._detectors = [cv2.aruco.ArucoDetector(dictionary, p) for p in self._params]
+        self._rates: list[tuple[float, float] | None] = [None, None]
+        self._small_perimeter = 4.0 * self.config.small_tag_px
         self._cells = int(dictionary.markerSize) + 2  # one border cell each side
-        self._rates: tuple[float, float] | None = None
         self.counters: Counter = Counter()
         self.reset()
 
@@ -181,6 +192,7 @@ class StereoTagTracker:
         out. Without a region: OpenCV's perimeter limits relative to the whole image."""
         height, width = gray.shape
         size = max(width, height)
+        whole = region is None
         if region is None:
             region = Region(0, 0, width, height, self._min_rate * size, self._max_rate * size)
         x0, y0, x1, y1 = region.x0, region.y0, region.x1, region.y1
@@ -192,14 +204,16 @@ class StereoTagTracker:
             return {}
         crop_size = max(x1 - x0, y1 - y0)  # the rates are relative to the crop's larger side
         rates = (max(region.lo, self._min_rate * size) / crop_size, region.hi / crop_size)
-        if rates != self._rates:
-            self._params.minMarkerPerimeterRate, self._params.maxMarkerPerimeterRate = rates
-            self._detector.setDetectorParameters(self._params)
-            self._rates = rates
+        k = int(whole or region.lo * PERIMETER_CHANGE < self._small_perimeter)
+        if rates != self._rates[k]:
+            params = self._params[k]
+            params.minMarkerPerimeterRate, params.maxMarkerPerimeterRate = rates
+            self._detectors[k].setDetectorParameters(params)
+            self._rates[k] = rates
         crop = gray[y0:y1, x0:x1]
         if f > 1:
             crop = cv2.resize(crop, ((x1 - x0) // f, (y1 - y0) // f), interpolation=cv2.INTER_AREA)
-        corners, ids, _ = self._detector.detectMarkers(crop)
+        corners, ids, _ = self._detectors[k].detectMarkers(crop)
         if ids is None:
             return {}
         found: dict[int, np.ndarray] = {}
