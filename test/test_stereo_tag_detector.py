@@ -9,6 +9,7 @@ from sensor_msgs.msg import Image, PointCloud2
 from tag_scene import CAMERA_720P, CAMERA_VGA, camera_pose, wall_tags
 
 from autotight_ros.geometry.stereo import project
+from autotight_ros.nodes.params import ParameterError
 from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
 from autotight_ros.nodes.stereo_tag_detector import StereoTagDetectorNode
 from autotight_ros.sim.tag_images import render_stereo, tag_map
@@ -201,3 +202,42 @@ def test_images_to_certified_pose_in_one_executor(tmp_path, corners):
         assert np.rad2deg(angle) < 0.3
     finally:
         h.close()
+
+
+# -- node: tracked search -------------------------------------------------------------------------
+@pytest.mark.parametrize("tracking", [True, False])
+def test_node_tracks_tags_pair_to_pair_with_the_same_keypoints(tracking):
+    h = NodeHarness(
+        StereoTagDetectorNode,
+        parameter_overrides=[
+            Parameter("corners", value=True),
+            Parameter("roi_tracking", value=tracking),
+            Parameter("full_frame_period", value=3),
+        ],
+    )
+    try:
+        node = h.node
+        tags, pose = wall_tags(), camera_pose()
+        expected = tag_map(tags, corners=True)
+        lookup = dict(zip(expected.ids, expected.points))
+        for k in range(4):
+            cloud = node.process_pair(*_stereo_msgs(CAMERA_720P, pose, tags, 1.0 + k, 1280, 720))
+            ids, pixels = keypoints_from_cloud(cloud)
+            assert sorted(ids) == sorted(expected.ids)
+            truth = _world_to_pixels(CAMERA_720P, pose, [lookup[i] for i in ids])
+            assert np.abs(pixels - truth).max() < 0.5
+        c = node.counters
+        if tracking:  # whole left image on pairs 0 and 3, right followed on pairs 1 and 2
+            assert (c["full_frames"], c["roi_frames"]) == (2, 2)
+            assert c["right_followed"] == 2 * len(tags) and c["lost_fallbacks"] == 0
+        else:
+            assert (c["full_frames"], c["roi_frames"], c["right_followed"]) == (4, 0, 0)
+    finally:
+        h.close()
+
+
+def test_node_refuses_an_even_threshold_window():
+    with pytest.raises(ParameterError, match="threshold_window_px"):
+        NodeHarness(
+            StereoTagDetectorNode, parameter_overrides=[Parameter("threshold_window_px", value=12)]
+        )
