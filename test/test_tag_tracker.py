@@ -186,3 +186,18 @@ def test_bad_settings_are_refused(kwargs, match):
         TrackerConfig(**kwargs)
     with pytest.raises(ValueError, match="family"):
         StereoTagTracker("99h1")
+
+
+def test_following_refuses_corners_the_refinement_did_not_reach(monkeypatch):
+    import autotight_ros.vision.tag_tracker as tracker_module
+
+    monkeypatch.setattr(tracker_module, "FOLLOW_MIN_NCC", -2.0)  # the image match out of play
+    tags, pose = _scene(n_cols=3, n_rows=2, size=0.25)
+    left, right = render_stereo(CAMERA_720P, pose, tags)
+    tracker = StereoTagTracker(config=TrackerConfig(full_frame_period=100))
+    found_l, found_r = tracker.detect_pair(left, right)
+    ids = sorted(found_l)
+    assert set(tracker.follow(right, left, found_l, ids)) == set(ids)  # right offsets: followed
+    for t in ids:  # a prediction 8 px off: cornerSubPix runs out of its window (or jumps)
+        tracker._offset[t] = tracker._offset[t] + [8.0, 0.0]
+    assert tracker.follow(right, left, found_l, ids) == {}
