@@ -201,3 +201,15 @@ def test_following_refuses_corners_the_refinement_did_not_reach(monkeypatch):
     for t in ids:  # a prediction 8 px off: cornerSubPix runs out of its window (or jumps)
         tracker._offset[t] = tracker._offset[t] + [8.0, 0.0]
     assert tracker.follow(right, left, found_l, ids) == {}
+
+
+def test_the_node_defaults_are_the_tracker_defaults_the_benchmark_times():
+    from dataclasses import fields
+
+    from autotight_ros.nodes.stereo_tag_detector import DETECTOR_PARAMS
+
+    node = {p.name: p.default for p in DETECTOR_PARAMS}
+    shared = [f for f in fields(TrackerConfig) if f.name in node]
+    assert len(shared) == 6
+    for f in shared:
+        assert node[f.name] == getattr(TrackerConfig(), f.name), f.name
