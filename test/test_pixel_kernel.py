@@ -242,3 +242,60 @@ def test_segment_widening_puts_every_probe_within_delta_on_or_inside_the_region(
                 assert d @ np.linalg.solve(out, d) <= max(c, 1.0) * (1 + 1e-6)
         widened += not np.allclose(out, P)
     assert widened >= 3
+
+
+def _fit_record(fit):
+    cov = fit.covariance_fit
+    pose = None if fit.pose is None else (fit.pose.C.tobytes(), fit.pose.t.tobytes())
+    return (
+        pose,
+        fit.chi2,
+        fit.chi2_at_estimate,
+        fit.distance2,
+        fit.second_chi2,
+        fit.restarted,
+        fit.dof,
+        fit.reason,
+        None if fit.information is None else fit.information.tobytes(),
+        None if fit.information_fit is None else fit.information_fit.tobytes(),
+        None if cov is None else cov.tobytes(),
+    )
+
+
+def test_the_fused_check_is_bit_identical_to_the_step_wise_one():
+    """``refine`` (one compiled call where no restart is needed) returns the very bits of the
+    step-wise path on near (twin distinct), small planar (twin swaps in, segment widening),
+    noisy (restart) and behind-the-camera frames; each kind occurs."""
+    rng = np.random.default_rng(5)
+    delta = 22.458
+    seen = {"fused": 0, "step-wise": 0, "twin swapped": 0, "twin found": 0}
+    cases = []
+    for _ in range(25):
+        truth, world, px = _frame(rng, 2.0, 12.0)
+        cases.append((CAM, world, px, Pose(truth.C, truth.t), 117.3))
+        cases.append((CAM, world, px + rng.normal(size=px.shape) * 6.0, truth, 117.3))
+        behind = Pose(truth.C @ exp_so3(np.array([0.0, math.pi, 0.0])), truth.t)
+        cases.append((CAM, world, px, behind, 117.3))
+    cam = CAM.__class__(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24)
+    for _ in range(25):
+        pts = np.column_stack(
+            [rng.uniform(-0.4, 0.4, 6), rng.uniform(-0.25, 0.25, 6), np.full(6, rng.uniform(6, 9))]
+        )
+        C = exp_so3(np.deg2rad(rng.uniform(-8, 8, 3)))
+        truth = Pose(C=C, t=C @ np.array([0.1, -0.1, 0.0]))
+        px = project(cam, (pts - truth.position) @ C.T) + rng.normal(size=(6, 4))
+        cases.append((cam, pts, px, truth, 40.0))
+    for camera, world, px, start, restart in cases:
+        m, y = np.ascontiguousarray(world), np.ascontiguousarray(px)
+        fused = pc.refine(camera, m, y, start, restart_above=restart, delta=delta)
+        step = pc._refine_stepwise(camera, m, y, start, pc.MAX_ITERATIONS, restart, delta)
+        assert _fit_record(fused) == _fit_record(step)
+        code = kr.consistency_fit(
+            m, y, np.ascontiguousarray(start.C), np.ascontiguousarray(start.position),
+            *pc._camera_args(camera), pc.pixel_information(camera), pc.MAX_ITERATIONS,
+            pc.STEP_TOL, pc.COST_RTOL, restart, delta, pc._SEGMENT_PROBES,
+        )[0]  # fmt: skip
+        seen["fused" if code == kr.FUSED_DONE else "step-wise"] += 1
+        seen["twin found"] += math.isfinite(step.second_chi2)
+        seen["twin swapped"] += code == kr.FUSED_DONE and step.restarted
+    assert all(seen.values()), seen

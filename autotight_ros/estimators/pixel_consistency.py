@@ -169,9 +169,58 @@ def refine(
     repeated from the planar twin of the refined pose (:func:`twin_start`); a distinct minimum is
     reported in ``second_chi2`` (the lower one becomes the fit), and ``covariance_fit`` is
     widened along the directions where the cost at ``sqrt(delta)`` sigmas rises less than the
-    information predicts (:func:`secant_covariance`)."""
+    information predicts (:func:`secant_covariance`).
+
+    The usual case (no restart) is one compiled call (``kernels.pixel_refine.consistency_fit``);
+    the others take the step-wise path (:func:`_refine_stepwise`), which gives the same fit."""
     m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
     px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
+    info_p = pixel_information(camera)
+    C0 = np.ascontiguousarray(pose.C, dtype=float)
+    p0 = np.ascontiguousarray(pose.position, dtype=float)
+    code, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov = (
+        _kernel.consistency_fit(
+            m,
+            px,
+            C0,
+            p0,
+            *_camera_args(camera),
+            info_p,
+            int(max_iterations),
+            STEP_TOL,
+            COST_RTOL,
+            float(restart_above),
+            float(delta),
+            _SEGMENT_PROBES,
+        )
+    )
+    if code != _kernel.FUSED_DONE:
+        return _refine_stepwise(camera, m, px, pose, max_iterations, restart_above, delta)
+    return PixelFit(
+        Pose(C=C, t=C @ p),
+        f,
+        f0,
+        float(d2),
+        info0,
+        4 * len(m) - 6,
+        "",
+        info_fit,
+        bool(restarted),
+        second,
+        cov if has_cov else None,
+    )
+
+
+def _refine_stepwise(
+    camera: StereoCamera,
+    m: np.ndarray,
+    px: np.ndarray,
+    pose: Pose,
+    max_iterations: int,
+    restart_above: float,
+    delta: float,
+) -> PixelFit:
+    """:func:`refine` one kernel call per step, with the restart from :func:`pnp_start`."""
     n = len(m)
     dof = 4 * n - 6
     info_p = pixel_information(camera)
@@ -273,6 +322,7 @@ def secant_covariance(camera, m, px, C, p, info_p, cov: np.ndarray, k: float) ->
 
 #: probes on the segment from the fit to its planar twin (fractions of the chart difference)
 SEGMENT_PROBES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+_SEGMENT_PROBES = np.asarray(SEGMENT_PROBES)
 
 
 def segment_covariance(camera, m, px, fit: Pose, twin: Pose, f: float, info_p, cov, delta):

@@ -342,3 +342,110 @@ def segment_widen(lm, px, C, p, e, f, fu, fv, cu, cv, b, info_p, cov, delta, pro
                 for j in range(6):
                     out[i, j] += a * d[i] * d[j]
     return out
+
+
+#: codes of :func:`consistency_fit`: the fused path ran, or the caller must take the step-wise
+#: path (``estimators.pixel_consistency``: a restart from the disparity-free start, a landmark
+#: behind the camera, a non-finite pixel, or a rotation difference near pi)
+FUSED_DONE, FUSED_STEPWISE = 0, 1
+
+
+@njit
+def _position(C, p):
+    """``Pose(C, t=C @ p).position`` (``C^T (C p)``, both products as numpy forms them: BLAS)."""
+    t = C @ p
+    return C.T @ t
+
+
+@njit
+def _covariance(info):
+    """``(info^-1, ok)`` through the eigen-decomposition (``pixel_consistency.covariance``):
+    ok False when ``info`` is not finite or not positive definite."""
+    cov = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(6):
+            if not math.isfinite(info[i, j]):
+                return cov, False
+    w, V = np.linalg.eigh(0.5 * (info + info.T))
+    if not w[0] > 1e-12 * max(w[5], 0.0) or not w[5] > 0.0:
+        return cov, False
+    Vw = V / w
+    cov = Vw @ V.T
+    return 0.5 * (cov + cov.T), True
+
+
+@njit
+def _secant_widen(lm, px, C, p, fu, fv, cu, cv, b, info_p, cov, k):
+    """``pixel_consistency.secant_covariance``: ``cov`` widened along its principal directions
+    where the cost rise at ``k`` sigmas is below ``k^2`` (never narrowed)."""
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    for i in range(6):
+        w[i] = max(w[i], 0.0)
+    rho, _ = secant_ratios(lm, px, C, p, fu, fv, cu, cv, b, info_p, V, np.sqrt(w), k)
+    ws = np.empty(6)
+    for i in range(6):
+        r = rho[i]
+        if r < 1e-6:
+            r = 1e-6
+        elif r > 1.0:
+            r = 1.0
+        ws[i] = w[i] * (1.0 / r)
+    out = (V * ws) @ V.T
+    return 0.5 * (out + out.T)
+
+
+@njit
+def consistency_fit(
+    lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol,
+    restart_above, delta, probes,
+):  # fmt: skip
+    """The whole pixel-space check of ``estimators.pixel_consistency.refine`` in one call when no
+    restart is needed (paper 001 eq 38): the fit from ``(C0, p0)``, the fit from its planar twin
+    (:func:`twin_pose`) kept when distinct and lower, the covariance at the fit, its secant and
+    segment widening (``delta > 0``). Returns ``(code, C, p, f, f0, d2, info0, info_fit,
+    restarted, second, cov_fit, has_cov)``; with ``code == FUSED_STEPWISE`` the rest is not to
+    be used (the caller runs the step-wise path, which handles those cases)."""
+    C, p, f, f0, info0, info_fit, status, _, d2 = refine(
+        lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol
+    )
+    cov = np.zeros((6, 6))
+    if status != FITTED or not f <= restart_above:
+        return FUSED_STEPWISE, C, p, f, f0, d2, info0, info_fit, False, math.inf, cov, False
+    restarted = False
+    second = math.inf
+    have_twin = False
+    Ctw, ptw = C, p
+    if delta > 0.0:
+        C2, p2, have_twin = twin_pose(lm, C, p)
+        if have_twin:
+            Ctw, ptw = C2, _position(C2, p2)
+            Ct, pt, ft, _, _, info_t, status_t, _, _ = refine(
+                lm, px, Ctw, ptw, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol
+            )
+            if status_t == FITTED and chart_distance2(C, p, Ct, pt, info_fit) > delta:
+                if ft < f:
+                    C, p, f, info_fit, ft = Ct, pt, ft, info_t, f
+                    restarted = True
+                second = ft
+    cov, has_cov = _covariance(info_fit)
+    if delta > 0.0 and has_cov:
+        cov = _secant_widen(lm, px, C, p, fu, fv, cu, cv, b, info_p, cov, math.sqrt(delta))
+        if have_twin:
+            # chart difference fit -> twin start (pixel_consistency.chart_difference)
+            pf = _position(C, p)
+            R = C.T @ Ctw
+            c = max(-1.0, min(1.0, 0.5 * ((R[0, 0] + R[1, 1] + R[2, 2]) - 1.0)))
+            th = math.acos(c)
+            if th > 3.0:  # near pi: the step-wise path's log (so3.log_so3)
+                return FUSED_STEPWISE, C, p, f, f0, d2, info0, info_fit, False, second, cov, False
+            s = 1.0 if th < 1e-8 else th / math.sin(th)
+            w = (R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
+            e = np.empty(6)
+            for i in range(3):
+                e[i] = ptw[i] - pf[i]
+                e[3 + i] = -(0.5 * w[i] * s)
+            cov = segment_widen(lm, px, C, pf, e, f, fu, fv, cu, cv, b, info_p, cov, delta, probes)
+            cov = 0.5 * (cov + cov.T)
+    if restarted:
+        d2 = chart_distance2(C0, p0, C, p, info0)
+    return FUSED_DONE, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov
