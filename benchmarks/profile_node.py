@@ -54,6 +54,7 @@ def _patched(acc: Accumulator):
 
     from autotight_ros.estimators.stereo import StereoLocalizer
     from autotight_ros.nodes import frame_outputs, localizer_base, stereo_localizer
+    from msg_adapters.estimates import CertificateMessages
 
     patches = [
         (
@@ -73,8 +74,8 @@ def _patched(acc: Accumulator):
         ),
         (StereoLocalizer, "localize", lambda f: acc.wrap("  estimator (localize)", f)),
         (
-            localizer_base,
-            "diagnostic_array_from_estimate",
+            CertificateMessages,
+            "build",
             lambda f: acc.wrap("  build certificate DiagnosticArray", f),
         ),
         (localizer_base, "pose_msg_from_estimate", lambda f: acc.wrap("  build pose msg", f)),

@@ -77,7 +77,8 @@ def pose_msg_from_estimate(
     else:
         position = np.asarray(estimate.position, dtype=float).reshape(3)
         quat = (0.0, 0.0, 0.0, 1.0)
-    msg = PoseWithCovarianceStamped(header=Header(stamp=stamp, frame_id=frame_id))
+    msg = PoseWithCovarianceStamped()  # its own header filled (a second Header costs ~5 us)
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
     p = msg.pose.pose
     p.position.x, p.position.y, p.position.z = position.tolist()
     p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quat
@@ -110,15 +111,12 @@ def quaternion_xyzw(R) -> tuple[float, float, float, float]:
 
 def covariance_6x6(estimate: Estimate) -> np.ndarray:
     """REP-103 6x6 covariance of ``estimate`` (3x3 position-only blocks padded as unknown)."""
-    full = np.diag(np.full(6, UNKNOWN_VARIANCE))
     cov = None if estimate.covariance is None else np.asarray(estimate.covariance, dtype=float)
-    if cov is None or not np.all(np.isfinite(cov)):
-        return full
-    if cov.shape == (6, 6):
+    if cov is not None and cov.shape == (6, 6) and np.isfinite(cov).all():
         return cov.copy()
-    if cov.shape == (3, 3):
+    full = np.diag(np.full(6, UNKNOWN_VARIANCE))
+    if cov is not None and cov.shape == (3, 3) and np.isfinite(cov).all():
         full[:3, :3] = cov
-        return full
     return full
 
 
@@ -133,6 +131,13 @@ def pose_from_msg(msg: PoseWithCovarianceStamped) -> tuple[np.ndarray, np.ndarra
 
 
 def _text(value: Any) -> str:
+    kind = type(value)  # the common exact types first (same text as the general rules below)
+    if kind is float:
+        return format(value, ".9g")
+    if kind is str:
+        return value
+    if kind is int:
+        return str(value)
     if isinstance(value, bool) or isinstance(value, np.bool_):
         return "true" if value else "false"
     if isinstance(value, (float, np.floating)):
@@ -140,10 +145,10 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-def diagnostic_status_from_estimate(
-    estimate: Estimate, name: str, hardware_id: str = "", extra: Mapping[str, Any] | None = None
-) -> DiagnosticStatus:
-    """Certificate status: level from the estimate status, message = 'certified' or the reason."""
+def _certificate_fields(
+    estimate: Estimate, extra: Mapping[str, Any] | None
+) -> tuple[int, str, dict[str, Any]]:
+    """(level, message, key/values) of the certificate status of ``estimate``."""
     level = STATUS_LEVELS.get(estimate.status, DiagnosticStatus.ERROR)
     inconsistent = estimate.status == "certified" and estimate.consistent is False
     if inconsistent:
@@ -193,6 +198,14 @@ def diagnostic_status_from_estimate(
         if stage != "total":
             values[f"{stage}_ms"] = float(ms)
     values.update(extra or {})
+    return level, message, values
+
+
+def diagnostic_status_from_estimate(
+    estimate: Estimate, name: str, hardware_id: str = "", extra: Mapping[str, Any] | None = None
+) -> DiagnosticStatus:
+    """Certificate status: level from the estimate status, message = 'certified' or the reason."""
+    level, message, values = _certificate_fields(estimate, extra)
     return DiagnosticStatus(
         level=level,
         name=name,
@@ -214,6 +227,40 @@ def diagnostic_array_from_estimate(
         header=Header(stamp=stamp),
         status=[diagnostic_status_from_estimate(estimate, name, hardware_id, extra)],
     )
+
+
+class CertificateMessages:
+    """:func:`diagnostic_array_from_estimate` for a publisher that sends each message before it
+    asks for the next: one ``DiagnosticArray`` and one ``KeyValue`` per key are built once and
+    refilled (the content is that of :func:`diagnostic_array_from_estimate`; the message
+    returned is valid until the next :meth:`build`, rclpy serialises it in ``publish``)."""
+
+    def __init__(self) -> None:
+        self._status = DiagnosticStatus()
+        self._array = DiagnosticArray(status=[self._status])
+        self._pairs: dict[str, KeyValue] = {}
+
+    def build(
+        self,
+        estimate: Estimate,
+        stamp: Time,
+        name: str,
+        hardware_id: str = "",
+        extra: Mapping[str, Any] | None = None,
+    ) -> DiagnosticArray:
+        level, message, values = _certificate_fields(estimate, extra)
+        st = self._status
+        st.level, st.name, st.message, st.hardware_id = level, name, message, hardware_id
+        pairs, out = self._pairs, []
+        for key, value in values.items():
+            kv = pairs.get(key)
+            if kv is None:
+                kv = pairs[key] = KeyValue(key=key)
+            kv.value = _text(value)
+            out.append(kv)
+        st.values = out
+        self._array.header.stamp = stamp
+        return self._array
 
 
 def diagnostic_values(status: DiagnosticStatus) -> dict[str, Any]:

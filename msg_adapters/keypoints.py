@@ -6,6 +6,8 @@ and ``u_l, v_l, u_r, v_r`` (float32 or float64, rectified pixels of the left and
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointCloud2
@@ -29,6 +31,99 @@ def keypoints_from_cloud(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
     for k, name in enumerate(PIXEL_FIELDS):
         pixels[:, k] = records[name]  # float32 or float64, either byte order -> float64
     return ids, pixels
+
+
+class _Field:
+    """The four members of a ``sensor_msgs/PointField`` that :func:`read_fields` reads."""
+
+    __slots__ = ("name", "offset", "datatype", "count")
+
+    def __init__(self, name: str, offset: int, datatype: int, count: int) -> None:
+        self.name, self.offset, self.datatype, self.count = name, offset, datatype, count
+
+
+class _Header:
+    __slots__ = ("stamp", "frame_id")
+
+    def __init__(self, stamp: Time, frame_id: str) -> None:
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class CloudView:
+    """A serialised PointCloud2 read into the members :func:`keypoints_from_cloud` and the
+    stereo node use (``header``, ``height``, ``width``, ``fields``, ``is_bigendian``,
+    ``point_step``, ``row_step``, ``data``, ``is_dense``); built by :func:`cloud_view_from_cdr`."""
+
+    __slots__ = (
+        "header",
+        "height",
+        "width",
+        "fields",
+        "is_bigendian",
+        "point_step",
+        "row_step",
+        "data",
+        "is_dense",
+    )
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_FIELD_TAIL = struct.Struct("<IB3xI")  # offset, datatype, (padding to 4), count
+
+
+def cloud_view_from_cdr(buffer: bytes) -> CloudView | None:
+    """The PointCloud2 in ``buffer`` (little-endian plain CDR, as rmw serialises it: 4-byte
+    encapsulation header, members aligned to their size from there), or None where ``buffer``
+    is anything else or does not parse to its end (the caller then deserialises it with
+    rclpy, which reports what is wrong). The same values as ``deserialize_message``."""
+    b = memoryview(buffer)
+    if len(b) < 4 or b[0] != 0 or b[1] != 1:
+        return None
+    body = b[4:]
+    size = len(body)
+
+    def string(pos: int) -> tuple[str, int]:
+        pos = (pos + 3) & ~3
+        (n,) = _U32.unpack_from(body, pos)
+        end = pos + 4 + n
+        if n == 0 or end > size or body[end - 1] != 0:
+            raise ValueError("not a NUL-terminated string")
+        text = bytes(body[pos + 4 : end - 1])
+        if b"\x00" in text:
+            raise ValueError("embedded NUL")
+        return text.decode("utf-8"), end
+
+    try:
+        sec, nanosec = _STAMP.unpack_from(body, 0)
+        frame_id, pos = string(8)
+        pos = (pos + 3) & ~3
+        height, width, n_fields = struct.unpack_from("<III", body, pos)
+        pos += 12
+        if n_fields > size:
+            return None
+        fields = []
+        for _ in range(n_fields):
+            name, pos = string(pos)
+            pos = (pos + 3) & ~3
+            offset, datatype, count = _FIELD_TAIL.unpack_from(body, pos)
+            pos += _FIELD_TAIL.size
+            fields.append(_Field(name, offset, datatype, count))
+        bigendian = body[pos]
+        pos = ((pos + 1) + 3) & ~3
+        point_step, row_step, n_data = struct.unpack_from("<III", body, pos)
+        pos += 12
+        end = pos + n_data
+        if end + 1 > size or bigendian > 1 or body[end] > 1:
+            return None
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        return None
+    view = CloudView()
+    view.header = _Header(Time(sec=sec, nanosec=nanosec), frame_id)
+    view.height, view.width, view.fields = height, width, fields
+    view.is_bigendian, view.point_step, view.row_step = bool(bigendian), point_step, row_step
+    view.data, view.is_dense = body[pos:end], bool(body[end])
+    return view
 
 
 def cloud_from_keypoints(

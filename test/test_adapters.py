@@ -22,12 +22,13 @@ from msg_adapters.errors import (
 from msg_adapters.estimates import (
     CERTIFICATE_KEYS,
     UNKNOWN_VARIANCE,
+    CertificateMessages,
     diagnostic_array_from_estimate,
     diagnostic_values,
     pose_from_msg,
     pose_msg_from_estimate,
 )
-from msg_adapters.keypoints import cloud_from_keypoints, keypoints_from_cloud
+from msg_adapters.keypoints import cloud_from_keypoints, cloud_view_from_cdr, keypoints_from_cloud
 from msg_adapters.maps import (
     cloud_from_point_map,
     load_point_map_yaml,
@@ -398,6 +399,110 @@ def test_certificate_diagnostic(status, level):
     assert values["dropped_overload"] == 4 and values["method"] == "sdp"
     if status != "certified":
         assert "because" in status_msg.message and values["reason"] == "because"
+
+
+def test_refilled_certificate_equals_a_fresh_one_message_after_message():
+    """CertificateMessages.build gives the message of diagnostic_array_from_estimate, each time,
+    through changing statuses, numpy / python scalars, new and vanishing extra keys (serialised:
+    what a subscriber receives)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import serialize_message
+
+    builder = CertificateMessages()
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        status = ("certified", "not_certified", "invalid_input", "solver_error")[k % 4]
+        est = Estimate(
+            status=status,
+            certified=status == "certified",
+            consistent=(None, True, False)[k % 3],
+            method="local_certify/family_newton",
+            svr=float(rng.uniform(1e5, 1e9)),
+            rdg=np.float64(rng.uniform(0, 1e-6)),
+            cost=float(rng.normal()),
+            n_measurements=int(k),
+            outlier_ids=list(range(k % 3)),
+            reason="" if k % 2 else f"reason {k}",
+            timings={"total": 1.5, "local": np.float32(0.25)} if k % 5 else {},
+        )
+        extra = {"pose_output": "published", f"counter_{k % 7}": k, "flag": np.bool_(k % 2)}
+        stamp = sec_to_stamp(1.0 + k)
+        built = builder.build(est, stamp, "/stereo_localizer", "map", extra=extra)
+        fresh = diagnostic_array_from_estimate(est, stamp, "/stereo_localizer", "map", extra)
+        assert isinstance(built, DiagnosticArray)
+        assert serialize_message(built) == serialize_message(fresh)
+
+
+def _keypoints_or_error(msg):
+    try:
+        ids, px = keypoints_from_cloud(msg)
+    except CloudFormatError as err:
+        return str(err)
+    return ids.tobytes(), ids.dtype.str, px.tobytes()
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    n=st.integers(0, 30),
+    float_type=st.sampled_from([np.float32, np.float64]),
+    id_type=st.sampled_from([np.int32, np.uint32]),
+    frame_id=st.text(max_size=12),
+    with_points=st.booleans(),
+    sec=st.integers(-(2**31), 2**31 - 1),
+    nanosec=st.integers(0, 2**32 - 1),
+    bigendian=st.booleans(),
+    height=st.sampled_from([None, 0, 2]),
+    dense=st.booleans(),
+    seed=st.integers(0, 2**16),
+)
+def test_cdr_view_reads_what_rclpy_deserialises(
+    n, float_type, id_type, frame_id, with_points, sec, nanosec, bigendian, height, dense, seed
+):
+    """cloud_view_from_cdr on serialize_message bytes: the stamp, layout members and the
+    keypoints (or the layout error) of deserialize_message, over field types, frame ids (any
+    unicode), points fields, byte order flag, organised / empty clouds; truncated buffers are
+    refused (None) or give the same."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 3)) if with_points else None
+    msg = cloud_from_keypoints(
+        rng.integers(0, 1000, n), rng.uniform(-1e3, 1e3, (n, 4)), float_type=float_type,
+        id_type=id_type, frame_id=frame_id, points=pts,
+    )  # fmt: skip
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.is_bigendian, msg.is_dense = bigendian, dense
+    if height is not None:
+        msg.height = height
+    data = serialize_message(msg)
+    ref = deserialize_message(data, PointCloud2)
+    view = cloud_view_from_cdr(data)
+    assert view is not None
+    assert view.header.stamp == ref.header.stamp and view.header.frame_id == ref.header.frame_id
+    for name in ("height", "width", "is_bigendian", "point_step", "row_step", "is_dense"):
+        assert getattr(view, name) == getattr(ref, name), name
+    assert [(f.name, f.offset, f.datatype, f.count) for f in view.fields] == [
+        (f.name, f.offset, f.datatype, f.count) for f in ref.fields
+    ]
+    assert bytes(view.data) == bytes(ref.data)
+    assert _keypoints_or_error(view) == _keypoints_or_error(ref)
+    cut = int(rng.integers(0, len(data)))
+    short_view = cloud_view_from_cdr(data[:cut])
+    if short_view is not None:  # only padding cut: then it is the same message
+        assert _keypoints_or_error(short_view) == _keypoints_or_error(ref)
+
+
+def test_cdr_view_refuses_what_it_does_not_read():
+    """Big-endian encapsulation, a bool byte that is not 0/1, garbage: None (rclpy decides)."""
+    from rclpy.serialization import serialize_message
+
+    data = bytearray(serialize_message(cloud_from_keypoints([1, 2], np.ones((2, 4)))))
+    assert cloud_view_from_cdr(bytes(data)) is not None
+    assert cloud_view_from_cdr(bytes([0, 0]) + bytes(data[2:])) is None
+    bad = bytearray(data)
+    bad[-1] = 7  # is_dense
+    assert cloud_view_from_cdr(bytes(bad)) is None
+    assert cloud_view_from_cdr(b"") is None and cloud_view_from_cdr(b"\x00\x01\x00\x00") is None
 
 
 def test_adapter_errors_are_value_errors():

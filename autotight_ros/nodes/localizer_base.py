@@ -29,7 +29,7 @@ from autotight_ros.estimators.config import (
 )
 from autotight_ros.types import Estimate, PointMap, Status
 from msg_adapters.errors import AdapterError
-from msg_adapters.estimates import diagnostic_array_from_estimate, pose_msg_from_estimate
+from msg_adapters.estimates import CertificateMessages, pose_msg_from_estimate
 from msg_adapters.maps import load_point_map_yaml, map_file_frame_id, point_map_from_cloud
 from msg_adapters.stamps import stamp_to_ns
 
@@ -307,6 +307,7 @@ class LocalizerNode(Node):
         self.certificate_pub = self.create_publisher(
             DiagnosticArray, "certificate", output_qos(depth)
         )
+        self._certificates = CertificateMessages()  # one message refilled per certificate
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "pose", output_qos(depth))
         self.frames = FrameOutputs(self, self.params, self.SENSOR_FRAME_PARAM, depth)
         map_file = self.params["map_file"]
@@ -460,7 +461,7 @@ class LocalizerNode(Node):
         output, robot_pose = self.frames.pose_output(estimate, pose)
         extra: dict[str, Any] = {"radius_frame": self.frames.base_frame, "pose_output": output}
         extra.update(sorted(self.counters.items()))
-        diagnostic = diagnostic_array_from_estimate(
+        diagnostic = self._certificates.build(
             estimate,
             stamp,
             name=self.get_fully_qualified_name(),

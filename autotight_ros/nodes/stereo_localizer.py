@@ -31,7 +31,7 @@ from autotight_ros.kernels import BACKEND
 from autotight_ros.types import Estimate, InvalidMeasurement, Status, StereoCamera
 from msg_adapters.camera_info import camera_info_problem, stereo_camera_from_camera_info
 from msg_adapters.errors import AdapterError
-from msg_adapters.keypoints import keypoints_from_cloud
+from msg_adapters.keypoints import CloudView, cloud_view_from_cdr, keypoints_from_cloud
 from msg_adapters.stamps import stamp_to_sec
 
 from .entry import run_node
@@ -364,6 +364,12 @@ class StereoLocalizerNode(LocalizerNode):
     def _solve_now(self, msg: PointCloud2 | bytes) -> None:
         try:
             if isinstance(msg, (bytes, bytearray, memoryview)):  # from the raw subscription
+                # the members the solve reads, straight from the CDR bytes; anything unusual
+                # (or malformed) goes through rclpy's deserialisation, which names the problem
+                view = cloud_view_from_cdr(msg)
+                if view is not None:
+                    self.process_keypoints(view)
+                    return
                 try:
                     msg = deserialize_message(bytes(msg), PointCloud2)
                 except Exception as err:  # noqa: BLE001 - e.g. a truncated CDR buffer
@@ -376,12 +382,12 @@ class StereoLocalizerNode(LocalizerNode):
         finally:
             self._idle_since_ns = time.time_ns()  # same clock as the DDS reception stamps
 
-    def process_keypoints(self, msg: PointCloud2) -> Estimate:
+    def process_keypoints(self, msg: PointCloud2 | CloudView) -> Estimate:
         """Solve one keypoint message now and publish its certificate (and pose); for replays.
         Never raises: an unexpected error becomes an ERROR certificate with the input's stamp."""
         return self.guarded("keypoints", self._solve_keypoints)(msg)
 
-    def _solve_keypoints(self, msg: PointCloud2) -> Estimate:
+    def _solve_keypoints(self, msg: PointCloud2 | CloudView) -> Estimate:
         stamp: Time = msg.header.stamp
         backwards = self.stamp_went_backwards(stamp)
         if backwards:
