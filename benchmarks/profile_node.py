@@ -8,6 +8,8 @@ and the driver's own callbacks. What is left of the round trip is the executor (
 DDS read + deserialisation, dispatch) and the transport; ``serialization_us`` gives the pure
 (de)serialisation cost of the messages (``rclpy.serialization``) for scale. Prints microseconds
 per round trip; ``--executor events|single_threaded|waitset`` picks the executor (default: all).
+``--callback-ab POSES``: the keypoint callback alone, its reference paths against the shipped
+ones, interleaved (CPU time, so that the two compare on a loaded machine).
 """
 
 from __future__ import annotations
@@ -177,13 +179,118 @@ def profile(executor: str, seconds: float, overrides: dict | None = None) -> str
     return "\n".join(lines)
 
 
+@contextmanager
+def _reference_paths(node):
+    """The node on its reference paths: rclpy deserialisation of the keypoint cloud, the
+    step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
+    refilled paths must equal bit for bit)."""
+    import numpy as np
+
+    from autotight_ros.estimators import pixel_consistency as pc
+    from autotight_ros.nodes import stereo_localizer
+    from msg_adapters.estimates import diagnostic_array_from_estimate
+
+    def stepwise(camera, landmarks, pixels, pose, max_iterations=pc.MAX_ITERATIONS, **kw):
+        m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
+        px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
+        return pc._refine_stepwise(
+            camera, m, px, pose, max_iterations, kw["restart_above"], kw["delta"]
+        )
+
+    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr)
+    pc.refine, stereo_localizer.cloud_view_from_cdr = stepwise, lambda _b: None
+    node._certificates.build = lambda *a, **kw: diagnostic_array_from_estimate(*a, **kw)
+    try:
+        yield
+    finally:
+        pc.refine, stereo_localizer.cloud_view_from_cdr = saved
+        del node._certificates.build
+
+
+def callback_ab(poses: int, block: int = 20) -> str:
+    """CPU microseconds (thread time) of the keypoint callback, called directly on serialised
+    clouds of the benchmark scene, alternating blocks of ``block`` poses between the reference
+    paths (:func:`_reference_paths`) and the shipped ones; both see the same load."""
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.nodes.harness import NodeRig
+    from autotight_ros.nodes.qos import output_qos
+    from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
+    from msg_adapters.keypoints import cloud_from_keypoints
+    from msg_adapters.stamps import sec_to_stamp
+
+    from .node_cases import _ros_environment, _scene
+
+    _ros_environment()
+    times: dict[str, list[float]] = {"reference": [], "shipped": []}
+    with tempfile.TemporaryDirectory() as tmp, NodeRig("waitset", namespace="") as rig:
+        insts, ids = _scene(SuiteConfig(), Path(tmp) / "map.yaml")
+        cam = insts[0].camera
+        node = rig.add(
+            StereoLocalizerNode,
+            parameters={
+                "map_file": str(Path(tmp) / "map.yaml"),
+                **{k: getattr(cam, k) for k in ("fu", "fv", "cu", "cv", "baseline")},
+                "pixel_sigma_u": cam.sigma_u,
+                "pixel_sigma_v": cam.sigma_v,
+            },
+        )
+        for kind, topic in ((PoseWithCovarianceStamped, "pose"), (DiagnosticArray, "certificate")):
+            rig.probe.create_subscription(kind, topic, lambda _m: None, output_qos(5))
+        raws = []
+        for k in range(poses + 2 * block):
+            cloud = cloud_from_keypoints(
+                ids[k % len(ids)], insts[k % len(insts)].pixels, float_type=np.float64
+            )
+            cloud.header.stamp = sec_to_stamp(1.0 + 1e-3 * k)
+            raws.append(serialize_message(cloud))
+        for k, raw in enumerate(raws):
+            reference = (k // block) % 2 == 0
+            if reference:
+                with _reference_paths(node):
+                    t0 = time.thread_time()
+                    node._solve_now(raw)
+                    dt = time.thread_time() - t0
+            else:
+                t0 = time.thread_time()
+                node._solve_now(raw)
+                dt = time.thread_time() - t0
+            if k >= 2 * block:  # the first blocks warm both paths up
+                times["reference" if reference else "shipped"].append(dt * 1e6)
+        errors = node.counters.get("errors", 0)
+    lines = [f"keypoint callback, CPU us per pose ({poses} poses, blocks of {block}):"]
+    for name, values in times.items():
+        v = np.asarray(values)
+        lines.append(f"  {name:10s} median {np.median(v):8.1f}  mean {v.mean():8.1f}  n {len(v)}")
+    lines.append(f"  errors counted by the node: {errors}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.profile_node", description=__doc__.split("\n")[0]
     )
     ap.add_argument("--executor", choices=EXECUTORS, action="append")
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument(
+        "--callback-ab",
+        type=int,
+        metavar="POSES",
+        default=0,
+        help="instead: the keypoint callback's CPU time on its reference paths (rclpy "
+        "deserialisation, step-wise pixel check, fresh certificate) against the shipped ones, "
+        "interleaved over POSES direct calls",
+    )
     args = ap.parse_args(argv)
+    if args.callback_ab:
+        print(callback_ab(args.callback_ab))
+        return 0
     for ex in args.executor or EXECUTORS:
         print(profile(ex, args.seconds))
     print("pure (de)serialisation, us:")
