@@ -149,12 +149,16 @@ def serialization_us(repeats: int = 2000) -> dict[str, float]:
     return out
 
 
-def profile(executor: str, seconds: float, overrides: dict | None = None) -> str:
+def profile(
+    executor: str, seconds: float, overrides: dict | None = None, reference: bool = False
+) -> str:
+    from contextlib import nullcontext
+
     from .node_cases import node_benchmark
 
     acc = Accumulator()
     cfg = dataclasses.replace(SuiteConfig(), node_seconds=seconds, node_latency_samples=10)
-    with _patched(acc):
+    with _reference_paths() if reference else nullcontext(), _patched(acc):
         t0 = time.perf_counter()
         result = node_benchmark(
             cfg, log=lambda _m: None, node_overrides=overrides, executor=executor
@@ -164,7 +168,8 @@ def profile(executor: str, seconds: float, overrides: dict | None = None) -> str
     lat = result["node_latency_ms"]
     rounds = acc.calls["node keypoint callback (all below)"] or 1
     lines = [
-        f"executor {executor}: {hz:.0f} certified poses/s, publish->pose p50 "
+        f"executor {executor}{' (reference paths)' if reference else ''}: {hz:.0f} certified "
+        "poses/s, publish->pose p50 "
         f"{lat['p50']:.3f} ms; {rounds} round trips in {wall:.1f} s (incl. start-up)",
         f"  {'stage':46s} {'us/round trip':>13s} {'calls/round':>11s}",
     ]
@@ -180,15 +185,15 @@ def profile(executor: str, seconds: float, overrides: dict | None = None) -> str
 
 
 @contextmanager
-def _reference_paths(node):
-    """The node on its reference paths: rclpy deserialisation of the keypoint cloud, the
+def _reference_paths():
+    """The stereo node on its reference paths: rclpy deserialisation of the keypoint cloud, the
     step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
     refilled paths must equal bit for bit)."""
     import numpy as np
 
     from autotight_ros.estimators import pixel_consistency as pc
     from autotight_ros.nodes import stereo_localizer
-    from msg_adapters.estimates import diagnostic_array_from_estimate
+    from msg_adapters.estimates import CertificateMessages, diagnostic_array_from_estimate
 
     def stepwise(camera, landmarks, pixels, pose, max_iterations=pc.MAX_ITERATIONS, **kw):
         m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
@@ -197,14 +202,16 @@ def _reference_paths(node):
             camera, m, px, pose, max_iterations, kw["restart_above"], kw["delta"]
         )
 
-    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr)
+    def fresh(_self, *args, **kwargs):
+        return diagnostic_array_from_estimate(*args, **kwargs)
+
+    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build)
     pc.refine, stereo_localizer.cloud_view_from_cdr = stepwise, lambda _b: None
-    node._certificates.build = lambda *a, **kw: diagnostic_array_from_estimate(*a, **kw)
+    CertificateMessages.build = fresh  # type: ignore[method-assign]
     try:
         yield
     finally:
-        pc.refine, stereo_localizer.cloud_view_from_cdr = saved
-        del node._certificates.build
+        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build = saved
 
 
 def callback_ab(poses: int, block: int = 20) -> str:
@@ -253,7 +260,7 @@ def callback_ab(poses: int, block: int = 20) -> str:
         for k, raw in enumerate(raws):
             reference = (k // block) % 2 == 0
             if reference:
-                with _reference_paths(node):
+                with _reference_paths():
                     t0 = time.thread_time()
                     node._solve_now(raw)
                     dt = time.thread_time() - t0
@@ -287,12 +294,17 @@ def main(argv: list[str] | None = None) -> int:
         "deserialisation, step-wise pixel check, fresh certificate) against the shipped ones, "
         "interleaved over POSES direct calls",
     )
+    ap.add_argument(
+        "--reference",
+        action="store_true",
+        help="run the closed loop on the reference paths of --callback-ab",
+    )
     args = ap.parse_args(argv)
     if args.callback_ab:
         print(callback_ab(args.callback_ab))
         return 0
     for ex in args.executor or EXECUTORS:
-        print(profile(ex, args.seconds))
+        print(profile(ex, args.seconds, reference=args.reference))
     print("pure (de)serialisation, us:")
     for name, us in serialization_us().items():
         print(f"  {name:46s} {us:8.1f}")
