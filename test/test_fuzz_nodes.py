@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from node_harness import CAMERA, NodeHarness, range_scene, stereo_scene
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message, serialize_message
 
 from autotight_ros.nodes.range_localizer import RangeLocalizerNode
 from autotight_ros.nodes.stereo_localizer import STEREO_PARAMS, StereoLocalizerNode
@@ -41,7 +42,9 @@ MIN_LANDMARKS = next(p.default for p in STEREO_PARAMS if p.name == "min_measurem
 
 @dataclass
 class Recorder:
-    """Wraps a node's publishers: every published certificate and pose is kept (and still sent)."""
+    """Wraps a node's publishers: every published certificate and pose is kept as a subscriber
+    receives it (a copy through its serialisation: the node may refill a message object it
+    published) and still sent."""
 
     certificates: list = field(default_factory=list)
     poses: list = field(default_factory=list)
@@ -52,9 +55,10 @@ class Recorder:
             real = pub.publish
 
             def publish(msg, real=real, store=store):
-                store.append(msg)
+                copy = deserialize_message(serialize_message(msg), type(msg))
+                store.append(copy)
                 if store is self.poses:
-                    self._check_trusted(msg)
+                    self._check_trusted(copy)
                 real(msg)
 
             pub.publish = publish
