@@ -29,18 +29,19 @@ from .config import SuiteConfig
 class Accumulator:
     """Seconds and calls per label; :meth:`wrap` times a function under a label."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
 
     def wrap(self, label: str | Callable, fn: Callable) -> Callable:
         def timed(*args, **kwargs):
             name = label(*args) if callable(label) else label
-            t0 = time.perf_counter()
+            t0 = self.clock()
             try:
                 return fn(*args, **kwargs)
             finally:
-                self.seconds[name] += time.perf_counter() - t0
+                self.seconds[name] += self.clock() - t0
                 self.calls[name] += 1
 
         return timed
@@ -150,15 +151,19 @@ def serialization_us(repeats: int = 2000) -> dict[str, float]:
 
 
 def profile(
-    executor: str, seconds: float, overrides: dict | None = None, reference: bool = False
+    executor: str,
+    seconds: float,
+    overrides: dict | None = None,
+    reference: bool = False,
+    cpu: bool = False,
 ) -> str:
     from contextlib import nullcontext
 
     from .node_cases import node_benchmark
 
-    acc = Accumulator()
+    acc = Accumulator(time.thread_time if cpu else time.perf_counter)
     cfg = dataclasses.replace(SuiteConfig(), node_seconds=seconds, node_latency_samples=10)
-    with _reference_paths() if reference else nullcontext(), _patched(acc):
+    with reference_paths() if reference else nullcontext(), _patched(acc):
         t0 = time.perf_counter()
         result = node_benchmark(
             cfg, log=lambda _m: None, node_overrides=overrides, executor=executor
@@ -171,7 +176,8 @@ def profile(
         f"executor {executor}{' (reference paths)' if reference else ''}: {hz:.0f} certified "
         "poses/s, publish->pose p50 "
         f"{lat['p50']:.3f} ms; {rounds} round trips in {wall:.1f} s (incl. start-up)",
-        f"  {'stage':46s} {'us/round trip':>13s} {'calls/round':>11s}",
+        f"  {'stage' + (' (CPU time of the thread)' if cpu else ''):46s} {'us/round trip':>13s} "
+        f"{'calls/round':>11s}",
     ]
     for name in sorted(
         acc.seconds, key=lambda n: (not n.startswith("node") and not n.startswith("  "), n)
@@ -185,7 +191,7 @@ def profile(
 
 
 @contextmanager
-def _reference_paths():
+def reference_paths():
     """The stereo node on its reference paths: rclpy deserialisation of the keypoint cloud, the
     step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
     refilled paths must equal bit for bit)."""
@@ -217,7 +223,7 @@ def _reference_paths():
 def callback_ab(poses: int, block: int = 20) -> str:
     """CPU microseconds (thread time) of the keypoint callback, called directly on serialised
     clouds of the benchmark scene, alternating blocks of ``block`` poses between the reference
-    paths (:func:`_reference_paths`) and the shipped ones; both see the same load."""
+    paths (:func:`reference_paths`) and the shipped ones; both see the same load."""
     import tempfile
     from pathlib import Path
 
@@ -260,7 +266,7 @@ def callback_ab(poses: int, block: int = 20) -> str:
         for k, raw in enumerate(raws):
             reference = (k // block) % 2 == 0
             if reference:
-                with _reference_paths():
+                with reference_paths():
                     t0 = time.thread_time()
                     node._solve_now(raw)
                     dt = time.thread_time() - t0
@@ -299,12 +305,17 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="run the closed loop on the reference paths of --callback-ab",
     )
+    ap.add_argument(
+        "--cpu",
+        action="store_true",
+        help="stages in CPU time of the spinning thread (thread_time) instead of wall time",
+    )
     args = ap.parse_args(argv)
     if args.callback_ab:
         print(callback_ab(args.callback_ab))
         return 0
     for ex in args.executor or EXECUTORS:
-        print(profile(ex, args.seconds, reference=args.reference))
+        print(profile(ex, args.seconds, reference=args.reference, cpu=args.cpu))
     print("pure (de)serialisation, us:")
     for name, us in serialization_us().items():
         print(f"  {name:46s} {us:8.1f}")

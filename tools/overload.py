@@ -58,20 +58,31 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="fixed input rate [Hz] instead of --factor x the sustainable rate",
     )
+    ap.add_argument(
+        "--reference",
+        action="store_true",
+        help="the node on its reference paths (benchmarks.profile_node --callback-ab), for A/B",
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     seconds = 3.0 if args.quick else args.seconds
     if not seconds > 0 or not args.factor > 0 or not (args.publish_hz or 1.0) > 0:
         ap.error("--seconds, --factor and --publish-hz must be > 0")
-    result = run(
-        seconds,
-        args.factor,
-        args.rss_growth_mb,
-        args.latency_bound_ms,
-        trace_heap=not args.no_tracemalloc,
-        executor=args.executor,
-        publish_hz=args.publish_hz,
-    )
+    from contextlib import nullcontext
+
+    from benchmarks.profile_node import reference_paths
+
+    with reference_paths() if args.reference else nullcontext():
+        result = run(
+            seconds,
+            args.factor,
+            args.rss_growth_mb,
+            args.latency_bound_ms,
+            trace_heap=not args.no_tracemalloc,
+            executor=args.executor,
+            publish_hz=args.publish_hz,
+        )
+    result["reference_paths"] = bool(args.reference)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     brief = {k: v for k, v in result.items() if k != "samples"}
