@@ -40,11 +40,26 @@ def warm_up_wahba(estimator) -> float:
 
 
 def warm_up_stereo_front() -> None:
-    """Compile / load ``kernels.stereo_front`` (the stereo node's triangulation) on two rows."""
+    """Compile / load ``kernels.stereo_front`` (the stereo node's triangulation) on two rows,
+    and the fused pixel-space check (``kernels.pixel_refine.consistency_fit``) on six landmarks
+    seen from the identity pose."""
+    from autotight_ros.estimators.pixel_consistency import refine
     from autotight_ros.kernels.stereo_front import triangulate_weights
+    from autotight_ros.types import Pose, StereoCamera
 
     px = np.array([[700.0, 400.0, 650.0, 400.0], [600.0, 300.0, 590.0, 300.0]])
     triangulate_weights(px, 480.0, 480.0, 640.0, 360.0, 0.24, np.eye(3), 0.0)
+    cam = StereoCamera(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24)
+    pts = np.array([[x, y, 4.0 + 0.3 * x] for x in (-1.0, 0.0, 1.0) for y in (-0.5, 0.5)])
+    pixels = np.column_stack(
+        [
+            480.0 * pts[:, 0] / pts[:, 2] + 320.0,
+            480.0 * pts[:, 1] / pts[:, 2] + 240.0,
+            480.0 * (pts[:, 0] - 0.24) / pts[:, 2] + 320.0,
+            480.0 * pts[:, 1] / pts[:, 2] + 240.0,
+        ]
+    )
+    refine(cam, pts, pixels + 0.3, Pose(C=np.eye(3), t=np.zeros(3)), restart_above=1e9, delta=20.0)
 
 
 def warm_up_range(estimator) -> float:
