@@ -132,7 +132,8 @@ def test_point_map_lookup_by_bisection():
 
 def test_warm_ups_load_the_front_end_and_range_kernels():
     """The nodes' warm-ups (stereo: ``warm_up_wahba``, range: ``warm_up_range``) leave the stereo
-    front end and the range-only fix kernel compiled, so a first real message does not compile."""
+    front end, the fused pixel-space check and the range-only fix kernel compiled, so a first
+    real message does not compile."""
     import subprocess
     import sys
 
@@ -143,6 +144,8 @@ def test_warm_ups_load_the_front_end_and_range_kernels():
         "assert not r.certified_fix.signatures and not s.triangulate_weights.signatures\n"
         "warm_up_wahba(WahbaEstimator(EstimatorConfig()))\n"
         "assert s.triangulate_weights.signatures\n"
+        "from autotight_ros.kernels import pixel_refine as p\n"
+        "assert p.consistency_fit.signatures\n"
         "assert warm_up_range(RangeOnlyEstimator(EstimatorConfig())) > 0\n"
         "assert r.certified_fix.signatures\n"
     )
