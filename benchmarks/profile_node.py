@@ -8,6 +8,8 @@ and the driver's own callbacks. What is left of the round trip is the executor (
 DDS read + deserialisation, dispatch) and the transport; ``serialization_us`` gives the pure
 (de)serialisation cost of the messages (``rclpy.serialization``) for scale. Prints microseconds
 per round trip; ``--executor events|single_threaded|waitset`` picks the executor (default: all).
+``--callback-ab POSES``: the keypoint callback alone, its reference paths against the shipped
+ones, interleaved (CPU time, so that the two compare on a loaded machine).
 """
 
 from __future__ import annotations
@@ -27,18 +29,19 @@ from .config import SuiteConfig
 class Accumulator:
     """Seconds and calls per label; :meth:`wrap` times a function under a label."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
 
     def wrap(self, label: str | Callable, fn: Callable) -> Callable:
         def timed(*args, **kwargs):
             name = label(*args) if callable(label) else label
-            t0 = time.perf_counter()
+            t0 = self.clock()
             try:
                 return fn(*args, **kwargs)
             finally:
-                self.seconds[name] += time.perf_counter() - t0
+                self.seconds[name] += self.clock() - t0
                 self.calls[name] += 1
 
         return timed
@@ -54,6 +57,7 @@ def _patched(acc: Accumulator):
 
     from autotight_ros.estimators.stereo import StereoLocalizer
     from autotight_ros.nodes import frame_outputs, localizer_base, stereo_localizer
+    from msg_adapters.estimates import CertificateMessages
 
     patches = [
         (
@@ -73,8 +77,8 @@ def _patched(acc: Accumulator):
         ),
         (StereoLocalizer, "localize", lambda f: acc.wrap("  estimator (localize)", f)),
         (
-            localizer_base,
-            "diagnostic_array_from_estimate",
+            CertificateMessages,
+            "build",
             lambda f: acc.wrap("  build certificate DiagnosticArray", f),
         ),
         (localizer_base, "pose_msg_from_estimate", lambda f: acc.wrap("  build pose msg", f)),
@@ -146,12 +150,20 @@ def serialization_us(repeats: int = 2000) -> dict[str, float]:
     return out
 
 
-def profile(executor: str, seconds: float, overrides: dict | None = None) -> str:
+def profile(
+    executor: str,
+    seconds: float,
+    overrides: dict | None = None,
+    reference: bool = False,
+    cpu: bool = False,
+) -> str:
+    from contextlib import nullcontext
+
     from .node_cases import node_benchmark
 
-    acc = Accumulator()
+    acc = Accumulator(time.thread_time if cpu else time.perf_counter)
     cfg = dataclasses.replace(SuiteConfig(), node_seconds=seconds, node_latency_samples=10)
-    with _patched(acc):
+    with reference_paths() if reference else nullcontext(), _patched(acc):
         t0 = time.perf_counter()
         result = node_benchmark(
             cfg, log=lambda _m: None, node_overrides=overrides, executor=executor
@@ -161,9 +173,11 @@ def profile(executor: str, seconds: float, overrides: dict | None = None) -> str
     lat = result["node_latency_ms"]
     rounds = acc.calls["node keypoint callback (all below)"] or 1
     lines = [
-        f"executor {executor}: {hz:.0f} certified poses/s, publish->pose p50 "
+        f"executor {executor}{' (reference paths)' if reference else ''}: {hz:.0f} certified "
+        "poses/s, publish->pose p50 "
         f"{lat['p50']:.3f} ms; {rounds} round trips in {wall:.1f} s (incl. start-up)",
-        f"  {'stage':46s} {'us/round trip':>13s} {'calls/round':>11s}",
+        f"  {'stage' + (' (CPU time of the thread)' if cpu else ''):46s} {'us/round trip':>13s} "
+        f"{'calls/round':>11s}",
     ]
     for name in sorted(
         acc.seconds, key=lambda n: (not n.startswith("node") and not n.startswith("  "), n)
@@ -176,15 +190,132 @@ def profile(executor: str, seconds: float, overrides: dict | None = None) -> str
     return "\n".join(lines)
 
 
+@contextmanager
+def reference_paths():
+    """The stereo node on its reference paths: rclpy deserialisation of the keypoint cloud, the
+    step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
+    refilled paths must equal bit for bit)."""
+    import numpy as np
+
+    from autotight_ros.estimators import pixel_consistency as pc
+    from autotight_ros.nodes import stereo_localizer
+    from msg_adapters.estimates import CertificateMessages, diagnostic_array_from_estimate
+
+    def stepwise(camera, landmarks, pixels, pose, max_iterations=pc.MAX_ITERATIONS, **kw):
+        m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
+        px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
+        return pc._refine_stepwise(
+            camera, m, px, pose, max_iterations, kw["restart_above"], kw["delta"]
+        )
+
+    def fresh(_self, *args, **kwargs):
+        return diagnostic_array_from_estimate(*args, **kwargs)
+
+    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build)
+    pc.refine, stereo_localizer.cloud_view_from_cdr = stepwise, lambda _b: None
+    CertificateMessages.build = fresh  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build = saved
+
+
+def callback_ab(poses: int, block: int = 20) -> str:
+    """CPU microseconds (thread time) of the keypoint callback, called directly on serialised
+    clouds of the benchmark scene, alternating blocks of ``block`` poses between the reference
+    paths (:func:`reference_paths`) and the shipped ones; both see the same load."""
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.nodes.harness import NodeRig
+    from autotight_ros.nodes.qos import output_qos
+    from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
+    from msg_adapters.keypoints import cloud_from_keypoints
+    from msg_adapters.stamps import sec_to_stamp
+
+    from .node_cases import _ros_environment, _scene
+
+    _ros_environment()
+    times: dict[str, list[float]] = {"reference": [], "shipped": []}
+    with tempfile.TemporaryDirectory() as tmp, NodeRig("waitset", namespace="") as rig:
+        insts, ids = _scene(SuiteConfig(), Path(tmp) / "map.yaml")
+        cam = insts[0].camera
+        node = rig.add(
+            StereoLocalizerNode,
+            parameters={
+                "map_file": str(Path(tmp) / "map.yaml"),
+                **{k: getattr(cam, k) for k in ("fu", "fv", "cu", "cv", "baseline")},
+                "pixel_sigma_u": cam.sigma_u,
+                "pixel_sigma_v": cam.sigma_v,
+            },
+        )
+        for kind, topic in ((PoseWithCovarianceStamped, "pose"), (DiagnosticArray, "certificate")):
+            rig.probe.create_subscription(kind, topic, lambda _m: None, output_qos(5))
+        raws = []
+        for k in range(poses + 2 * block):
+            cloud = cloud_from_keypoints(
+                ids[k % len(ids)], insts[k % len(insts)].pixels, float_type=np.float64
+            )
+            cloud.header.stamp = sec_to_stamp(1.0 + 1e-3 * k)
+            raws.append(serialize_message(cloud))
+        for k, raw in enumerate(raws):
+            reference = (k // block) % 2 == 0
+            if reference:
+                with reference_paths():
+                    t0 = time.thread_time()
+                    node._solve_now(raw)
+                    dt = time.thread_time() - t0
+            else:
+                t0 = time.thread_time()
+                node._solve_now(raw)
+                dt = time.thread_time() - t0
+            if k >= 2 * block:  # the first blocks warm both paths up
+                times["reference" if reference else "shipped"].append(dt * 1e6)
+        errors = node.counters.get("errors", 0)
+    lines = [f"keypoint callback, CPU us per pose ({poses} poses, blocks of {block}):"]
+    for name, values in times.items():
+        v = np.asarray(values)
+        lines.append(f"  {name:10s} median {np.median(v):8.1f}  mean {v.mean():8.1f}  n {len(v)}")
+    lines.append(f"  errors counted by the node: {errors}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.profile_node", description=__doc__.split("\n")[0]
     )
     ap.add_argument("--executor", choices=EXECUTORS, action="append")
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument(
+        "--callback-ab",
+        type=int,
+        metavar="POSES",
+        default=0,
+        help="instead: the keypoint callback's CPU time on its reference paths (rclpy "
+        "deserialisation, step-wise pixel check, fresh certificate) against the shipped ones, "
+        "interleaved over POSES direct calls",
+    )
+    ap.add_argument(
+        "--reference",
+        action="store_true",
+        help="run the closed loop on the reference paths of --callback-ab",
+    )
+    ap.add_argument(
+        "--cpu",
+        action="store_true",
+        help="stages in CPU time of the spinning thread (thread_time) instead of wall time",
+    )
     args = ap.parse_args(argv)
+    if args.callback_ab:
+        print(callback_ab(args.callback_ab))
+        return 0
     for ex in args.executor or EXECUTORS:
-        print(profile(ex, args.seconds))
+        print(profile(ex, args.seconds, reference=args.reference, cpu=args.cpu))
     print("pure (de)serialisation, us:")
     for name, us in serialization_us().items():
         print(f"  {name:46s} {us:8.1f}")
