@@ -61,6 +61,21 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
             min_trusted_measurements=int(
                 params.get("min_trusted_measurements", EstimatorConfig.min_trusted_measurements)
             ),
+            max_position_error_m=float(params.get("max_position_error_m", 0.0)) or float("inf"),
+            error_bound_sigmas=float(
+                params.get("error_bound_sigmas", EstimatorConfig.error_bound_sigmas)
+            ),
+            range_subset_check=bool(
+                params.get("range_subset_check", EstimatorConfig.range_subset_check)
+            ),
+            **{
+                k: float(params.get(k, 0.0))
+                for k in (
+                    "calib_sigma_focal_px",
+                    "calib_sigma_principal_px",
+                    "calib_sigma_baseline_m",
+                )
+            },
         )
     except ValueError as err:
         raise EstimatorSetupError(f"estimator parameters: {err}") from err

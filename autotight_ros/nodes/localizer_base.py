@@ -164,6 +164,44 @@ def common_params(map_topic: str, min_measurements: int, qos_depth: int) -> list
             at_most=100_000,
         ),
         Param(
+            "max_position_error_m",
+            _no_limit_as_zero(est.max_position_error_m),
+            "stereo: trusted only when error_bound_sigmas published position sigmas (widest "
+            "axis) fit within this distance [m] (docs/trust.md); 0: no limit",
+            at_least=0.0,
+        ),
+        Param(
+            "error_bound_sigmas",
+            est.error_bound_sigmas,
+            "stereo: sigmas of the max_position_error_m test",
+            greater_than=0.0,
+        ),
+        Param(
+            "calib_sigma_focal_px",
+            est.calib_sigma_focal_px,
+            "stereo: declared 1-sigma uncertainty of the focal length fu = fv [px]; enters "
+            "the covariance and the pixel-space test (docs/trust.md); 0: exact",
+            at_least=0.0,
+        ),
+        Param(
+            "calib_sigma_principal_px",
+            est.calib_sigma_principal_px,
+            "stereo: ... of the principal point cu, cv [px]; 0: exact",
+            at_least=0.0,
+        ),
+        Param(
+            "calib_sigma_baseline_m",
+            est.calib_sigma_baseline_m,
+            "stereo: ... of the baseline [m]; 0: exact",
+            at_least=0.0,
+        ),
+        Param(
+            "range_subset_check",
+            est.range_subset_check,
+            "range: a trusted fix is tested against every other subset explanation of the "
+            "window (swapped anchors; docs/trust.md)",
+        ),
+        Param(
             "max_solve_ms",
             0.0,
             "time budget of one solve [ms]; 0: no limit, else at least "
