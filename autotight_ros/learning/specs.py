@@ -13,6 +13,9 @@
 - ``range-only``: :class:`~autotight_ros.problems.range_only.RangeOnlyLifter` with lifting z (eq 27)
   or y (eq 28), N = 3 positions, N_m = 10 anchors, noise 1e-2, unit cube; groups
   ``{h, x_0}, {h, s_0}, {h, x_0, s_0}`` (s = z or y).
+- ``rppr``: robust (TLS) point-point registration (VI-D, eq 42-43) with the lifting
+  ``z_i = w_i theta`` (:mod:`autotight_ros.problems.registration_tls`), N = 4, one outlier,
+  noise 1e-2 (outliers 1e0), the six groups of table II, target cost-tightness.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import WahbaLifter
 from autotight_ros.types import Pose, WahbaMeasurements
 
-PROBLEMS = ("wahba", "range-only", "point-line", "stereo-2d", "range-tls")
+PROBLEMS = ("wahba", "range-only", "point-line", "stereo-2d", "range-tls", "rppr")
 #: Side of the cube that range-only positions and anchors are drawn from when learning. A unit
 #: cube keeps Q well scaled (with the lifter's default 10 m box, |Q| ~ 1e5 q_hat and Clarabel's
 #: SDP answers are off by more than the 0.1 % RDG threshold). The templates are scale-free, and
@@ -202,4 +205,48 @@ def make_spec(
                 "cbar2": lifter.cbar2,
             },
         )
+    if problem == "rppr":
+        return _rppr_spec(lifting, n_landmarks, noise)
     raise ValueError(f"unknown problem {problem!r}; choose one of {PROBLEMS}")
+
+
+def _rppr_spec(lifting: str | None, n_landmarks: int | None, noise: float | None) -> LearningSpec:
+    """Robust point-point registration (table II/III row rPPR)."""
+    from autotight_ros.problems.registration_tls import (
+        RegistrationTLSLifter,
+        tls_registration_solve,
+    )
+
+    if lifting not in (None, ""):
+        raise ValueError("rppr has no lifting option (z_i = w_i theta)")
+    n = n_landmarks or 4
+    sigma = 1e-2 if noise is None else noise
+    if n < 4:
+        raise ValueError("rppr needs at least 4 matches (3 inliers and an outlier)")
+    lifter = RegistrationTLSLifter(n_points=n)
+    th = ("h", "t", "c")
+    groups = [
+        th,
+        th + ("w_0",),
+        th + ("z_0",),
+        th + ("w_0", "w_1"),
+        th + ("w_0", "z_0"),
+        th + ("z_0", "z_1"),
+    ]
+    return LearningSpec(
+        problem="rppr",
+        lifting=None,
+        lifter=lifter,
+        groups=[VariableGroup(g) for g in groups],
+        simulate=lambda rng: lifter.simulate(rng, noise=sigma, n_outliers=1, outlier_noise=1.0),
+        local_solve=lambda meas, init: tls_registration_solve(lifter, meas, init),
+        setup_info={
+            "n_landmarks": n,
+            "n_outliers": 1,
+            "noise": sigma,
+            "outlier_noise": 1.0,
+            "beta": lifter.beta,
+            "box": lifter.box,
+        },
+        target="cost",
+    )
