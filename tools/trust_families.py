@@ -126,36 +126,51 @@ def run_stereo(
                     loc.config = dataclasses.replace(loc.config, **overrides)
                 est = loc.estimator
                 e = loc.localize(ids, px)
-                row["scenes"] += 1
-                if not (e.ok and e.pose is not None):
-                    continue
-                row["poses"] += 1
-                row["certified"] += bool(e.certified)
-                if not e.trusted:
-                    _count_reason(row, e)
-                    continue
-                row["trusted"] += 1
-                err = e.pose.position - pose.position
+                position = None if e.pose is None else e.pose.position
                 cov = None if e.covariance is None else e.covariance[:3, :3]
-                wrong, sig = _wrong(err, cov)
-                if wrong:
-                    row["wrong_trusted"] += 1
-                    row["wrong_trusted_over_5_sigma"] += sig > WRONG_SIGMAS
-                    row["worst"].append(
-                        {
-                            "error_m": float(np.linalg.norm(err)),
-                            "sigmas": sig,
-                            "landmarks": len(pts),
-                            "swapped": swapped,
-                            "chi2": float(e.chi2),
-                            "pixel_lr": float(e.pixel_lr),
-                        }
-                    )
-            row["worst"] = sorted(row["worst"], key=lambda w: -w["error_m"])[:5]
-            row["trusted_fraction"] = row["trusted"] / max(row["scenes"], 1)
-            out[f"{family} {z0:g}-{z1:g} m"] = row
+                _tally(
+                    row,
+                    e,
+                    position,
+                    pose.position,
+                    cov,
+                    {
+                        "landmarks": len(pts),
+                        "swapped": swapped,
+                        "chi2": float(e.chi2),
+                        "pixel_lr": float(e.pixel_lr),
+                    },
+                )
+            out[f"{family} {z0:g}-{z1:g} m"] = _finish(row)
             print("stereo", family, f"{z0:g}-{z1:g} m", json.dumps(row), flush=True)
     return out
+
+
+def _tally(row: dict, e, position, truth, cov, details: dict) -> None:
+    """Count one estimate into ``row``: scenes, poses, certified, trusted, the refusal reason,
+    and a trusted-and-wrong pose (``_wrong``) with ``details`` among the worst."""
+    row["scenes"] += 1
+    if not (e.ok and position is not None):
+        return
+    row["poses"] += 1
+    row["certified"] += bool(e.certified)
+    if not e.trusted:
+        _count_reason(row, e)
+        return
+    row["trusted"] += 1
+    err = np.asarray(position, dtype=float) - truth
+    wrong, sig = _wrong(err, cov)
+    if wrong:
+        row["wrong_trusted"] += 1
+        row["wrong_trusted_over_5_sigma"] += sig > WRONG_SIGMAS
+        row["worst"].append({"error_m": float(np.linalg.norm(err)), "sigmas": sig} | details)
+
+
+def _finish(row: dict) -> dict:
+    """The five worst trusted-and-wrong poses, largest error first, and the trusted fraction."""
+    row["worst"] = sorted(row["worst"], key=lambda w: -w["error_m"])[:5]
+    row["trusted_fraction"] = row["trusted"] / max(row["scenes"], 1)
+    return row
 
 
 def run_range(scenes: int, rng, subset_check: bool = False) -> dict:
@@ -186,33 +201,20 @@ def run_range(scenes: int, rng, subset_check: bool = False) -> dict:
                 ),
             )
             e = loc.localize(ids, r, sigmas=np.full(na, RANGE_SIGMA))
-            row["scenes"] += 1
-            if not (e.ok and e.position is not None):
-                continue
-            row["poses"] += 1
-            row["certified"] += bool(e.certified)
-            if not e.trusted:
-                _count_reason(row, e)
-                continue
-            row["trusted"] += 1
-            err = np.asarray(e.position, dtype=float) - x
-            wrong, sig = _wrong(err, e.covariance)
-            if wrong:
-                row["wrong_trusted"] += 1
-                row["wrong_trusted_over_5_sigma"] += sig > WRONG_SIGMAS
-                row["worst"].append(
-                    {
-                        "error_m": float(np.linalg.norm(err)),
-                        "sigmas": sig,
-                        "anchors": na,
-                        "swapped": swapped,
-                        "outlier_ids": [int(i) for i in e.outlier_ids],
-                        "robust": e.robust,
-                    }
-                )
-        row["worst"] = sorted(row["worst"], key=lambda w: -w["error_m"])[:5]
-        row["trusted_fraction"] = row["trusted"] / max(row["scenes"], 1)
-        out[f"{family} 6-8 anchors"] = row
+            _tally(
+                row,
+                e,
+                e.position,
+                x,
+                e.covariance,
+                {
+                    "anchors": na,
+                    "swapped": swapped,
+                    "outlier_ids": [int(i) for i in e.outlier_ids],
+                    "robust": e.robust,
+                },
+            )
+        out[f"{family} 6-8 anchors"] = _finish(row)
         print("range", family, json.dumps(row), flush=True)
     return out
 
