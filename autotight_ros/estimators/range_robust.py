@@ -179,7 +179,8 @@ class RobustRangeLocalizer:
         add_position_floor(est, self.config.position_sigma_m)
         if self.config.max_error_m > 0.0 and est.trusted:
             self._error_gate(est, anchor_ids, ranges, sigmas)
-        if self.config.enabled:  # another subset consistent elsewhere: not trusted (trust.py)
+        if self.config.enabled and self.base.config.range_subset_check:
+            # another subset consistent elsewhere: not trusted (trust.py)
             trust.assess_range_subsets(est, self, anchor_ids, ranges, sigmas)
         return est
 

@@ -496,11 +496,8 @@ def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -
     trusted fix is widened to hold it (``+ d d^T``, d the difference of the two positions, as for
     the stereo planar twin) and the fix stays trusted only when the 99 % ellipse of the widened
     covariance lies within ``max_error_m`` (the consensus' gate; without that gate: not
-    trusted). The reason names the other subset. ``localizer``: a ``RobustRangeLocalizer``; only
-    when its estimator configuration has ``range_subset_check`` (default off)."""
-    base = getattr(localizer, "base", None)
-    if not bool(getattr(getattr(base, "config", None), "range_subset_check", False)):
-        return est
+    trusted). The reason names the other subset. ``localizer``: a ``RobustRangeLocalizer``; it
+    calls this when its estimator configuration has ``range_subset_check`` (default off)."""
     if not est.trusted or sigmas is None or est.position is None:
         return est
     try:
