@@ -18,7 +18,8 @@ than 0.5 m from the truth or more than 5 published position sigmas
 trusted, wrong trusted (with the worst cases).
 
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
-[--max-position-error M] [--range-subset-check] [--max-distance D]
+[--max-position-error M] [--range-subset-check] [--max-distance D] [--conf-radius]
+[--conf-max-pos M] [--conf-max-rot D] [--focal-error F] [--calib-sigma-focal PX]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -106,17 +107,25 @@ def _count_reason(row: dict, e) -> None:
 
 
 def run_stereo(
-    scenes: int, rng, width_m: tuple[float, float], overrides: dict | None = None, bins=STEREO_BINS
+    scenes: int,
+    rng,
+    width_m: tuple[float, float],
+    overrides: dict | None = None,
+    bins=STEREO_BINS,
+    focal_error: float = 0.0,
 ) -> dict:
     """Tag-wall families per distance bin; ``overrides``: EstimatorConfig fields replaced in the
-    node's configuration (e.g. ``max_position_error_m``, the calibration sigmas)."""
+    node's configuration (e.g. ``max_position_error_m``, the calibration sigmas);
+    ``focal_error``: the pixels come from a camera whose focal length is ``1 + focal_error``
+    times the nominal one (the localizer keeps the nominal camera)."""
+    pix_cam = dataclasses.replace(CAM, fu=CAM.fu * (1 + focal_error), fv=CAM.fv * (1 + focal_error))
     params = _defaults(STEREO_PARAMS)
     out, est = {}, None
     for z0, z1 in bins:
         for family in ("right", "swapped"):
             row = _row()
             for _ in range(scenes):
-                pose, pts, px = tag_wall(rng, z0, z1, width_m)
+                pose, pts, px = tag_wall(rng, z0, z1, width_m, pix_cam)
                 swapped = []
                 if family == "swapped":
                     pts, swapped = swap_two(rng, pts)
@@ -139,6 +148,8 @@ def run_stereo(
                         "swapped": swapped,
                         "chi2": float(e.chi2),
                         "pixel_lr": float(e.pixel_lr),
+                        "conf_radius_pos_m": float(e.conf_radius_pos_m),
+                        "conf_radius_rot_deg": float(e.conf_radius_rot_deg),
                     },
                 )
             out[f"{family} {z0:g}-{z1:g} m"] = _finish(row)
@@ -160,6 +171,16 @@ def _tally(row: dict, e, position, truth, cov, details: dict) -> None:
     row["trusted"] += 1
     err = np.asarray(position, dtype=float) - truth
     wrong, sig = _wrong(err, cov)
+    if "conf_radius_pos_m" in details and math.isfinite(details["conf_radius_pos_m"]):
+        # per trusted pose: (conf pos, conf rot, error m, wrong): the gate's table (_conf_table)
+        row.setdefault("conf", []).append(
+            [
+                details["conf_radius_pos_m"],
+                details["conf_radius_rot_deg"],
+                float(np.linalg.norm(err)),
+                bool(wrong),
+            ]
+        )
     if wrong:
         row["wrong_trusted"] += 1
         row["wrong_trusted_over_5_sigma"] += sig > WRONG_SIGMAS
@@ -170,7 +191,34 @@ def _finish(row: dict) -> dict:
     """The five worst trusted-and-wrong poses, largest error first, and the trusted fraction."""
     row["worst"] = sorted(row["worst"], key=lambda w: -w["error_m"])[:5]
     row["trusted_fraction"] = row["trusted"] / max(row["scenes"], 1)
+    if "conf" in row:
+        c = np.array(row["conf"], dtype=float).reshape(-1, 4)
+        row["conf_summary"] = {
+            "median_pos_m": float(np.median(c[:, 0])),
+            "median_rot_deg": float(np.median(c[:, 1])),
+            "error_outside_pos_radius": int(np.sum(c[:, 2] > c[:, 0])),
+        }
     return row
+
+
+#: (conf_radius_max_pos_m, conf_radius_max_rot_deg) pairs tabulated by ``--conf-radius``
+CONF_LIMITS = ((0.25, 3.0), (0.5, 5.0), (1.0, 10.0), (2.0, 20.0), (5.0, 45.0))
+
+
+def _conf_table(rows: dict) -> dict:
+    """Per family: trusted and trusted-and-wrong poses if the gate were at each of
+    :data:`CONF_LIMITS` (from the recorded radii of the trusted poses without the gate)."""
+    out = {}
+    for name, row in rows.items():
+        c = np.array(row.get("conf", []), dtype=float).reshape(-1, 4)
+        out[name] = {
+            f"{lp:g} m / {lr:g} deg": {
+                "trusted": int(np.sum((c[:, 0] <= lp) & (c[:, 1] <= lr))),
+                "wrong": int(np.sum((c[:, 0] <= lp) & (c[:, 1] <= lr) & (c[:, 3] > 0))),
+            }
+            for lp, lr in CONF_LIMITS
+        }
+    return out
 
 
 def run_range(scenes: int, rng, subset_check: bool = False) -> dict:
@@ -242,6 +290,20 @@ def main(argv=None) -> int:
         "--max-distance", type=float, default=15.0, help="skip stereo bins starting beyond [m]"
     )
     ap.add_argument(
+        "--conf-radius",
+        action="store_true",
+        help="compute the confidence radius of every stereo pose (always_conf_radius) and "
+        "tabulate trusted / wrong at the gate limits CONF_LIMITS",
+    )
+    ap.add_argument("--conf-max-pos", type=float, default=None, help="conf_radius_max_pos_m")
+    ap.add_argument("--conf-max-rot", type=float, default=None, help="conf_radius_max_rot_deg")
+    ap.add_argument(
+        "--focal-error", type=float, default=0.0, help="pixels from a focal length x (1 + F)"
+    )
+    ap.add_argument(
+        "--calib-sigma-focal", type=float, default=None, help="calib_sigma_focal_px declared"
+    )
+    ap.add_argument(
         "--out",
         type=Path,
         default=Path(__file__).resolve().parent / "results" / "trust_families.json",
@@ -258,8 +320,20 @@ def main(argv=None) -> int:
         over = {}
         if args.max_position_error is not None:
             over["max_position_error_m"] = args.max_position_error or math.inf
+        if args.conf_radius:
+            over["always_conf_radius"] = True
+        if args.conf_max_pos is not None:
+            over["conf_radius_max_pos_m"] = args.conf_max_pos or math.inf
+        if args.conf_max_rot is not None:
+            over["conf_radius_max_rot_deg"] = args.conf_max_rot or math.inf
+        if args.calib_sigma_focal is not None:
+            over["calib_sigma_focal_px"] = args.calib_sigma_focal
         bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
-        doc["stereo"] = run_stereo(args.scenes, rng, tuple(args.width), over, bins)
+        doc["stereo"] = run_stereo(
+            args.scenes, rng, tuple(args.width), over, bins, args.focal_error
+        )
+        if args.conf_radius:
+            doc["conf_gate"] = _conf_table(doc["stereo"])
     if not args.skip_range:
         doc["range"] = run_range(args.scenes, rng, args.range_subset_check)
     doc["seconds"] = time.time() - t0

@@ -31,7 +31,8 @@ from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.geometry.stereo import project
 from autotight_ros.kernels import range_consensus as _consensus
 from autotight_ros.problems.wahba import condition_wahba, wahba_cost_matrix
-from autotight_ros.sdp.confidence import block_confidence_radii
+from autotight_ros.sdp.conditioning import q_scale_of
+from autotight_ros.sdp.confidence import linear_confidence_bounds
 from autotight_ros.sdp.radius import rotation_radius_deg
 from autotight_ros.types import Estimate, Pose, WahbaMeasurements
 
@@ -93,7 +94,12 @@ def wahba_confidence_radius(
 ) -> tuple[float, float]:
     """(conf_radius_pos_m, conf_radius_rot_deg) of a Wahba estimate: every pose whose Wahba cost
     is within ``delta`` of the estimate's lies within these of it (docs/certificate-radius.md,
-    "Confidence radius"). (inf, inf) when nothing can be proved."""
+    "Confidence radius"). (inf, inf) when nothing can be proved.
+
+    Three linear maps of ``d = x - x_hat`` are bounded (Corollary 2, multipliers of the
+    redundancy family chosen for them): ``|dC|_F``, ``|dt|`` and the first-order position change
+    ``C_hat^T dt + dC^T u``; since ``p = s C^T (u + t) + m_bar`` (u = the estimate's conditioned
+    translation), ``|dp| <= s (|C_hat^T dt + dC^T u| + |dC|_F |dt|)``."""
     if est.pose is None:
         return math.inf, math.inf
     cm, cond = condition_wahba(meas)
@@ -102,16 +108,52 @@ def wahba_confidence_radius(
     points = cm.points + pose_c.t
     Q = wahba_cost_matrix(cm.landmarks, points, 0.5 * (cm.weights + np.swapaxes(cm.weights, 1, 2)))
     x = np.concatenate([pose_c.C.T.reshape(9), np.zeros(3), [1.0]])
+    u = np.asarray(pose_c.t, dtype=float).reshape(3)
+    maps = _wahba_maps(pose_c.C, u)
     try:
         bound = _wahba_norm_bound(Q)
-        r_c, r_t = block_confidence_radii(
-            _wahba_certifier(estimator, meas), Q, x, delta, bound, (range(9), range(9, 12))
+        certifier = _wahba_certifier(estimator, meas)
+        B = float(bound(float(x @ Q @ x) + delta))
+
+        def fallback():
+            return _certified_multipliers(certifier, Q, x, B)
+
+        r_c, r_t, r_l = linear_confidence_bounds(
+            certifier.constraints,
+            Q,
+            x,
+            certifier.h_index,
+            delta,
+            B,
+            maps,
+            objective=np.vstack([maps[2], maps[0] * max(float(np.linalg.norm(u)), 1.0)]),
+            fallback=fallback,
         )
     except (np.linalg.LinAlgError, ValueError, ArithmeticError):
         return math.inf, math.inf
-    # p = s C^T u + m_bar (u = t'' + t'): |dp| <= s (|du| + |dC|_F |u|)
-    u = float(np.linalg.norm(pose_c.t))
-    return cond.scale * (r_t + r_c * u), rotation_radius_deg(r_c)
+    return cond.scale * (r_l + r_c * r_t), rotation_radius_deg(r_c)
+
+
+def _wahba_maps(C: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(E_C, E_t, L) over x = [vec(C) (columns), t, h]: ``E_C d = vec(dC)``, ``E_t d = dt``,
+    ``L d = C^T dt + dC^T u`` (the first-order change of ``C^T (u + t)``)."""
+    eye = np.eye(13)
+    L = np.zeros((3, 13))
+    for j in range(3):
+        L[j, 3 * j : 3 * j + 3] = u  # (dC^T u)_j = column j of dC . u
+    L[:, 9:12] = np.asarray(C, dtype=float).T
+    return eye[:9], eye[9:12], L
+
+
+def _certified_multipliers(certifier, Q: np.ndarray, x: np.ndarray, B: float):
+    """Conditioned multipliers (A0 first, as ``constraints.mats``) of a certificate of x, or
+    None (the fallback of :func:`linear_confidence_bounds`: a second certificate, slow)."""
+    cert = certifier.certify(Q, x, lambda: B, use_sdp=False, x_is_lift=True)
+    if cert.inconsistent or cert.lam is None or not math.isfinite(cert.rho):
+        return None
+    cons = certifier.constraints
+    lam = np.asarray(cert.lam, dtype=float).reshape(-1)
+    return np.concatenate([[float(cert.rho)], lam[cons.kept]]) * cons.norms / q_scale_of(Q)
 
 
 def decide(
@@ -322,6 +364,20 @@ def calibration_terms(
     return 0.5 * (cov + cov.T), max(drop, 0.0)
 
 
+def calibration_widened(
+    pos_m: float, rot_deg: float, calib_cov: np.ndarray, delta: float
+) -> tuple[float, float]:
+    """Confidence radii widened by a declared calibration uncertainty: the region of poses within
+    ``delta`` for some calibration theta with ``theta^T S_t^-1 theta <= delta`` is, to first order,
+    the region at the nominal calibration moved by ``G theta`` (:func:`calibration_terms`), so each
+    radius grows by ``sqrt(delta lambda_max(G S_t G^T))`` of its block (position [m], rotation).
+    First order in theta: this term is not part of the certified bound (docs/trust.md)."""
+    P = 0.5 * (calib_cov + calib_cov.T)
+    grow_p = math.sqrt(max(delta * float(np.linalg.eigvalsh(P[:3, :3])[-1]), 0.0))
+    grow_r = math.degrees(math.sqrt(max(delta * float(np.linalg.eigvalsh(P[3:, 3:])[-1]), 0.0)))
+    return pos_m + grow_p, min(rot_deg + grow_r, 180.0)
+
+
 def assess_stereo(
     est: Estimate, meas: WahbaMeasurements, localizer, ids, pixels, outlier_ids
 ) -> Estimate:
@@ -347,6 +403,7 @@ def assess_stereo(
     fit = pixel_consistency.refine(
         camera, landmarks[use], px[use], est.pose, restart_above=bound, delta=lr_bound
     )
+    calib = None
     if fit.pose is None:
         est.chi2_dof = fit.dof
         est.chi2, est.consistent = math.inf, False
@@ -385,11 +442,15 @@ def assess_stereo(
         config.conf_radius_max_rot_deg
     )
     if est.certified and (gated or config.always_conf_radius):
-        # ~1 ms per pose (a second certificate); computed when a limit uses it or when asked
+        # computed when a limit uses it or when asked (docs/trust.md: its cost per pose)
         delta = confidence_delta(config.consistency_level, POSE_PARAMETERS)
         est.conf_radius_pos_m, est.conf_radius_rot_deg = wahba_confidence_radius(
             localizer.estimator, meas, est, delta
         )
+        if calib is not None:
+            est.conf_radius_pos_m, est.conf_radius_rot_deg = calibration_widened(
+                est.conf_radius_pos_m, est.conf_radius_rot_deg, calib[0], delta
+            )
     return decide(
         est,
         config.conf_radius_max_pos_m,

@@ -159,3 +159,172 @@ def trace_constraint(n: int, h: int, rotation: slice) -> np.ndarray:
     A[idx, idx] = 1.0
     A[h, h] = -float(len(idx)) / 3.0
     return A
+
+
+def family_basis(mats: np.ndarray, x: np.ndarray, rel_tol: float = 1e-9) -> tuple:
+    """(U, S, Vt, rank) of ``G = [M_k x]_k`` (n x K): the multipliers y with ``H x = 0`` are
+    ``y_min + Vt[rank:]^T mu`` (paper 000 eq 8: redundant constraints make them non-unique)."""
+    G = np.ascontiguousarray(mats @ x).T
+    U, S, Vt = np.linalg.svd(G, full_matrices=True)
+    rank = int(np.sum(S > rel_tol * (S[0] if len(S) else 0.0)))
+    return U, S, Vt, rank
+
+
+def min_norm_multipliers(Qn: np.ndarray, mats: np.ndarray, x: np.ndarray, basis) -> np.ndarray:
+    """Least-squares multipliers of ``(Qn + sum_k y_k M_k) x = 0`` (the KKT condition)."""
+    U, S, Vt, rank = basis
+    return -(Vt[:rank].T @ ((U[:, :rank].T @ (Qn @ x)) / S[:rank]))
+
+
+def refine_family(Hs: np.ndarray, Ns: np.ndarray, E: np.ndarray, iters: int) -> np.ndarray:
+    """mu minimising ``tr(E (Hs + sum_j mu_j N_j)^-1 E^T)`` (convex on the positive definite
+    cone) by damped Newton steps that keep the matrix positive definite; zeros when nothing is
+    gained. Any mu gives a valid bound (each N_j vanishes on the feasible set), this one a tight
+    one in the directions E."""
+    F = len(Ns)
+    mu = np.zeros(F)
+    if F == 0 or iters <= 0:
+        return mu
+
+    def objective(m: np.ndarray):
+        X = Hs + np.tensordot(m, Ns, 1)
+        try:
+            np.linalg.cholesky(X)
+        except np.linalg.LinAlgError:
+            return math.inf, X, None
+        Y = np.linalg.solve(X, E.T)
+        return float(np.sum(E.T * Y)), X, Y
+
+    f, X, Y = objective(mu)
+    if not math.isfinite(f):
+        return mu
+    for _ in range(iters):
+        NY = np.einsum("fij,jk->fik", Ns, Y)
+        g = -np.einsum("ik,fik->f", Y, NY)
+        n, m = Y.shape
+        XiNY = np.linalg.solve(X, NY.transpose(1, 0, 2).reshape(n, F * m))
+        XiNY = XiNY.reshape(n, F, m).transpose(1, 0, 2)
+        hess = 2.0 * np.einsum("fik,gik->fg", NY, XiNY)
+        try:
+            step = -np.linalg.solve(hess + 1e-12 * max(np.trace(hess), 1e-300) * np.eye(F), g)
+        except np.linalg.LinAlgError:
+            break
+        a = 1.0
+        while a > 1e-4:
+            f2, X2, Y2 = objective(mu + a * step)
+            if f2 < f:
+                break
+            a *= 0.5
+        else:
+            break
+        mu, f, X, Y = mu + a * step, f2, X2, Y2
+        if Y is None:
+            break
+    return mu
+
+
+#: Newton steps of :func:`refine_family` (the bound is within ~15 % of its optimum after 8 on
+#: 12-landmark stereo frames, docs/certificate-radius.md)
+FAMILY_STEPS = 8
+
+
+def linear_confidence_bounds(
+    constraints,
+    Q: np.ndarray,
+    x_hat: np.ndarray,
+    h_index: int,
+    delta: float,
+    B: float,
+    maps: tuple,
+    objective: np.ndarray | None = None,
+    steps: int = FAMILY_STEPS,
+    fallback: Callable[[], np.ndarray | None] | None = None,
+) -> tuple[float, ...]:
+    """Bounds on ``|E_j (x - x_hat)|`` for every feasible x with ``f(x) <= f(x_hat) + delta``,
+    one per linear map ``E_j`` (rows over the whole lifted vector; the h column is unused):
+    Corollary 2 of docs/certificate-radius.md with multipliers chosen here, without a second
+    certificate. ``constraints``: the conditioned set of a Certifier (``.mats`` with A0 first,
+    ``.norms``); ``B >= |x|^2`` for every such x. The multipliers are the least-squares solution
+    of ``H x_hat = 0`` moved within its redundancy family to minimise ``tr(E H_s^-1 E^T)`` for
+    ``E = objective`` (default: all maps stacked); ``fallback()`` may supply conditioned
+    multipliers where that H_s is not positive definite. All inf when nothing is proved."""
+    inf = tuple(math.inf for _ in maps)
+    Q = np.asarray(Q, dtype=float)
+    x = np.asarray(x_hat, dtype=float).reshape(-1)
+    if not (math.isfinite(delta) and delta >= 0 and math.isfinite(B)):
+        return inf
+    q_scale = q_scale_of(Q)
+    Qn = 0.5 * (Q + Q.T) / q_scale
+    mats = constraints.mats
+    n, h = len(x), int(h_index)
+    keep = np.array([i for i in range(n) if i != h])
+    Es = [np.asarray(E, dtype=float)[:, keep] for E in maps]
+    basis = family_basis(mats, x)
+    y = min_norm_multipliers(Qn, mats, x, basis)
+    null = basis[2][basis[3] :]
+    Hn = Qn + np.tensordot(y, mats, 1)
+    Hn = 0.5 * (Hn + Hn.T)
+    Hs = Hn[np.ix_(keep, keep)]
+    if not _positive_definite(Hs) and fallback is not None:
+        y_fb = fallback()
+        if y_fb is None:
+            return inf
+        y = np.asarray(y_fb, dtype=float)
+        Hn = Qn + np.tensordot(y, mats, 1)
+        Hn = 0.5 * (Hn + Hn.T)
+        Hs = Hn[np.ix_(keep, keep)]
+    if len(null) and steps > 0 and _positive_definite(Hs):
+        Ns = np.tensordot(null, mats, 1)
+        Ns = 0.5 * (Ns + np.swapaxes(Ns, 1, 2))[:, keep][:, :, keep]
+        Eo = np.vstack(Es) if objective is None else np.asarray(objective, float)[:, keep]
+        mu = refine_family(Hs, Ns, Eo, steps)
+        if np.any(mu != 0.0):
+            y = y + null.T @ mu
+            Hn = Qn + np.tensordot(y, mats, 1)
+            Hn = 0.5 * (Hn + Hn.T)
+    return _ellipsoid_bounds(
+        Hn, y, mats, constraints.norms, x, h, keep, delta / q_scale, q_scale, Q, B, Es
+    )
+
+
+def _positive_definite(X: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(X)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _ellipsoid_bounds(Hn, y, mats, norms, x, h, keep, delta_n, q_scale, Q, B, Es):
+    """Corollary 2 with the round-off allowances of :func:`block_confidence_radii`."""
+    inf = tuple(math.inf for _ in Es)
+    if not np.all(np.isfinite(Hn)):
+        return inf
+    n = len(x)
+    viol = (mats.reshape(len(mats) * n, n) @ x).reshape(len(mats), n) @ x
+    viol[0] -= 1.0 / norms[0]
+    scale_h = 1.0 + float(np.sum(np.abs(y)))
+    round_h = radius.DELTA_FACTOR * radius.EPS * scale_h
+    Hs = Hn[np.ix_(keep, keep)] - round_h * np.eye(len(keep))
+    bvec = (Hn @ x)[keep]
+    xn = math.sqrt(float(x @ x))
+    cost = float(x @ Q @ x)
+    rhs = (
+        delta_n
+        + float(np.abs(y) @ np.abs(viol))
+        + 2.0 * round_h * xn * (math.sqrt(B) + xn)
+        + radius.DELTA_FACTOR * radius.EPS * (abs(cost / q_scale) + abs(float(y[0])))
+    )
+    w, V = np.linalg.eigh(Hs)
+    if not w[0] > 0:
+        return inf
+    Hinv = (V / w) @ V.T
+    centre = Hinv @ bvec
+    rad2 = rhs + float(bvec @ centre)
+    if not rad2 >= 0:
+        return inf
+    out = []
+    for E in Es:
+        lam_max = float(np.linalg.eigvalsh(E @ Hinv @ E.T)[-1]) * (1.0 + 1e-9)
+        out.append(float(np.linalg.norm(E @ centre) + math.sqrt(rad2 * max(lam_max, 0.0))))
+    return tuple(out)

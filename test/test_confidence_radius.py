@@ -1,0 +1,164 @@
+"""The stereo confidence radius from first principles (docs/certificate-radius.md, "Confidence
+radius"): every pose whose Wahba cost is within delta of the estimate's, found here with the
+test's own cost, lies inside the published ``conf_radius_pos_m`` / ``conf_radius_rot_deg``; near a
+planar wall's second minimum as well; a radius scaled down is caught."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from autotight_ros.estimators import EstimatorConfig, StereoLocalizer, trust
+from autotight_ros.estimators.pixel_consistency import twin_start
+from autotight_ros.geometry.so3 import exp_so3, log_so3
+from autotight_ros.geometry.stereo import project
+from autotight_ros.types import PointMap, Pose, StereoCamera
+from autotight_ros.validation import trust_scenes as ts
+
+CAM = StereoCamera(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24, sigma_u=1.0, sigma_v=1.0)
+DELTA = trust.confidence_delta(0.999, 6)
+ALWAYS = EstimatorConfig(always_conf_radius=True)
+
+
+def _cost(meas, C, p):
+    """Wahba cost (paper 001 eq 16) of camera rotation C and position p: q_k = C (m_k - p)."""
+    e = (meas.landmarks - p) @ C.T - meas.points
+    W = 0.5 * (meas.weights + np.swapaxes(meas.weights, 1, 2))
+    return float(np.einsum("ki,kij,kj->", e, W, e))
+
+
+def _at(C, p, xi):
+    """The pose moved by the chart step xi = [dp, psi] (world position, right rotation)."""
+    return C @ exp_so3(xi[3:]), p + xi[:3]
+
+
+def _reach(meas, C, p, f_max, rng, n_dirs=40):
+    """(largest position distance [m], largest rotation angle [deg]) among poses of cost <=
+    f_max found by bisection along the principal directions of the local Hessian (chart
+    [dp, psi]) and random directions."""
+    f = lambda xi: _cost(meas, *_at(C, p, xi))
+    h, E = 1e-5, np.eye(6)
+    H = np.array(
+        [
+            [
+                (
+                    f(h * (E[i] + E[j]))
+                    - f(h * (E[i] - E[j]))
+                    - f(h * (E[j] - E[i]))
+                    + f(-h * (E[i] + E[j]))
+                )
+                / (4 * h * h)
+                for j in range(6)
+            ]
+            for i in range(6)
+        ]
+    )
+    Hi = np.linalg.inv(0.5 * (H + H.T))
+    _, Vp = np.linalg.eigh(Hi[:3, :3])
+    _, Vr = np.linalg.eigh(Hi[3:, 3:])
+    dirs = [Hi[:, :3] @ Vp[:, -1], Hi[:, 3:] @ Vr[:, -1]]
+    dirs += [Hi @ rng.normal(size=6) for _ in range(n_dirs)]
+    best_p = best_r = 0.0
+    for d0 in dirs:
+        for d in (d0, -d0):
+            lo, hi = 0.0, 1e-6 / max(np.linalg.norm(d), 1e-300)
+            while f(hi * d) <= f_max and hi < 1e6:
+                hi *= 2.0
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if f(mid * d) <= f_max else (lo, mid)
+            C2, p2 = _at(C, p, lo * d)
+            best_p = max(best_p, float(np.linalg.norm(p2 - p)))
+            best_r = max(best_r, math.degrees(float(np.linalg.norm(log_so3(C2 @ C.T)))))
+    return best_p, best_r
+
+
+def _frame(seed, n=12):
+    rng = np.random.default_rng(seed)
+    C = exp_so3(rng.normal(size=3) * 0.5)
+    t = rng.normal(size=3)
+    p_cam = np.column_stack(
+        [rng.uniform(-1.5, 1.5, n), rng.uniform(-1, 1, n), rng.uniform(2, 5, n)]
+    )
+    world = (p_cam + t) @ C
+    return world, project(CAM, p_cam) + rng.normal(size=(n, 4))
+
+
+def _solved(world, px, camera=CAM, config=ALWAYS):
+    ids = np.arange(len(world))
+    loc = StereoLocalizer(camera, PointMap(ids, world), config)
+    e = loc.localize(ids, px)
+    return e, loc.measurements(ids, px)[0]
+
+
+def _check(e, meas, seed):
+    C, p = e.pose.C, e.pose.position
+    f = _cost(meas, C, p)
+    return _reach(meas, C, p, f + DELTA, np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_every_pose_within_delta_is_inside_the_published_radius(seed):
+    e, meas = _solved(*_frame(seed))
+    assert e.certified and math.isfinite(e.conf_radius_pos_m)
+    reach_p, reach_r = _check(e, meas, seed)
+    assert reach_p <= e.conf_radius_pos_m and reach_r <= e.conf_radius_rot_deg
+    # nearly attained within the proof's slack (measured 0.26-0.35 in position): a bound scaled
+    # by 0.2 is below what the test reaches
+    assert reach_p > 0.2 * e.conf_radius_pos_m and reach_r > 0.2 * e.conf_radius_rot_deg
+
+
+def test_mutation_scaled_confidence_bound_is_caught(monkeypatch):
+    """The same first-principles check sees a confidence bound scaled by 0.2."""
+    real = trust.linear_confidence_bounds
+
+    def scaled(*args, **kw):
+        return tuple(0.2 * r for r in real(*args, **kw))
+
+    monkeypatch.setattr(trust, "linear_confidence_bounds", scaled)
+    e, meas = _solved(*_frame(1))
+    reach_p, reach_r = _check(e, meas, 1)
+    assert reach_p > e.conf_radius_pos_m or reach_r > e.conf_radius_rot_deg
+
+
+def _wahba_minimum(meas, start: Pose):
+    """Local minimum of the test's Wahba cost from ``start`` (scipy least squares on whitened
+    residuals): (C, p, cost)."""
+    W = 0.5 * (meas.weights + np.swapaxes(meas.weights, 1, 2))
+    Lc = np.linalg.cholesky(W)
+
+    def res(xi):
+        C, p = _at(start.C, start.position, xi)
+        e = (meas.landmarks - p) @ C.T - meas.points
+        return np.einsum("kji,kj->ki", Lc, e).reshape(-1)
+
+    sol = least_squares(res, np.zeros(6), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    C, p = _at(start.C, start.position, sol.x)
+    return C, p, _cost(meas, C, p)
+
+
+def test_second_minimum_within_delta_is_inside_the_radius():
+    """Narrow tag walls 5-10 m away (the trust families): where the planar twin is a second
+    minimum of the Wahba cost within delta of the estimate's, it lies inside the published
+    radius (so a gate below its distance refuses the pose); at least one such scene occurs."""
+    rng = np.random.default_rng(4)
+    found = 0
+    for _ in range(40):
+        _, pts, px = ts.tag_wall(rng, 5.0, 10.0)
+        e, meas = _solved(pts, px, ts.CAM)
+        if not e.certified or e.pose is None:
+            continue
+        C, p = e.pose.C, e.pose.position
+        twin = twin_start(meas.landmarks, C, p)
+        if twin is None:
+            continue
+        C2, p2, f2 = _wahba_minimum(meas, twin)
+        dist = float(np.linalg.norm(p2 - p))
+        if dist > 0.05 and f2 <= _cost(meas, C, p) + DELTA:
+            found += 1
+            assert dist <= e.conf_radius_pos_m
+            gated = dataclasses.replace(ALWAYS, conf_radius_max_pos_m=0.5 * dist)
+            assert not _solved(pts, px, ts.CAM, gated)[0].trusted
+    assert found >= 1
