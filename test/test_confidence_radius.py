@@ -162,3 +162,32 @@ def test_second_minimum_within_delta_is_inside_the_radius():
             gated = dataclasses.replace(ALWAYS, conf_radius_max_pos_m=0.5 * dist)
             assert not _solved(pts, px, ts.CAM, gated)[0].trusted
     assert found >= 1
+
+
+def test_declared_focal_error_is_inside_the_radius():
+    """Pixels from a camera with a 3 % longer focal length, 12 landmarks 2-5 m: with the 3 %
+    declared (``calib_sigma_focal_px``), every trusted pose is within its confidence radius and
+    within 5 published sigmas; the radius is wider than without the declaration."""
+    true_cam = dataclasses.replace(CAM, fu=CAM.fu * 1.03, fv=CAM.fv * 1.03)
+    declared = dataclasses.replace(ALWAYS, calib_sigma_focal_px=0.03 * CAM.fu)
+    trusted = 0
+    for seed in range(12):
+        rng = np.random.default_rng(100 + seed)
+        C = exp_so3(rng.normal(size=3) * 0.5)
+        p = rng.normal(size=3)
+        p_cam = np.column_stack(
+            [rng.uniform(-1.5, 1.5, 12), rng.uniform(-1, 1, 12), rng.uniform(2, 5, 12)]
+        )
+        world = p_cam @ C + p
+        px = project(true_cam, p_cam) + rng.normal(size=(12, 4))
+        e, _ = _solved(world, px, CAM, declared)
+        plain, _ = _solved(world, px, CAM, ALWAYS)
+        if plain.certified and e.certified:
+            assert e.conf_radius_pos_m > plain.conf_radius_pos_m
+        if not e.trusted:
+            continue
+        trusted += 1
+        err = e.pose.position - p
+        assert np.linalg.norm(err) <= e.conf_radius_pos_m
+        assert float(err @ np.linalg.solve(e.covariance[:3, :3], err)) <= 25.0
+    assert trusted >= 9

@@ -3,7 +3,8 @@
 runs and starrynight under ``../shared/datasets``; writes JSON.
 
 Usage: ``tools/half_split_check.py [--datasets ../shared/datasets] [--max-frames 300]
-[--runs RUN ...] [--max-position-error M] [--skip-starrynight]
+[--runs RUN ...] [--max-position-error M] [--skip-starrynight] [--conf-radius]
+[--conf-max-pos M] [--conf-max-rot D]
 [--out tools/results/half_split.json]``.
 """
 
@@ -38,12 +39,28 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--skip-starrynight", action="store_true")
     ap.add_argument(
+        "--conf-radius",
+        action="store_true",
+        help="compute the confidence radius of every pose (always_conf_radius) and report it",
+    )
+    ap.add_argument(
+        "--conf-max-pos", type=float, default=0.0, help="conf_radius_max_pos_m (0: off)"
+    )
+    ap.add_argument(
+        "--conf-max-rot", type=float, default=0.0, help="conf_radius_max_rot_deg (0: off)"
+    )
+    ap.add_argument(
         "--out", type=Path, default=Path(__file__).resolve().parent / "results" / "half_split.json"
     )
     args = ap.parse_args(argv)
     out = {"command": "tools/half_split_check.py " + " ".join(argv or sys.argv[1:]), "runs": {}}
     t0 = time.time()
-    config = EstimatorConfig(max_position_error_m=args.max_position_error or math.inf)
+    config = EstimatorConfig(
+        max_position_error_m=args.max_position_error or math.inf,
+        always_conf_radius=args.conf_radius,
+        conf_radius_max_pos_m=args.conf_max_pos or math.inf,
+        conf_radius_max_rot_deg=args.conf_max_rot or math.inf,
+    )
     root = args.datasets / "starloc"
     if root.is_dir():
         runs = args.runs or [n for n, k in starloc.available_runs(root).items() if "stereo" in k]

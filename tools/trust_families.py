@@ -55,6 +55,7 @@ from autotight_ros.nodes.stereo_localizer import STEREO_PARAMS  # noqa: E402
 from autotight_ros.types import PointMap  # noqa: E402
 from autotight_ros.validation.trust_scenes import (  # noqa: E402
     CAM,
+    CONF_LIMITS,
     RANGE_SIGMA,
     WRONG_M,
     WRONG_SIGMAS,
@@ -199,10 +200,6 @@ def _finish(row: dict) -> dict:
             "error_outside_pos_radius": int(np.sum(c[:, 2] > c[:, 0])),
         }
     return row
-
-
-#: (conf_radius_max_pos_m, conf_radius_max_rot_deg) pairs tabulated by ``--conf-radius``
-CONF_LIMITS = ((0.25, 3.0), (0.5, 5.0), (1.0, 10.0), (2.0, 20.0), (5.0, 45.0))
 
 
 def _conf_table(rows: dict) -> dict:

@@ -19,6 +19,7 @@ from scipy.stats import chi2
 from autotight_ros.estimators import EstimatorConfig, StereoLocalizer
 from autotight_ros.estimators.pixel_consistency import chart_difference
 from autotight_ros.types import PointMap, Pose, StereoCamera
+from autotight_ros.validation.trust_scenes import CONF_LIMITS
 
 COVERAGE_LEVEL = 0.95
 
@@ -38,6 +39,7 @@ def half_split(
     n_frames = n_full = n_trusted = n_split = n_covered = 0
     d2s, off_trusted, err_trusted = [], 0, []
     n_split_trusted = n_covered_trusted = 0  # frames whose two halves are both trusted
+    conf: list[tuple[float, float, float]] = []  # trusted poses: conf radii, error (nan: no truth)
     for k, (ids, px, truth) in enumerate(frames):
         if max_frames is not None and k >= max_frames:
             break
@@ -45,12 +47,16 @@ def half_split(
         full = loc.localize(ids, px)
         n_full += bool(full.ok and full.pose is not None)
         n_trusted += bool(full.trusted)
+        err = math.nan
         if full.trusted and truth is not None:
             e = chart_difference(truth, full.pose)
-            err_trusted.append(float(np.linalg.norm(e[:3])))
+            err = float(np.linalg.norm(e[:3]))
+            err_trusted.append(err)
             if full.covariance is not None:
                 m2 = float(e @ np.linalg.solve(full.covariance, e))
                 off_trusted += bool(m2 > 25.0)  # Mahalanobis distance above 5
+        if full.trusted and math.isfinite(full.conf_radius_pos_m):
+            conf.append((full.conf_radius_pos_m, full.conf_radius_rot_deg, err))
         order = np.argsort(np.asarray(ids))
         if len(order) < 2 * min_half:
             continue
@@ -90,4 +96,21 @@ def half_split(
         "half_split_coverage_95_trusted_halves": n_covered_trusted / n_split_trusted
         if n_split_trusted
         else math.nan,
+    } | _conf_summary(conf)
+
+
+def _conf_summary(conf: list) -> dict:
+    """Confidence radii of the trusted poses (where computed: ``always_conf_radius``) and how
+    many would stay trusted at each gate of ``trust_scenes.CONF_LIMITS``."""
+    if not conf:
+        return {}
+    c = np.array(conf, dtype=float)
+    return {
+        "conf_radius_trusted_pos_m_p50_p95": [float(v) for v in np.percentile(c[:, 0], [50, 95])],
+        "conf_radius_trusted_rot_deg_p50_p95": [float(v) for v in np.percentile(c[:, 1], [50, 95])],
+        "conf_radius_trusted_error_outside": int(np.sum(c[:, 2] > c[:, 0])),
+        "trusted_at_conf_limits": {
+            f"{lp:g} m / {lr:g} deg": int(np.sum((c[:, 0] <= lp) & (c[:, 1] <= lr)))
+            for lp, lr in CONF_LIMITS
+        },
     }

@@ -19,6 +19,8 @@ CAM = StereoCamera(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24, sigma_
 #: a trusted pose is wrong beyond this distance or this many published position sigmas
 WRONG_M, WRONG_SIGMAS = 0.5, 5.0
 RANGE_SIGMA = 0.05
+#: (conf_radius_max_pos_m, conf_radius_max_rot_deg) gates tabulated by the trust tools
+CONF_LIMITS = ((0.25, 3.0), (0.5, 5.0), (1.0, 10.0), (2.0, 20.0), (3.0, 45.0), (5.0, 45.0))
 
 
 def tag_wall(
