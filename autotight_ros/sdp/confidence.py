@@ -210,17 +210,22 @@ def refine_family(Hs: np.ndarray, Ns: np.ndarray, E: np.ndarray, iters: int) -> 
         except np.linalg.LinAlgError:
             break
         a = 1.0
-        while a > 1e-4:
+        while a > 1e-2:
             f2, X2, Y2 = objective(mu + a * step)
             if f2 < f:
                 break
             a *= 0.5
         else:
             break
+        gain = f - f2
         mu, f, X, Y = mu + a * step, f2, X2, Y2
-        if Y is None:
+        if Y is None or gain <= REFINE_RTOL * f:
             break
     return mu
+
+
+#: :func:`refine_family` stops when a step gains less than this fraction of the objective
+REFINE_RTOL = 0.01
 
 
 #: Newton steps of :func:`refine_family` (the bound is within ~15 % of its optimum after 8 on
