@@ -217,6 +217,13 @@ def refine_family(Hs: np.ndarray, Ns: np.ndarray, E: np.ndarray, iters: int) -> 
             a *= 0.5
         else:
             break
+        while a >= 1.0 and a < MAX_STEP_GROWTH:
+            # the objective decays like 1 / |mu| towards its floor (Newton gains a fixed fraction
+            # per step there): longer steps while they still gain
+            f3, X3, Y3 = objective(mu + 2.0 * a * step)
+            if not f3 < f2:
+                break
+            a, f2, X2, Y2 = 2.0 * a, f3, X3, Y3
         gain = f - f2
         mu, f, X, Y = mu + a * step, f2, X2, Y2
         if Y is None or gain <= REFINE_RTOL * f:
@@ -224,13 +231,16 @@ def refine_family(Hs: np.ndarray, Ns: np.ndarray, E: np.ndarray, iters: int) -> 
     return mu
 
 
+#: longest step of :func:`refine_family`, in Newton steps
+MAX_STEP_GROWTH = 64.0
+
 #: :func:`refine_family` stops when a step gains less than this fraction of the objective
 REFINE_RTOL = 0.01
 
 
-#: Newton steps of :func:`refine_family` (the bound is within ~15 % of its optimum after 8 on
-#: 12-landmark stereo frames, docs/certificate-radius.md)
-FAMILY_STEPS = 8
+#: Newton steps of :func:`refine_family` (with the longer steps, 4 reach the bound of 8 to ~5 %,
+#: within ~15 % of its optimum on 12-landmark stereo frames, docs/certificate-radius.md)
+FAMILY_STEPS = 4
 
 
 def linear_confidence_bounds(
