@@ -193,11 +193,37 @@ def _all_finite(Z):
 def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_feas, max_iter):
     """(X, y, S, status, iterations) of min <C,X> s.t. A(X) = b, X >= 0 and its dual
     max b^T y s.t. A*(y) + S = C, S >= 0; ``Lg`` the Cholesky factor of the constraints' Gram
-    matrix, start ``X = xi I``, ``S = eta I`` (``START_X``, ``START_S``)."""
+    matrix, start ``X = xi I``, ``S = eta I`` (``START_X``, ``START_S``), ``y = 0``."""
     n, m = C.shape[0], b.shape[0]
-    X = xi * np.eye(n)
-    S = eta * np.eye(n)
-    y = np.zeros(m)
+    return ipm_solve_from(
+        C,
+        ptr,
+        ri,
+        ci,
+        vv,
+        b,
+        Lg,
+        xi * np.eye(n),
+        np.zeros(m),
+        eta * np.eye(n),
+        tol_gap_abs,
+        tol_gap_rel,
+        tol_feas,
+        max_iter,
+    )
+
+
+@njit
+def ipm_solve_from(
+    C, ptr, ri, ci, vv, b, Lg, X0, y0, S0, tol_gap_abs, tol_gap_rel, tol_feas, max_iter
+):
+    """:func:`ipm_solve` from the start ``(X0, y0, S0)`` (``X0``, ``S0`` positive definite; the
+    method is infeasible-start, so neither needs to satisfy the constraints): the cold start of
+    :func:`ipm_solve`, or a warm start (tools/sdp_warm_start.py measures what one saves)."""
+    n = C.shape[0]
+    X = X0.copy()
+    S = S0.copy()
+    y = y0.copy()
     nb = 1.0 + math.sqrt(np.sum(b * b))
     nc = 1.0 + math.sqrt(np.sum(C * C))
     Ls = np.zeros((n, n))
