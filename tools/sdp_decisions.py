@@ -8,6 +8,7 @@ range-only with 4, 6 and 10 anchors), for this tree and for
 ``--commit`` (its ``autotight_ros`` extracted by ``benchmarks.profile_ours``'s ``--ab`` helper,
 own kernel cache) in the same process, and compares per pose: status, certified flag, method,
 published cost (1e-6 relative) and the radii (1e-6 relative, both infinite counts as equal).
+Also times both trees pose by pose, alternating which goes first (p50 per kind).
 Prints the counts; ``--out`` writes them as JSON; exit 1 on any differing decision.
 
 Usage: ``tools/sdp_decisions.py --commit 8f0d86c [--n 1000] [--out FILE]``.
@@ -20,6 +21,7 @@ import importlib
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -89,8 +91,14 @@ def compare(commit: str, n: int, where: str) -> dict:
         "certified_cur": 0,
     }
     examples: list[dict] = []
-    for kind, meas in _poses(n):
-        a, b = _row(cur[kind].estimate(meas)), _row(ref[kind].estimate(meas))
+    ms: dict[str, dict[str, list[float]]] = {k: {"cur": [], "ref": []} for k in cur}
+    for i, (kind, meas) in enumerate(_poses(n)):
+        got = {}
+        for tree in ("cur", "ref") if i % 2 else ("ref", "cur"):  # interleaved, alternating
+            t0 = time.perf_counter()
+            got[tree] = (cur if tree == "cur" else ref)[kind].estimate(meas)
+            ms[kind][tree].append((time.perf_counter() - t0) * 1e3)
+        a, b = _row(got["cur"]), _row(got["ref"])
         counts["poses"] += 1
         counts["certified_cur"] += a["certified"]
         diff = []
@@ -108,7 +116,10 @@ def compare(commit: str, n: int, where: str) -> dict:
             diff.append("radius")
         if diff and len(examples) < 10:
             examples.append({"kind": kind, "differs": diff, "current": a, "reference": b})
-    return {"commit": commit, "counts": counts, "examples": examples}
+    p50 = {
+        kind: {tree: float(np.median(v)) for tree, v in trees.items()} for kind, trees in ms.items()
+    }
+    return {"commit": commit, "counts": counts, "p50_ms": p50, "examples": examples}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{c['status_or_certified_or_method']} differing decisions, {c['cost']} costs and "
         f"{c['radius']} radii beyond {REL:g} relative; certified {c['certified_cur']}"
     )
+    for kind, p in result["p50_ms"].items():
+        print(
+            f"  {kind}: p50 {p['cur']:.4f} ms this tree, {p['ref']:.4f} ms at {args.commit} "
+            f"(ratio {p['cur'] / p['ref']:.3f}; every pose, first calls included)"
+        )
     for ex in result["examples"]:
         print(" ", json.dumps(ex))
     if args.out:
