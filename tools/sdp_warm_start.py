@@ -19,7 +19,12 @@ the route runs by default). Per start: mean iterations, p50 solve time (kernel o
 interleaved pose by pose) and the largest change of the returned multipliers
 ``max |y - y_cold| / max |y_cold|`` (the certificate and its radius are built from y).
 
-Usage: ``tools/sdp_warm_start.py [--poses 200] [--out FILE]``.
+``--route``: the same question for the whole ``strategy="sdp"`` route on the poses of
+tools/sdp_decisions.py, with the shipped start against cold starts ``S = eta I`` of other
+scales (the start a per-problem tuning would change): IPM iterations per problem size, the
+certified count, and the ratio of the certificate radius to the shipped start's, pose by pose.
+
+Usage: ``tools/sdp_warm_start.py [--poses 200] [--route 1200] [--out FILE]``.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
 from autotight_ros.kernels.sdp_ipm import START_S, START_X, ipm_solve_from
 from autotight_ros.problems.wahba import simulate_stereo
-from autotight_ros.types import Method, Pose
+from autotight_ros.types import Method, Pose, Strategy
 from benchmarks.instances import stereo_instances
 
 WEIGHTS = (0.5, 0.2)
@@ -177,9 +182,72 @@ def study(red: Reduced, poses: list) -> dict:
     }
 
 
+def route_study(n: int, etas: tuple[float, ...] = (0.1, 0.25)) -> dict:
+    """Radius and iterations of the ``strategy="sdp"`` route with the IPM started at
+    ``S = eta I`` against the shipped ``START_S`` (``FastSdpSolver``'s compiled-call arguments
+    patched per estimator; every start on the same pose, order alternating)."""
+    from autotight_ros.estimators import RangeOnlyEstimator
+    from autotight_ros.kernels import sdp_post
+    from autotight_ros.sdp import fast
+    from tools.sdp_decisions import _poses
+
+    made = fast.FastSdpSolver._fused_arguments
+    starts = (START_S, *etas)
+    ests: dict[float, dict[str, Any]] = {}
+    for eta in starts:
+
+        def patched(self: Any, eta: float = eta) -> tuple:
+            args = list(made(self))
+            args[18] = eta  # START_S of solve_and_assemble
+            return tuple(args)
+
+        fast.FastSdpSolver._fused_arguments = patched  # type: ignore[method-assign]
+        cfg = EstimatorConfig(strategy=Strategy.SDP)
+        ests[eta] = {"wahba": WahbaEstimator(cfg), "range": RangeOnlyEstimator(cfg)}
+    fast.FastSdpSolver._fused_arguments = made  # type: ignore[method-assign]
+    kernel = sdp_post.solve_and_assemble
+    iterations: dict[str, list[int]] = {}
+
+    def spy(Q: Any, *args: Any) -> Any:
+        out = kernel(Q, *args)
+        iterations.setdefault(f"eta {args[18]:g}, n {Q.shape[0]}", []).append(int(out[1]))
+        return out
+
+    sdp_post.solve_and_assemble = spy
+    radius: dict[float, dict[str, list[float]]] = {e: {"wahba": [], "range": []} for e in starts}
+    certified = dict.fromkeys(starts, 0)
+    try:
+        for k, (kind, meas) in enumerate(_poses(n)):
+            for eta in starts if k % 2 else starts[::-1]:
+                est = ests[eta][kind].estimate(meas)
+                r = est.radius_pos_m
+                radius[eta][kind].append(float(r) if r is not None else float("nan"))
+                certified[eta] += bool(est.certified)
+    finally:
+        sdp_post.solve_and_assemble = kernel
+    out: dict[str, Any] = {
+        "mean_iterations": {k: float(np.mean(v)) for k, v in sorted(iterations.items())},
+        "certified": {f"eta {e:g}": c for e, c in certified.items()},
+    }
+    for eta in etas:
+        for kind in ("wahba", "range"):
+            ratio = np.asarray(radius[eta][kind]) / np.asarray(radius[START_S][kind])
+            ratio = ratio[np.isfinite(ratio)]
+            out[f"radius_ratio eta {eta:g} {kind}"] = {
+                "q05": float(np.quantile(ratio, 0.05)),
+                "median": float(np.median(ratio)),
+                "q95": float(np.quantile(ratio, 0.95)),
+                "max": float(np.max(ratio)),
+                "differ_1e-6": int(np.sum(np.abs(ratio - 1.0) > 1e-6)),
+                "poses": int(len(ratio)),
+            }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--poses", type=int, default=200)
+    ap.add_argument("--route", type=int, default=0, help="poses of the route study (0: none)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     red = Reduced()
@@ -200,6 +268,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"  failed {r['failed']}  max |dy|/|y| {r['max_rel_dy']:.1e}"
                 f"  poses |dy|/|y| > 1e-6: {r['poses_dy_above_1e-6']}"
             )
+    if args.route:
+        result["route"] = route_study(args.route)
+        print(f"route, strategy sdp, {args.route} poses, cold start S = eta I:")
+        for key, val in result["route"].items():
+            print(f"  {key}: {json.dumps(val)}")
     print(f"load average {result['load_average']:.2f}")
     if args.out:
         args.out.write_text(json.dumps(result, indent=2))
