@@ -11,7 +11,7 @@ import scipy.sparse as sp
 from ipm_oracle import ipm_reference_eliminated
 
 from autotight_ros.estimators.wahba import _Conditioned
-from autotight_ros.kernels.sdp_ipm import MAX_ITER
+from autotight_ros.kernels.sdp_ipm import MAX_ITER, START_S, START_X, ipm_solve, ipm_solve_from
 from autotight_ros.problems.range_only import RangeOnlyLifter, condition_ranges
 from autotight_ros.problems.wahba import WahbaLifter, simulate_stereo
 from autotight_ros.sdp import FastSdpSolver, SdpSettings
@@ -118,6 +118,36 @@ def test_compiled_kernel_and_numpy_oracle_take_the_same_iterations():
         assert abs(np.sum(Qn * X) - np.sum(Qn * X2)) <= 2e-9
         assert abs(y[0] - y2[0]) <= 2e-9 * (1 + abs(y[0]))
         assert np.allclose(X, X2, atol=1e-4)
+
+
+def test_ipm_from_a_start_is_the_cold_solve_there_and_solves_from_a_warm_one():
+    """``ipm_solve_from`` at the cold start is ``ipm_solve`` bitwise; from a warm start built
+    from the solution (blended towards the centre) it reaches the same optimal value in fewer
+    iterations, and from a start far off (a wrong rank-one point) it still solves."""
+    ipm = IpmSdp(ConstraintSet.build(WAHBA.get_A0(), WAHBA_TIGHT), IPM)
+    d, st = ipm.full, IPM
+    tols = (st.tol_gap_abs, st.tol_gap_rel, st.tol_feas, st.max_iter)
+    n, m = ipm.n, ipm.m
+    for seed in range(3):
+        Q = _wahba(seed + 40)
+        Qn = np.ascontiguousarray(Q / np.linalg.norm(Q))
+        data = (Qn, d.ptr, d.ri, d.ci, d.vv, ipm.b, d.Lg)
+        X, y, S, code, it = ipm_solve(*data, START_X, START_S, *tols)
+        cold = (START_X * np.eye(n), np.zeros(m), START_S * np.eye(n))
+        X1, y1, S1, code1, it1 = ipm_solve_from(*data, *cold, *tols)
+        assert code == code1 == 0 and it == it1
+        assert np.array_equal(X, X1) and np.array_equal(y, y1) and np.array_equal(S, S1)
+        _, V = np.linalg.eigh(X)
+        x = V[:, -1] / np.sqrt(np.sum(d.mats[0] * np.outer(V[:, -1], V[:, -1])))
+        warm = (0.8 * np.outer(x, x) + 0.2 * np.eye(n), 0.8 * y, 0.8 * S + 0.1 * np.eye(n))
+        X2, y2, _, code2, it2 = ipm_solve_from(*data, *warm, *tols)
+        assert code2 == 0 and it2 < it
+        assert abs(np.sum(Qn * X2) - np.sum(Qn * X)) <= 1e-8
+        z = np.random.default_rng(seed).standard_normal(n)
+        z /= np.sqrt(np.sum(d.mats[0] * np.outer(z, z)))
+        far = (0.9 * np.outer(z, z) + 0.1 * np.eye(n), np.zeros(m), START_S * np.eye(n))
+        X3, _, _, code3, _ = ipm_solve_from(*data, *far, *tols)
+        assert code3 == 0 and abs(np.sum(Qn * X3) - np.sum(Qn * X)) <= 1e-8
 
 
 def _bad_problems():
