@@ -171,14 +171,15 @@ def refine(
     widened along the directions where the cost at ``sqrt(delta)`` sigmas rises less than the
     information predicts (:func:`secant_covariance`).
 
-    The usual case (no restart) is one compiled call (``kernels.pixel_refine.consistency_fit``);
-    the others take the step-wise path (:func:`_refine_stepwise`), which gives the same fit."""
+    The usual case (no restart) is one compiled call (``kernels.pixel_refine.consistency_fit``),
+    followed by the segment widening alone where the twin is near pi away; the others take the
+    step-wise path (:func:`_refine_stepwise`), which gives the same fit."""
     m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
     px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
     info_p = pixel_information(camera)
     C0 = np.ascontiguousarray(pose.C, dtype=float)
     p0 = np.ascontiguousarray(pose.position, dtype=float)
-    code, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov = (
+    code, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov, Ctw, ptw = (
         _kernel.consistency_fit(
             m,
             px,
@@ -194,6 +195,19 @@ def refine(
             _SEGMENT_PROBES,
         )
     )
+    if code == _kernel.FUSED_SEGMENT:
+        # the twin lies near pi away: the step-wise path's last step only (same values)
+        fit = Pose(C=C, t=C @ p)
+        twin = Pose(C=Ctw, t=Ctw @ ptw)
+        cov = segment_covariance(camera, m, px, fit, twin, f, info_p, cov, delta)
+        dof = 4 * len(m) - 6
+        if not math.isfinite(f0):
+            return PixelFit(
+                fit, f, math.inf, math.inf, None, dof, BEHIND_REASON, info_fit, True, second, cov
+            )
+        return PixelFit(
+            fit, f, f0, float(d2), info0, dof, "", info_fit, bool(restarted), second, cov
+        )
     if code != _kernel.FUSED_DONE:
         return _refine_stepwise(camera, m, px, pose, max_iterations, restart_above, delta)
     return PixelFit(

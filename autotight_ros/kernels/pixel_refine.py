@@ -346,8 +346,10 @@ def segment_widen(lm, px, C, p, e, f, fu, fv, cu, cv, b, info_p, cov, delta, pro
 
 #: codes of :func:`consistency_fit`: the fused path ran, or the caller must take the step-wise
 #: path (``estimators.pixel_consistency``: a restart from the disparity-free start, a landmark
-#: behind the camera, a non-finite pixel, or a rotation difference near pi)
-FUSED_DONE, FUSED_STEPWISE = 0, 1
+#: behind the camera, a non-finite pixel), or only the segment widening is left to it
+#: (``FUSED_SEGMENT``: the rotation from the fit to its planar twin is near pi, where the chart
+#: difference takes ``so3.log_so3``; every other output is final)
+FUSED_DONE, FUSED_STEPWISE, FUSED_SEGMENT = 0, 1, 2
 
 
 @njit
@@ -403,22 +405,26 @@ def consistency_fit(
     restart is needed (paper 001 eq 38): the fit from ``(C0, p0)``, the fit from its planar twin
     (:func:`twin_pose`) kept when distinct and lower, the covariance at the fit, its secant and
     segment widening (``delta > 0``). Returns ``(code, C, p, f, f0, d2, info0, info_fit,
-    restarted, second, cov_fit, has_cov)``; with ``code == FUSED_STEPWISE`` the rest is not to
-    be used (the caller runs the step-wise path, which handles those cases)."""
+    restarted, second, cov_fit, has_cov, C_twin, p_twin)``; with ``code == FUSED_STEPWISE`` the
+    rest is not to be used (the caller runs the step-wise path, which handles those cases); with
+    ``FUSED_SEGMENT`` ``cov_fit`` is the secant-widened covariance still to be widened along the
+    segment to the twin ``(C_twin, p_twin)`` (:func:`twin_pose`'s output) by the caller."""
     C, p, f, f0, info0, info_fit, status, _, d2 = refine(
         lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol
     )
     cov = np.zeros((6, 6))
     if status != FITTED or not f <= restart_above:
-        return FUSED_STEPWISE, C, p, f, f0, d2, info0, info_fit, False, math.inf, cov, False
+        return (
+            FUSED_STEPWISE, C, p, f, f0, d2, info0, info_fit, False, math.inf, cov, False, C, p,
+        )  # fmt: skip
     restarted = False
     second = math.inf
     have_twin = False
-    Ctw, ptw = C, p
+    Ctw, ptw, ptw_raw = C, p, p
     if delta > 0.0:
         C2, p2, have_twin = twin_pose(lm, C, p)
         if have_twin:
-            Ctw, ptw = C2, _position(C2, p2)
+            Ctw, ptw, ptw_raw = C2, _position(C2, p2), p2
             Ct, pt, ft, _, _, info_t, status_t, _, _ = refine(
                 lm, px, Ctw, ptw, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, cost_rtol
             )
@@ -436,8 +442,13 @@ def consistency_fit(
             R = C.T @ Ctw
             c = max(-1.0, min(1.0, 0.5 * ((R[0, 0] + R[1, 1] + R[2, 2]) - 1.0)))
             th = math.acos(c)
-            if th > 3.0:  # near pi: the step-wise path's log (so3.log_so3)
-                return FUSED_STEPWISE, C, p, f, f0, d2, info0, info_fit, False, second, cov, False
+            if th > 3.0:  # near pi: the caller's log (so3.log_so3) and segment widening
+                if restarted:
+                    d2 = chart_distance2(C0, p0, C, p, info0)
+                return (
+                    FUSED_SEGMENT, C, p, f, f0, d2, info0, info_fit, restarted, second, cov,
+                    has_cov, Ctw, ptw_raw,
+                )  # fmt: skip
             s = 1.0 if th < 1e-8 else th / math.sin(th)
             w = (R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
             e = np.empty(6)
@@ -448,4 +459,4 @@ def consistency_fit(
             cov = 0.5 * (cov + cov.T)
     if restarted:
         d2 = chart_distance2(C0, p0, C, p, info0)
-    return FUSED_DONE, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov
+    return FUSED_DONE, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov, C, p
