@@ -9,7 +9,8 @@ DDS read + deserialisation, dispatch) and the transport; ``serialization_us`` gi
 (de)serialisation cost of the messages (``rclpy.serialization``) for scale. Prints microseconds
 per round trip; ``--executor events|single_threaded|waitset`` picks the executor (default: all).
 ``--callback-ab POSES``: the keypoint callback alone, its reference paths against the shipped
-ones, interleaved (CPU time, so that the two compare on a loaded machine).
+ones, interleaved (CPU time, so that the two compare on a loaded machine). ``--floor``: the
+closed loop with the solve replaced by canned answers (what rclpy and the driver cost alone).
 """
 
 from __future__ import annotations
@@ -78,8 +79,8 @@ def _patched(acc: Accumulator):
         (StereoLocalizer, "localize", lambda f: acc.wrap("  estimator (localize)", f)),
         (
             CertificateMessages,
-            "build",
-            lambda f: acc.wrap("  build certificate DiagnosticArray", f),
+            "serialized",
+            lambda f: acc.wrap("  build certificate (CDR bytes)", f),
         ),
         (localizer_base, "pose_msg_from_estimate", lambda f: acc.wrap("  build pose msg", f)),
         (
@@ -193,8 +194,8 @@ def profile(
 @contextmanager
 def reference_paths():
     """The stereo node on its reference paths: rclpy deserialisation of the keypoint cloud, the
-    step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
-    refilled paths must equal bit for bit)."""
+    step-wise pixel-space check, a fresh certificate message per pose serialised by rclpy (what
+    the compiled / refilled / hand-serialised paths must equal bit for bit)."""
     import numpy as np
 
     from autotight_ros.estimators import pixel_consistency as pc
@@ -211,13 +212,68 @@ def reference_paths():
     def fresh(_self, *args, **kwargs):
         return diagnostic_array_from_estimate(*args, **kwargs)
 
-    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build)
+    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.serialized)
     pc.refine, stereo_localizer.cloud_view_from_cdr = stepwise, lambda _b: None
-    CertificateMessages.build = fresh  # type: ignore[method-assign]
+    CertificateMessages.serialized = fresh  # type: ignore[method-assign,assignment]
     try:
         yield
     finally:
-        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build = saved
+        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.serialized = saved
+
+
+@contextmanager
+def canned_answers():
+    """The stereo node's solve replaced by the least a round trip needs: the certificate of one
+    certified pose (CDR bytes, built once) and its pose message, restamped with the input's
+    stamp and published; what the closed loop then measures is the floor of the transport,
+    the executor (wait, take) and the driver, with no estimator and no message building."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.nodes import stereo_localizer
+    from autotight_ros.types import Estimate, Pose, Status
+    from msg_adapters.estimates import CertificateMessages, pose_msg_from_estimate
+    from msg_adapters.stamps import sec_to_stamp
+
+    est = Estimate(
+        status=Status.CERTIFIED,
+        certified=True,
+        consistent=True,
+        trusted=True,
+        method="local_certify",
+        pose=Pose(C=np.eye(3), t=np.zeros(3)),
+        covariance=np.eye(6),
+    )
+    stamp = sec_to_stamp(1.0)
+    cert = CertificateMessages().serialized(est, stamp, "/stereo_localizer", "map")
+    pose = serialize_message(pose_msg_from_estimate(est, stamp, "map"))
+    assert isinstance(cert, bytes)
+
+    def solve(node, raw):  # the input's stamp: bytes 4..12 of the CDR (after encapsulation)
+        st = bytes(raw[4:12])
+        node.certificate_pub.publish(cert[:4] + st + cert[12:])
+        node.pose_pub.publish(pose[:4] + st + pose[12:])
+
+    saved = stereo_localizer.StereoLocalizerNode._solve_now
+    stereo_localizer.StereoLocalizerNode._solve_now = solve  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        stereo_localizer.StereoLocalizerNode._solve_now = saved  # type: ignore[method-assign]
+
+
+def floor(executor: str, seconds: float) -> str:
+    """Closed-loop rate and latency with :func:`canned_answers` (the per-message floor)."""
+    from .node_cases import node_benchmark
+
+    cfg = dataclasses.replace(SuiteConfig(), node_seconds=seconds, node_latency_samples=10)
+    with canned_answers():
+        result = node_benchmark(cfg, log=lambda _m: None, executor=executor)
+    hz, lat = result["node_throughput_hz"], result["node_latency_ms"]
+    return (
+        f"executor {executor}, canned answers (no solve, no message building): {hz:.0f} "
+        f"round trips/s ({1e6 / hz:.0f} us each), publish->pose p50 {lat['p50']:.3f} ms"
+    )
 
 
 def callback_ab(poses: int, block: int = 20) -> str:
@@ -310,7 +366,17 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="stages in CPU time of the spinning thread (thread_time) instead of wall time",
     )
+    ap.add_argument(
+        "--floor",
+        action="store_true",
+        help="instead: the closed loop with the solve replaced by canned certificate and pose "
+        "bytes (rclpy take / publish / executor / driver floor of one round trip)",
+    )
     args = ap.parse_args(argv)
+    if args.floor:
+        for ex in args.executor or EXECUTORS:
+            print(floor(ex, args.seconds))
+        return 0
     if args.callback_ab:
         print(callback_ab(args.callback_ab))
         return 0

@@ -15,6 +15,7 @@ solver failed (status ``solver_error``).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping
 from typing import Any
 
@@ -239,6 +240,8 @@ class CertificateMessages:
         self._status = DiagnosticStatus()
         self._array = DiagnosticArray(status=[self._status])
         self._pairs: dict[str, KeyValue] = {}
+        self._keys: dict[str, bytes] = {}  # CDR strings of the keys (serialized)
+        self._texts: dict[str, bytes] = {}  # ... of value texts seen before ("true", "0", ...)
 
     def build(
         self,
@@ -261,6 +264,74 @@ class CertificateMessages:
         st.values = out
         self._array.header.stamp = stamp
         return self._array
+
+    def serialized(
+        self,
+        estimate: Estimate,
+        stamp: Time,
+        name: str,
+        hardware_id: str = "",
+        extra: Mapping[str, Any] | None = None,
+    ) -> bytes | DiagnosticArray:
+        """The certificate of :func:`diagnostic_array_from_estimate` as the CDR bytes a
+        publisher sends (``Publisher.publish`` takes them as they are): written here instead of
+        filled into a message and serialised by rclpy. A text that CDR's NUL-terminated strings
+        cannot carry as it is (an embedded NUL, not UTF-8 encodable) gets the message of
+        :meth:`build` instead, serialised by rclpy as before."""
+        level, message, values = _certificate_fields(estimate, extra)
+        try:
+            head = [
+                _CDR_LE,
+                _STAMP.pack(stamp.sec, stamp.nanosec),
+                _EMPTY_STRING,  # header.frame_id
+                _ONE_STATUS,
+                bytes((level[0], 0, 0, 0)),
+                _cdr_string(name),
+                _cdr_string(message),
+                _cdr_string(hardware_id),
+                _U32.pack(len(values)),
+            ]
+            keys, texts, parts = self._keys, self._texts, []
+            for key, value in values.items():
+                k = keys.get(key)
+                if k is None:
+                    k = keys[key] = _cdr_string(key)
+                text = _text(value)
+                v = texts.get(text)
+                if v is None:
+                    v = _cdr_string(text)
+                    if len(texts) < MAX_CACHED_TEXTS:  # bounded: floats rarely repeat
+                        texts[text] = v
+                parts += (k, v)
+        except _NOT_CDR_TEXT:
+            return self.build(estimate, stamp, name, hardware_id, extra)
+        data = b"".join(head + parts)
+        last = parts[-1] if parts else head[-1]
+        # no padding after the last member (rclpy's serialisation ends with the last string)
+        return data[: len(data) - (len(last) - 4 - _U32.unpack_from(last)[0])] if parts else data
+
+
+#: value texts whose CDR strings :meth:`CertificateMessages.serialized` keeps
+MAX_CACHED_TEXTS = 512
+_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_ONE_STATUS = _U32.pack(1)
+_NOT_CDR_TEXT = (ValueError, UnicodeEncodeError, struct.error)
+
+
+def _cdr_string(text: str) -> bytes:
+    """A CDR string (uint32 length with the NUL, UTF-8 bytes, NUL) padded to 4 bytes; raises
+    ValueError on an embedded NUL (rosidl would cut the string there)."""
+    data = text.encode("utf-8")
+    if b"\x00" in data:
+        raise ValueError("embedded NUL")
+    n = len(data) + 1
+    return _U32.pack(n) + data + _PADS[n & 3]
+
+
+_PADS = {0: b"\x00", 1: b"\x00\x00\x00\x00", 2: b"\x00\x00\x00", 3: b"\x00\x00"}
+_EMPTY_STRING = _cdr_string("")
 
 
 def diagnostic_values(status: DiagnosticStatus) -> dict[str, Any]:

@@ -38,6 +38,12 @@ DATATYPE_NAMES = {
     PointField.FLOAT32: "float32",
     PointField.FLOAT64: "float64",
 }
+#: (datatype, byte order) -> numpy dtype, built once (``newbyteorder`` costs ~1 us per call)
+_ORDERED_DTYPES = {
+    (k, order): np.dtype(v).newbyteorder(order)
+    for k, v in POINTFIELD_DTYPES.items()
+    for order in "<>"
+}
 INTEGER_32 = (PointField.INT32, PointField.UINT32)
 FLOATS = (PointField.FLOAT32, PointField.FLOAT64)
 
@@ -69,7 +75,7 @@ def read_fields(msg: PointCloud2, required: Mapping[str, Sequence[int]]) -> np.n
             )
         if field.count != 1:
             raise CloudFormatError(f"field '{name}' has count {field.count}, expected 1")
-        dtype = np.dtype(POINTFIELD_DTYPES[field.datatype]).newbyteorder(order)
+        dtype = _ORDERED_DTYPES[field.datatype, order]
         if field.offset + dtype.itemsize > msg.point_step:
             raise CloudFormatError(
                 f"field '{name}' (offset {field.offset}, {dtype.itemsize} bytes) does not fit in "

@@ -401,6 +401,25 @@ def test_certificate_diagnostic(status, level):
         assert "because" in status_msg.message and values["reason"] == "because"
 
 
+def _varied_certificate(k: int, rng, reason: str):
+    """(estimate, extra) number ``k`` of a sequence that changes status, scalar types, extra keys."""
+    status = ("certified", "not_certified", "invalid_input", "solver_error")[k % 4]
+    est = Estimate(
+        status=status,
+        certified=status == "certified",
+        consistent=(None, True, False)[k % 3],
+        method="local_certify/family_newton",
+        svr=float(rng.uniform(1e5, 1e9)),
+        rdg=np.float64(rng.uniform(0, 1e-6)),
+        cost=float(rng.normal()),
+        n_measurements=int(k),
+        outlier_ids=list(range(k % 3)),
+        reason=reason,
+        timings={"total": 1.5, "local": np.float32(0.25)} if k % 5 else {},
+    )
+    return est, {"pose_output": "published", f"counter_{k % 7}": k, "flag": np.bool_(k % 2)}
+
+
 def test_refilled_certificate_equals_a_fresh_one_message_after_message():
     """CertificateMessages.build gives the message of diagnostic_array_from_estimate, each time,
     through changing statuses, numpy / python scalars, new and vanishing extra keys (serialised:
@@ -411,26 +430,40 @@ def test_refilled_certificate_equals_a_fresh_one_message_after_message():
     builder = CertificateMessages()
     rng = np.random.default_rng(3)
     for k in range(40):
-        status = ("certified", "not_certified", "invalid_input", "solver_error")[k % 4]
-        est = Estimate(
-            status=status,
-            certified=status == "certified",
-            consistent=(None, True, False)[k % 3],
-            method="local_certify/family_newton",
-            svr=float(rng.uniform(1e5, 1e9)),
-            rdg=np.float64(rng.uniform(0, 1e-6)),
-            cost=float(rng.normal()),
-            n_measurements=int(k),
-            outlier_ids=list(range(k % 3)),
-            reason="" if k % 2 else f"reason {k}",
-            timings={"total": 1.5, "local": np.float32(0.25)} if k % 5 else {},
-        )
-        extra = {"pose_output": "published", f"counter_{k % 7}": k, "flag": np.bool_(k % 2)}
+        est, extra = _varied_certificate(k, rng, "" if k % 2 else f"reason {k}")
         stamp = sec_to_stamp(1.0 + k)
         built = builder.build(est, stamp, "/stereo_localizer", "map", extra=extra)
         fresh = diagnostic_array_from_estimate(est, stamp, "/stereo_localizer", "map", extra)
         assert isinstance(built, DiagnosticArray)
         assert serialize_message(built) == serialize_message(fresh)
+
+
+def test_serialized_certificate_is_the_message_a_subscriber_gets():
+    """CertificateMessages.serialized: CDR bytes that rclpy deserialises to the message of
+    diagnostic_array_from_estimate (every field), of the length rclpy's own serialisation has,
+    through changing statuses, scalars, extra keys and texts (unicode, empty); a text with an
+    embedded NUL gets the message itself (rosidl cuts such a string)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    builder = CertificateMessages()
+    rng = np.random.default_rng(4)
+    reasons = ["", "r", "ab", "abc", "abcd", "é ünïcode ✓ 日本", "x" * 200, "nul \x00 inside"]
+    kinds = {"bytes": 0, "message": 0}
+    for k in range(64):
+        est, extra = _varied_certificate(k, rng, reasons[k % len(reasons)])
+        stamp = sec_to_stamp(1.0 + 0.37 * k)
+        name = ("/stereo_localizer", "/ns/stereo_localizer_ß")[k % 2]
+        out = builder.serialized(est, stamp, name, ("map", "")[k % 3 == 0], extra=extra)
+        fresh = diagnostic_array_from_estimate(est, stamp, name, ("map", "")[k % 3 == 0], extra)
+        if isinstance(out, bytes):
+            kinds["bytes"] += 1
+            assert deserialize_message(out, DiagnosticArray) == fresh
+            assert len(out) == len(serialize_message(fresh))
+        else:
+            kinds["message"] += 1
+            assert "\x00" in est.reason and out == fresh
+    assert kinds["bytes"] and kinds["message"], kinds
 
 
 def _keypoints_or_error(msg):

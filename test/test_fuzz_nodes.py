@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from node_harness import CAMERA, NodeHarness, range_scene, stereo_scene
@@ -55,7 +55,11 @@ class Recorder:
             real = pub.publish
 
             def publish(msg, real=real, store=store):
-                copy = deserialize_message(serialize_message(msg), type(msg))
+                copy = (  # the certificate is sent as its CDR bytes
+                    deserialize_message(msg, DiagnosticArray)
+                    if isinstance(msg, bytes)
+                    else deserialize_message(serialize_message(msg), type(msg))
+                )
                 store.append(copy)
                 if store is self.poses:
                     self._check_trusted(copy)

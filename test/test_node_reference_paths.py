@@ -1,17 +1,18 @@
 """The stereo node's shipped per-pose paths against its reference paths, message for message.
 
 Shipped: the keypoint cloud read from its CDR bytes, the pixel-space check in one compiled call,
-the certificate message refilled. Reference (``benchmarks.profile_node.reference_paths``): rclpy
-deserialisation, the step-wise pixel-space check, a fresh certificate per pose. The same
+the certificate written as CDR bytes. Reference (``benchmarks.profile_node.reference_paths``):
+rclpy deserialisation, the step-wise pixel-space check, a fresh certificate per pose. The same
 serialised inputs (good, noisy, one gross outlier, far, a NaN pixel, an unknown id, a duplicate
 id, too few landmarks; float32 and float64 clouds) go through one node on each; every
 certificate (minus its timings) and every published pose must be the same bytes.
 """
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from node_harness import NodeHarness
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
 from autotight_ros.types import PointMap
@@ -63,7 +64,10 @@ def _outputs(map_file, camera, raws, reference: bool):
             def publish(msg, real=real, store=store):
                 store.append(msg if store is certificates else serialize_message(msg))
                 if store is certificates:  # what a subscriber gets, timings left out
-                    status = msg.status[0]
+                    got = msg  # the shipped path sends CDR bytes: what a subscriber decodes
+                    if isinstance(got, bytes):
+                        got = deserialize_message(got, DiagnosticArray)
+                    status = got.status[0]
                     store[-1] = (
                         status.level,
                         status.message,

@@ -113,6 +113,7 @@ class StereoLocalizer:
         self.camera, self.map = camera, landmark_map
         self.config = config or EstimatorConfig()
         self.estimator = estimator or WahbaEstimator(self.config)
+        self._last_lookup: tuple | None = None  # (map, ids, points, known) of map_lookup
         c = camera  # camera constants of the compiled front end (kernels/stereo_front.py)
         self._front = (
             float(c.fu),
@@ -123,6 +124,17 @@ class StereoLocalizer:
             np.ascontiguousarray(intermediate_covariance(c)),
             MIN_DISPARITY_PX,
         )
+
+    def map_lookup(self, ids) -> tuple[np.ndarray, np.ndarray]:
+        """``self.map.lookup(ids)``; the answer for the ids of the previous call (the front end
+        and the trust step look up the same frame) is a copy kept from that call."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        last = self._last_lookup
+        if last is not None and last[0] is self.map and np.array_equal(last[1], ids):
+            return last[2].copy(), last[3].copy()
+        landmarks, known = self.map.lookup(ids)
+        self._last_lookup = (self.map, ids.copy(), landmarks.copy(), known.copy())
+        return landmarks, known
 
     def measurements(self, ids, pixels) -> tuple[WahbaMeasurements | None, Counter, str]:
         """(measurements or None, drop reasons, error) from raw keypoints."""
@@ -141,7 +153,7 @@ class StereoLocalizer:
             return None, drops, why, notes
         if len(np.unique(ids)) != len(ids):
             return None, drops, "duplicate landmark ids in one frame", notes
-        landmarks, known = self.map.lookup(ids)
+        landmarks, known = self.map_lookup(ids)
         if not known.all():
             drops["unknown landmark id"] += int(np.sum(~known))
             ids, pixels, landmarks = ids[known], pixels[known], landmarks[known]

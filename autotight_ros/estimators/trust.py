@@ -338,7 +338,7 @@ def assess_stereo(
     twin_covered = False
     ids = np.asarray(ids).reshape(-1)
     px = np.asarray(pixels, dtype=float).reshape(-1, 4)
-    landmarks, known = localizer.map.lookup(ids)
+    landmarks, known = localizer.map_lookup(ids)  # the front end's lookup of this frame
     use = known & np.all(np.isfinite(px), axis=1)
     if len(outlier_ids):
         use &= ~np.isin(ids, np.asarray(outlier_ids))

@@ -215,7 +215,10 @@ class FrameOutputs:
         self.path_pub = node.create_publisher(Path, "path", output_qos(depth))
         self.markers_pub = node.create_publisher(MarkerArray, "map_markers", latched_map_qos())
         self.path = Path(header=Header(frame_id=self.map_frame))
+        # trusted pose messages, the newest ``_path_pending`` of them not yet turned into the
+        # PoseStamped of the path (built when a path is published: none without a subscriber)
         self._path_poses: deque = deque(maxlen=max(params["path_length"], 1))
+        self._path_pending = 0
         self._path_enabled = params["path_length"] > 0
         self.last_transforms: list = []  # what was (or, without tf2, would have been) broadcast
         self._odom_T_base: Transform | None = None
@@ -415,7 +418,8 @@ class FrameOutputs:
             # tf and path carry only trusted poses: a robot acts on tf without reading the flag
             if estimate.trusted:
                 if self._path_enabled:
-                    self._path_poses.append(path_pose(pose))
+                    self._path_poses.append(pose)  # a fresh message per estimate: kept as is
+                    self._path_pending = min(self._path_pending + 1, len(self._path_poses))
                 self._broadcast(pose, stamp)
         # no serialization for nobody: a subscriber that comes later gets the next one (markers
         # are transient local, so it still gets the latest after that)
@@ -429,8 +433,17 @@ class FrameOutputs:
             self.markers_pub.publish(self._markers.message(stamp, used_ids, estimate.trusted))
         if want_path:
             self.path.header.stamp = stamp
-            self.path.poses = list(self._path_poses)
+            self.path.poses = self._path_messages()
             self.path_pub.publish(self.path)
+
+    def _path_messages(self) -> list:
+        """The recorded path as PoseStamped messages (those recorded since the last call built
+        now, with the header and pose of their pose message: ``path_pose``)."""
+        poses, n = self._path_poses, len(self._path_poses)
+        for k in range(n - self._path_pending, n):
+            poses[k] = path_pose(poses[k])
+        self._path_pending = 0
+        return list(poses)
 
     def _broadcast(self, pose: PoseWithCovarianceStamped, stamp: Time) -> None:
         """map -> base, or map -> odom = (map -> base) (odom -> base)^-1 with odom_frame set

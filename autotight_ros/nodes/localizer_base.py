@@ -345,7 +345,7 @@ class LocalizerNode(Node):
         self.certificate_pub = self.create_publisher(
             DiagnosticArray, "certificate", output_qos(depth)
         )
-        self._certificates = CertificateMessages()  # one message refilled per certificate
+        self._certificates = CertificateMessages()  # certificates written as CDR bytes
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "pose", output_qos(depth))
         self.frames = FrameOutputs(self, self.params, self.SENSOR_FRAME_PARAM, depth)
         map_file = self.params["map_file"]
@@ -499,7 +499,7 @@ class LocalizerNode(Node):
         output, robot_pose = self.frames.pose_output(estimate, pose)
         extra: dict[str, Any] = {"radius_frame": self.frames.base_frame, "pose_output": output}
         extra.update(sorted(self.counters.items()))
-        diagnostic = self._certificates.build(
+        diagnostic = self._certificates.serialized(  # CDR bytes (or, rarely, the message)
             estimate,
             stamp,
             name=self.get_fully_qualified_name(),
