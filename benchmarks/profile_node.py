@@ -26,6 +26,21 @@ from autotight_ros.nodes.executors import EXECUTORS
 
 from .config import SuiteConfig
 
+#: the node's stages as printed, in nesting order (labels of ``_patched``)
+STAGE_ORDER = (
+    "node keypoint callback (all below)",
+    "  parse PointCloud2 -> ids, pixels",
+    "  localize (all below)",
+    "    front end (map lookup, triangulation)",
+    "    estimator (certified solve)",
+    "    trust (assess_stereo, with below)",
+    "      pixel-space check",
+    "  build pose msg",
+    "  build certificate (CDR bytes)",
+    "  frame outputs (odometry, path, markers, tf)",
+    "  log",
+)
+
 
 class Accumulator:
     """Seconds and calls per label; :meth:`wrap` times a function under a label."""
@@ -56,7 +71,9 @@ def _patched(acc: Accumulator):
     import rclpy.node
     import rclpy.publisher
 
+    from autotight_ros.estimators import pixel_consistency, trust
     from autotight_ros.estimators.stereo import StereoLocalizer
+    from autotight_ros.estimators.wahba import WahbaEstimator
     from autotight_ros.nodes import frame_outputs, localizer_base, stereo_localizer
     from msg_adapters.estimates import CertificateMessages
 
@@ -76,7 +93,15 @@ def _patched(acc: Accumulator):
             "keypoints_from_cloud",
             lambda f: acc.wrap("  parse PointCloud2 -> ids, pixels", f),
         ),
-        (StereoLocalizer, "localize", lambda f: acc.wrap("  estimator (localize)", f)),
+        (StereoLocalizer, "localize", lambda f: acc.wrap("  localize (all below)", f)),
+        (
+            StereoLocalizer,
+            "_measurements",
+            lambda f: acc.wrap("    front end (map lookup, triangulation)", f),
+        ),
+        (WahbaEstimator, "estimate", lambda f: acc.wrap("    estimator (certified solve)", f)),
+        (trust, "assess_stereo", lambda f: acc.wrap("    trust (assess_stereo, with below)", f)),
+        (pixel_consistency, "refine", lambda f: acc.wrap("      pixel-space check", f)),
         (
             CertificateMessages,
             "serialized",
@@ -181,7 +206,12 @@ def profile(
         f"{'calls/round':>11s}",
     ]
     for name in sorted(
-        acc.seconds, key=lambda n: (not n.startswith("node") and not n.startswith("  "), n)
+        acc.seconds,
+        key=lambda n: (
+            not n.startswith(("node", "  ")),
+            STAGE_ORDER.index(n) if n in STAGE_ORDER else -1,  # stages in nesting order
+            n,
+        ),
     ):
         lines.append(
             f"  {name:46s} {acc.seconds[name] / rounds * 1e6:13.1f} "
@@ -239,7 +269,6 @@ def canned_answers():
         status=Status.CERTIFIED,
         certified=True,
         consistent=True,
-        trusted=True,
         method="local_certify",
         pose=Pose(C=np.eye(3), t=np.zeros(3)),
         covariance=np.eye(6),
