@@ -43,22 +43,30 @@ STAGE_ORDER = (
 
 
 class Accumulator:
-    """Seconds and calls per label; :meth:`wrap` times a function under a label."""
+    """Seconds and calls per label; :meth:`wrap` times a function under a label. Labels that
+    start with a space (stages inside the node's keypoint callback, :data:`STAGE_ORDER`) count
+    only inside that callback (not, e.g., the node's kernel warm-up at start)."""
 
     def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self.inside = 0  # depth of the keypoint callback (STAGE_ORDER[0]) being timed
 
     def wrap(self, label: str | Callable, fn: Callable) -> Callable:
         def timed(*args, **kwargs):
             name = label(*args) if callable(label) else label
+            outer = name == STAGE_ORDER[0]
+            if name.startswith(" ") and not self.inside:
+                return fn(*args, **kwargs)
+            self.inside += outer
             t0 = self.clock()
             try:
                 return fn(*args, **kwargs)
             finally:
                 self.seconds[name] += self.clock() - t0
                 self.calls[name] += 1
+                self.inside -= outer
 
         return timed
 
@@ -305,6 +313,87 @@ def floor(executor: str, seconds: float) -> str:
     )
 
 
+def paths_ab(rounds: int = 20) -> str:
+    """CPU microseconds per frame of each per-pose path the node replaced, the old path
+    (still in the code) against the shipped one, alternating on the benchmark scene (20
+    frames): the pixel-space check (old: a frame whose twin is near pi away reruns the
+    step-wise path), the certificate (old: the refilled message serialised by rclpy, as
+    ``Publisher.publish`` does), the frame's map lookups (old: two) and the path pose of a
+    trusted pose (old: built for every one; now only when a path is published)."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.estimators import pixel_consistency as pc
+    from autotight_ros.estimators import trust
+    from autotight_ros.estimators.stereo import StereoLocalizer
+    from autotight_ros.kernels import pixel_refine as kr
+    from autotight_ros.types import PointMap
+    from msg_adapters.estimates import CertificateMessages, pose_msg_from_estimate
+    from msg_adapters.frames import path_pose
+    from msg_adapters.stamps import sec_to_stamp
+
+    from .config import WAHBA_LANDMARKS
+    from .instances import stereo_instances
+    from .node_cases import NODE_INSTANCES
+
+    ids = np.arange(WAHBA_LANDMARKS)
+    stamp = sec_to_stamp(1.0)
+    extra = {"radius_frame": "camera_left_optical", "pose_output": "published"}
+    extra.update({f"counter_{k}": k for k in range(6)})  # the node's counters
+    frames = []
+    for inst in stereo_instances(SuiteConfig().seed + 7, NODE_INSTANCES, WAHBA_LANDMARKS):
+        loc = StereoLocalizer(inst.camera, PointMap(ids=ids, points=inst.meas.landmarks))
+        est = loc.localize(ids, inst.pixels)
+        m, px = np.ascontiguousarray(inst.meas.landmarks), np.ascontiguousarray(inst.pixels)
+        bound = trust.chi2_bound(4 * len(m) - 6, loc.config.consistency_level)
+        delta = trust.confidence_delta(loc.config.consistency_level, trust.POSE_PARAMETERS)
+        frames.append((loc, m, px, est, bound, delta, pose_msg_from_estimate(est, stamp, "map")))
+
+    def check_old(loc, m, px, est, bound, delta, _msg):
+        cam, pose = loc.camera, est.pose
+        code = kr.consistency_fit(
+            m, px, np.ascontiguousarray(pose.C), np.ascontiguousarray(pose.position),
+            *pc._camera_args(cam), pc.pixel_information(cam), pc.MAX_ITERATIONS, pc.STEP_TOL,
+            pc.COST_RTOL, float(bound), float(delta), pc._SEGMENT_PROBES,
+        )[0]  # fmt: skip
+        if code != kr.FUSED_DONE:
+            pc._refine_stepwise(cam, m, px, pose, pc.MAX_ITERATIONS, bound, delta)
+
+    def check_new(loc, m, px, est, bound, delta, _msg):
+        pc.refine(loc.camera, m, px, est.pose, restart_above=bound, delta=delta)
+
+    old_cert, new_cert = CertificateMessages(), CertificateMessages()
+    cases = {
+        "pixel-space check": (check_old, check_new),
+        "certificate build + serialisation": (
+            lambda *f: serialize_message(old_cert.build(f[3], stamp, "/n", "map", extra)),
+            lambda *f: new_cert.serialized(f[3], stamp, "/n", "map", extra),
+        ),
+        "map lookups of the frame": (
+            lambda *f: (f[0].map.lookup(ids), f[0].map.lookup(ids)),
+            lambda *f: (f[0].map_lookup(ids), f[0].map_lookup(ids)),
+        ),
+        "path pose of a trusted pose (no path subscriber)": (
+            lambda *f: path_pose(f[6]),
+            lambda *f: None,
+        ),
+    }
+    times: dict[str, dict[str, list[float]]] = {k: {"old": [], "new": []} for k in cases}
+    for r in range(rounds + 2):  # the first two rounds warm both up
+        for name, (old, new) in cases.items():
+            for which, fn in (("old", old), ("new", new))[:: 1 if r % 2 else -1]:
+                t0 = time.thread_time()
+                for f in frames:
+                    fn(*f)
+                if r >= 2:
+                    times[name][which].append((time.thread_time() - t0) / len(frames) * 1e6)
+    lines = [f"CPU us per frame, old path / shipped path, median of {rounds} rounds:"]
+    for name, t in times.items():
+        o, n = float(np.median(t["old"])), float(np.median(t["new"]))
+        lines.append(f"  {name:50s} {o:8.1f} {n:8.1f}  saved {o - n:7.1f}")
+    return "\n".join(lines)
+
+
 def callback_ab(poses: int, block: int = 20) -> str:
     """CPU microseconds (thread time) of the keypoint callback, called directly on serialised
     clouds of the benchmark scene, alternating blocks of ``block`` poses between the reference
@@ -401,7 +490,16 @@ def main(argv: list[str] | None = None) -> int:
         help="instead: the closed loop with the solve replaced by canned certificate and pose "
         "bytes (rclpy take / publish / executor / driver floor of one round trip)",
     )
+    ap.add_argument(
+        "--paths-ab",
+        action="store_true",
+        help="instead: CPU time of each per-pose path the node replaced (pixel check with a "
+        "twin near pi, certificate serialisation, map lookups, path pose), old against shipped",
+    )
     args = ap.parse_args(argv)
+    if args.paths_ab:
+        print(paths_ab())
+        return 0
     if args.floor:
         for ex in args.executor or EXECUTORS:
             print(floor(ex, args.seconds))
