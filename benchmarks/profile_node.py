@@ -9,7 +9,8 @@ DDS read + deserialisation, dispatch) and the transport; ``serialization_us`` gi
 (de)serialisation cost of the messages (``rclpy.serialization``) for scale. Prints microseconds
 per round trip; ``--executor events|single_threaded|waitset`` picks the executor (default: all).
 ``--callback-ab POSES``: the keypoint callback alone, its reference paths against the shipped
-ones, interleaved (CPU time, so that the two compare on a loaded machine).
+ones, interleaved (CPU time, so that the two compare on a loaded machine). ``--floor``: the
+closed loop with the solve replaced by canned answers (what rclpy and the driver cost alone).
 """
 
 from __future__ import annotations
@@ -25,24 +26,47 @@ from autotight_ros.nodes.executors import EXECUTORS
 
 from .config import SuiteConfig
 
+#: the node's stages as printed, in nesting order (labels of ``_patched``)
+STAGE_ORDER = (
+    "node keypoint callback (all below)",
+    "  parse PointCloud2 -> ids, pixels",
+    "  localize (all below)",
+    "    front end (map lookup, triangulation)",
+    "    estimator (certified solve)",
+    "    trust (assess_stereo, with below)",
+    "      pixel-space check",
+    "  build pose msg",
+    "  build certificate (CDR bytes)",
+    "  frame outputs (odometry, path, markers, tf)",
+    "  log",
+)
+
 
 class Accumulator:
-    """Seconds and calls per label; :meth:`wrap` times a function under a label."""
+    """Seconds and calls per label; :meth:`wrap` times a function under a label. Labels that
+    start with a space (stages inside the node's keypoint callback, :data:`STAGE_ORDER`) count
+    only inside that callback (not, e.g., the node's kernel warm-up at start)."""
 
     def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self.inside = 0  # depth of the keypoint callback (STAGE_ORDER[0]) being timed
 
     def wrap(self, label: str | Callable, fn: Callable) -> Callable:
         def timed(*args, **kwargs):
             name = label(*args) if callable(label) else label
+            outer = name == STAGE_ORDER[0]
+            if name.startswith(" ") and not self.inside:
+                return fn(*args, **kwargs)
+            self.inside += outer
             t0 = self.clock()
             try:
                 return fn(*args, **kwargs)
             finally:
                 self.seconds[name] += self.clock() - t0
                 self.calls[name] += 1
+                self.inside -= outer
 
         return timed
 
@@ -55,7 +79,9 @@ def _patched(acc: Accumulator):
     import rclpy.node
     import rclpy.publisher
 
+    from autotight_ros.estimators import pixel_consistency, trust
     from autotight_ros.estimators.stereo import StereoLocalizer
+    from autotight_ros.estimators.wahba import WahbaEstimator
     from autotight_ros.nodes import frame_outputs, localizer_base, stereo_localizer
     from msg_adapters.estimates import CertificateMessages
 
@@ -75,11 +101,19 @@ def _patched(acc: Accumulator):
             "keypoints_from_cloud",
             lambda f: acc.wrap("  parse PointCloud2 -> ids, pixels", f),
         ),
-        (StereoLocalizer, "localize", lambda f: acc.wrap("  estimator (localize)", f)),
+        (StereoLocalizer, "localize", lambda f: acc.wrap("  localize (all below)", f)),
+        (
+            StereoLocalizer,
+            "_measurements",
+            lambda f: acc.wrap("    front end (map lookup, triangulation)", f),
+        ),
+        (WahbaEstimator, "estimate", lambda f: acc.wrap("    estimator (certified solve)", f)),
+        (trust, "assess_stereo", lambda f: acc.wrap("    trust (assess_stereo, with below)", f)),
+        (pixel_consistency, "refine", lambda f: acc.wrap("      pixel-space check", f)),
         (
             CertificateMessages,
-            "build",
-            lambda f: acc.wrap("  build certificate DiagnosticArray", f),
+            "serialized",
+            lambda f: acc.wrap("  build certificate (CDR bytes)", f),
         ),
         (localizer_base, "pose_msg_from_estimate", lambda f: acc.wrap("  build pose msg", f)),
         (
@@ -180,7 +214,12 @@ def profile(
         f"{'calls/round':>11s}",
     ]
     for name in sorted(
-        acc.seconds, key=lambda n: (not n.startswith("node") and not n.startswith("  "), n)
+        acc.seconds,
+        key=lambda n: (
+            not n.startswith(("node", "  ")),
+            STAGE_ORDER.index(n) if n in STAGE_ORDER else -1,  # stages in nesting order
+            n,
+        ),
     ):
         lines.append(
             f"  {name:46s} {acc.seconds[name] / rounds * 1e6:13.1f} "
@@ -193,8 +232,8 @@ def profile(
 @contextmanager
 def reference_paths():
     """The stereo node on its reference paths: rclpy deserialisation of the keypoint cloud, the
-    step-wise pixel-space check, a fresh certificate message per pose (what the compiled /
-    refilled paths must equal bit for bit)."""
+    step-wise pixel-space check, a fresh certificate message per pose serialised by rclpy (what
+    the compiled / refilled / hand-serialised paths must equal bit for bit)."""
     import numpy as np
 
     from autotight_ros.estimators import pixel_consistency as pc
@@ -211,13 +250,148 @@ def reference_paths():
     def fresh(_self, *args, **kwargs):
         return diagnostic_array_from_estimate(*args, **kwargs)
 
-    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build)
+    saved = (pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.serialized)
     pc.refine, stereo_localizer.cloud_view_from_cdr = stepwise, lambda _b: None
-    CertificateMessages.build = fresh  # type: ignore[method-assign]
+    CertificateMessages.serialized = fresh  # type: ignore[method-assign,assignment]
     try:
         yield
     finally:
-        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.build = saved
+        pc.refine, stereo_localizer.cloud_view_from_cdr, CertificateMessages.serialized = saved
+
+
+@contextmanager
+def canned_answers():
+    """The stereo node's solve replaced by the least a round trip needs: the certificate of one
+    certified pose (CDR bytes, built once) and its pose message, restamped with the input's
+    stamp and published; what the closed loop then measures is the floor of the transport,
+    the executor (wait, take) and the driver, with no estimator and no message building."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.nodes import stereo_localizer
+    from autotight_ros.types import Estimate, Pose, Status
+    from msg_adapters.estimates import CertificateMessages, pose_msg_from_estimate
+    from msg_adapters.stamps import sec_to_stamp
+
+    est = Estimate(
+        status=Status.CERTIFIED,
+        certified=True,
+        consistent=True,
+        method="local_certify",
+        pose=Pose(C=np.eye(3), t=np.zeros(3)),
+        covariance=np.eye(6),
+    )
+    stamp = sec_to_stamp(1.0)
+    cert = CertificateMessages().serialized(est, stamp, "/stereo_localizer", "map")
+    pose = serialize_message(pose_msg_from_estimate(est, stamp, "map"))
+    assert isinstance(cert, bytes)
+
+    def solve(node, raw):  # the input's stamp: bytes 4..12 of the CDR (after encapsulation)
+        st = bytes(raw[4:12])
+        node.certificate_pub.publish(cert[:4] + st + cert[12:])
+        node.pose_pub.publish(pose[:4] + st + pose[12:])
+
+    saved = stereo_localizer.StereoLocalizerNode._solve_now
+    stereo_localizer.StereoLocalizerNode._solve_now = solve  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        stereo_localizer.StereoLocalizerNode._solve_now = saved  # type: ignore[method-assign]
+
+
+def floor(executor: str, seconds: float) -> str:
+    """Closed-loop rate and latency with :func:`canned_answers` (the per-message floor)."""
+    from .node_cases import node_benchmark
+
+    cfg = dataclasses.replace(SuiteConfig(), node_seconds=seconds, node_latency_samples=10)
+    with canned_answers():
+        result = node_benchmark(cfg, log=lambda _m: None, executor=executor)
+    hz, lat = result["node_throughput_hz"], result["node_latency_ms"]
+    return (
+        f"executor {executor}, canned answers (no solve, no message building): {hz:.0f} "
+        f"round trips/s ({1e6 / hz:.0f} us each), publish->pose p50 {lat['p50']:.3f} ms"
+    )
+
+
+def paths_ab(rounds: int = 20) -> str:
+    """CPU microseconds per frame of each per-pose path the node replaced, the old path
+    (still in the code) against the shipped one, alternating on the benchmark scene (20
+    frames): the pixel-space check (old: a frame whose twin is near pi away reruns the
+    step-wise path), the certificate (old: the refilled message serialised by rclpy, as
+    ``Publisher.publish`` does), the frame's map lookups (old: two) and the path pose of a
+    trusted pose (old: built for every one; now only when a path is published)."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from autotight_ros.estimators import pixel_consistency as pc
+    from autotight_ros.estimators import trust
+    from autotight_ros.estimators.stereo import StereoLocalizer
+    from autotight_ros.kernels import pixel_refine as kr
+    from autotight_ros.types import PointMap
+    from msg_adapters.estimates import CertificateMessages, pose_msg_from_estimate
+    from msg_adapters.frames import path_pose
+    from msg_adapters.stamps import sec_to_stamp
+
+    from .config import WAHBA_LANDMARKS
+    from .instances import stereo_instances
+    from .node_cases import NODE_INSTANCES
+
+    ids = np.arange(WAHBA_LANDMARKS)
+    stamp = sec_to_stamp(1.0)
+    extra = {"radius_frame": "camera_left_optical", "pose_output": "published"}
+    extra.update({f"counter_{k}": k for k in range(6)})  # the node's counters
+    frames = []
+    for inst in stereo_instances(SuiteConfig().seed + 7, NODE_INSTANCES, WAHBA_LANDMARKS):
+        loc = StereoLocalizer(inst.camera, PointMap(ids=ids, points=inst.meas.landmarks))
+        est = loc.localize(ids, inst.pixels)
+        m, px = np.ascontiguousarray(inst.meas.landmarks), np.ascontiguousarray(inst.pixels)
+        bound = trust.chi2_bound(4 * len(m) - 6, loc.config.consistency_level)
+        delta = trust.confidence_delta(loc.config.consistency_level, trust.POSE_PARAMETERS)
+        frames.append((loc, m, px, est, bound, delta, pose_msg_from_estimate(est, stamp, "map")))
+
+    def check_old(loc, m, px, est, bound, delta, _msg):
+        cam, pose = loc.camera, est.pose
+        code = kr.consistency_fit(
+            m, px, np.ascontiguousarray(pose.C), np.ascontiguousarray(pose.position),
+            *pc._camera_args(cam), pc.pixel_information(cam), pc.MAX_ITERATIONS, pc.STEP_TOL,
+            pc.COST_RTOL, float(bound), float(delta), pc._SEGMENT_PROBES,
+        )[0]  # fmt: skip
+        if code != kr.FUSED_DONE:
+            pc._refine_stepwise(cam, m, px, pose, pc.MAX_ITERATIONS, bound, delta)
+
+    def check_new(loc, m, px, est, bound, delta, _msg):
+        pc.refine(loc.camera, m, px, est.pose, restart_above=bound, delta=delta)
+
+    old_cert, new_cert = CertificateMessages(), CertificateMessages()
+    cases = {
+        "pixel-space check": (check_old, check_new),
+        "certificate build + serialisation": (
+            lambda *f: serialize_message(old_cert.build(f[3], stamp, "/n", "map", extra)),
+            lambda *f: new_cert.serialized(f[3], stamp, "/n", "map", extra),
+        ),
+        "map lookups of the frame": (
+            lambda *f: (f[0].map.lookup(ids), f[0].map.lookup(ids)),
+            lambda *f: (f[0].map_lookup(ids), f[0].map_lookup(ids)),
+        ),
+        "path pose of a trusted pose (no path subscriber)": (
+            lambda *f: path_pose(f[6]),
+            lambda *f: None,
+        ),
+    }
+    times: dict[str, dict[str, list[float]]] = {k: {"old": [], "new": []} for k in cases}
+    for r in range(rounds + 2):  # the first two rounds warm both up
+        for name, (old, new) in cases.items():
+            for which, fn in (("old", old), ("new", new))[:: 1 if r % 2 else -1]:
+                t0 = time.thread_time()
+                for f in frames:
+                    fn(*f)
+                if r >= 2:
+                    times[name][which].append((time.thread_time() - t0) / len(frames) * 1e6)
+    lines = [f"CPU us per frame, old path / shipped path, median of {rounds} rounds:"]
+    for name, t in times.items():
+        o, n = float(np.median(t["old"])), float(np.median(t["new"]))
+        lines.append(f"  {name:50s} {o:8.1f} {n:8.1f}  saved {o - n:7.1f}")
+    return "\n".join(lines)
 
 
 def callback_ab(poses: int, block: int = 20) -> str:
@@ -310,7 +484,26 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="stages in CPU time of the spinning thread (thread_time) instead of wall time",
     )
+    ap.add_argument(
+        "--floor",
+        action="store_true",
+        help="instead: the closed loop with the solve replaced by canned certificate and pose "
+        "bytes (rclpy take / publish / executor / driver floor of one round trip)",
+    )
+    ap.add_argument(
+        "--paths-ab",
+        action="store_true",
+        help="instead: CPU time of each per-pose path the node replaced (pixel check with a "
+        "twin near pi, certificate serialisation, map lookups, path pose), old against shipped",
+    )
     args = ap.parse_args(argv)
+    if args.paths_ab:
+        print(paths_ab())
+        return 0
+    if args.floor:
+        for ex in args.executor or EXECUTORS:
+            print(floor(ex, args.seconds))
+        return 0
     if args.callback_ab:
         print(callback_ab(args.callback_ab))
         return 0
