@@ -44,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="range: per-anchor calibration file (default: <out stem>.calibration.yaml)",
     )
+    p.add_argument(
+        "--tag-height",
+        action="store_true",
+        help="range: also declare the tag height (median ground-truth tag height, its std "
+        "floored at 0.05 m; a tag at a constant height, e.g. on a ground robot)",
+    )
     args = p.parse_args(argv)
     from .mcap_io import BagError, read_recording
 
@@ -96,7 +102,7 @@ def _stereo(rec, args) -> tuple[dict, dict]:
     return params, report
 
 
-def range_calibration(rec, position_floor: bool = True):
+def range_calibration(rec, position_floor: bool = True, tag_height: bool = False):
     """(RangeNoise, RangeCalibration, PositionFloor or None) of a recording, as this CLI writes
     it: per-anchor bias and sigma (calibration/range_noise.py) and, when the recording carries a
     ground-truth tag position and ``position_floor``, the position floor
@@ -132,6 +138,12 @@ def range_calibration(rec, position_floor: bool = True):
             print(f"autotight-calibrate: no position floor: {err}", file=sys.stderr)
         if floor is not None and floor.sigma_m > 0:
             cal = dataclasses.replace(cal, position_sigma=floor.sigma_m)
+    if tag_height:  # the declared height of the tag (ground robot) from the ground truth
+        from autotight_ros.calibration.range_tag_height import declared_tag_height
+
+        gz = [r.gt_position[2] for r in rec.ranges if r.gt_position is not None]
+        z0, sz = declared_tag_height(gz)
+        cal = dataclasses.replace(cal, tag_height=z0, tag_height_sigma=sz)
     return noise, cal, floor
 
 
@@ -140,7 +152,7 @@ def _range(rec, args) -> tuple[dict, dict]:
 
     if rec.anchors is None or not rec.ranges:
         raise ValueError(f"{args.bag} has no ranges and anchor map")
-    noise, cal, floor = range_calibration(rec)
+    noise, cal, floor = range_calibration(rec, tag_height=bool(args.tag_height))
     cal_path = args.calibration_out or args.out.with_name(args.out.stem + ".calibration.yaml")
     cal_path = write_range_calibration(cal_path, cal).resolve()
     params = {"range_sigma": float(noise.sigma), "calibration_file": str(cal_path)}

@@ -65,7 +65,8 @@ def _sigmas(variances, range_sigma: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ methods
-def _package(anchor_map, robust: bool, calibration, influence_gate: bool = False):
+def _package(anchor_map, robust: bool, calibration, influence_gate: bool = False, height=None):
+    """``height``: (tag_height_m, tag_height_sigma_m) declared, or None."""
     from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
     from autotight_ros.estimators.range_robust import (
         RobustRangeConfig,
@@ -81,6 +82,11 @@ def _package(anchor_map, robust: bool, calibration, influence_gate: bool = False
             max_error_m=MAX_ERROR_M,
             uncalibrated=calibration is None,
             influence_gate=influence_gate,
+            **(
+                {}
+                if height is None
+                else {"tag_height_m": height[0], "tag_height_sigma_m": height[1]}
+            ),
         ),
     )
 
@@ -235,6 +241,13 @@ def evaluate_run(
     if position_floor:  # fitted against the mocap tag position of the first half only
         cal = with_position_floor(rec, first, cal)
     floor_m = float(cal.position_sigma or 0.0)
+    height = None
+    try:  # the declared tag height of the calibration half (calibration/range_tag_height.py)
+        from autotight_ros.calibration.range_tag_height import declared_tag_height
+
+        height = declared_tag_height([s.gt_position[2] for s in first if s.gt_position is not None])
+    except ValueError as err:
+        print(f"range_robust_eval: {run}: no tag height ({err})", file=sys.stderr)
     rng = np.random.default_rng(seed)
     protocols = {"all": np.array(heard)}
     if len(heard) > 4:
@@ -246,6 +259,9 @@ def evaluate_run(
         "package_robust+calib": lambda: _package(rec.anchors, True, cal),
         "package_robust+influence": lambda: _package(rec.anchors, True, None, True),
         "package_robust+calib+influence": lambda: _package(rec.anchors, True, cal, True),
+        # node defaults with a declared tag height: influence_gate auto (on with calibration)
+        "package_robust+height": lambda: _package(rec.anchors, True, None, False, height),
+        "package_robust+calib+height": lambda: _package(rec.anchors, True, cal, True, height),
         "scipy_linear+calib": lambda: _scipy(rec.anchors, "linear", cal),
         "scipy_soft_l1+calib": lambda: _scipy(rec.anchors, "soft_l1", cal),
         "scipy_cauchy+calib": lambda: _scipy(rec.anchors, "cauchy", cal),

@@ -7,6 +7,8 @@ Written by ``autotight-calibrate BAG --node range`` and read by the range node (
     version: 1
     default_sigma_m: 0.08          # anchors absent from ``anchors`` (optional, > 0)
     position_sigma_m: 0.045        # position-level error floor (optional, > 0; see below)
+    tag_height_m: 2.13             # declared tag height [m, map frame] (optional, with ...)
+    tag_height_sigma_m: 0.05       # ... its std (> 0); both or neither
     anchors:
       - {id: 4, bias_m: 0.031, sigma_m: 0.07}
       - {id: 5, bias_m: -0.012, sigma_m: 0.09}
@@ -21,6 +23,11 @@ is checked: integer ids >= 0 without repeats, finite numbers, ``0 < sigma_m <= M
 ``position_sigma_m^2 I`` to the covariance of every fix (``RobustRangeConfig.position_sigma_m``).
 ``autotight-calibrate`` estimates it when the bag carries a ground-truth tag position
 (``calibration/range_position_floor.py``).
+
+``tag_height_m`` / ``tag_height_sigma_m`` (optional, both or neither): a tag carried at a known
+height (a ground robot); the node then solves the height-constrained d = 2 certified fix
+(``estimators/range_height.py``). ``autotight-calibrate --tag-height`` writes them from the
+ground-truth tag heights of the calibration run (median, and the std floored at 0.05 m).
 """
 
 from __future__ import annotations
@@ -58,6 +65,8 @@ class RangeCalibration:
     default_sigma: float | None = None
     source: str = ""
     position_sigma: float | None = None  # position-level error floor [m] (module docstring)
+    tag_height: float | None = None  # declared tag height [m] (module docstring)
+    tag_height_sigma: float | None = None
 
     def apply(self, anchor_ids, ranges, sigmas) -> tuple[np.ndarray, np.ndarray]:
         """(ranges - bias, per-anchor sigmas); unknown anchors keep their range and the given
@@ -80,6 +89,9 @@ class RangeCalibration:
             data["default_sigma_m"] = float(self.default_sigma)
         if self.position_sigma is not None:
             data["position_sigma_m"] = float(self.position_sigma)
+        if self.tag_height is not None and self.tag_height_sigma is not None:
+            data["tag_height_m"] = float(self.tag_height)
+            data["tag_height_sigma_m"] = float(self.tag_height_sigma)
         data["anchors"] = [
             {
                 "id": int(a),
@@ -111,7 +123,15 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
     """Validated :class:`RangeCalibration` of parsed YAML ``data`` (module docstring)."""
     if not isinstance(data, dict):
         raise CalibrationFileError(f"{source}: top level must be a mapping")
-    unknown = set(data) - {"format", "version", "default_sigma_m", "position_sigma_m", "anchors"}
+    unknown = set(data) - {
+        "format",
+        "version",
+        "default_sigma_m",
+        "position_sigma_m",
+        "tag_height_m",
+        "tag_height_sigma_m",
+        "anchors",
+    }
     if unknown:
         raise CalibrationFileError(f"{source}: unknown keys {sorted(map(str, unknown))}")
     if data.get("format") != FORMAT:
@@ -130,6 +150,7 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
         if data.get("position_sigma_m") is None
         else _sigma(data["position_sigma_m"], f"{source}: position_sigma_m")
     )
+    height, height_sigma = _tag_height(data, source)
     entries = data.get("anchors")
     if not isinstance(entries, list) or not entries:
         raise CalibrationFileError(f"{source}: 'anchors' must be a non-empty list")
@@ -155,8 +176,33 @@ def calibration_from_data(data: Any, source: str = "<data>") -> RangeCalibration
         if "sigma_m" in e:
             sigma[a] = _sigma(e["sigma_m"], f"{where} (anchor {a}) sigma_m")
     return RangeCalibration(
-        bias=bias, sigma=sigma, default_sigma=default, source=source, position_sigma=floor
+        bias=bias,
+        sigma=sigma,
+        default_sigma=default,
+        source=source,
+        position_sigma=floor,
+        tag_height=height,
+        tag_height_sigma=height_sigma,
     )
+
+
+#: the declared tag height must lie within this many metres of the map origin
+MAX_ABS_TAG_HEIGHT_M = 1e4
+
+
+def _tag_height(data: dict, source: str) -> tuple[float | None, float | None]:
+    """(tag_height_m, tag_height_sigma_m) of the file, both or neither, validated."""
+    z, s = data.get("tag_height_m"), data.get("tag_height_sigma_m")
+    if z is None and s is None:
+        return None, None
+    if z is None or s is None:
+        raise CalibrationFileError(
+            f"{source}: tag_height_m and tag_height_sigma_m go together (got one of them)"
+        )
+    zv = _number(z, f"{source}: tag_height_m")
+    if abs(zv) > MAX_ABS_TAG_HEIGHT_M:
+        raise CalibrationFileError(f"{source}: |tag_height_m| {abs(zv):g} > 1e4 m")
+    return zv, _sigma(s, f"{source}: tag_height_sigma_m")
 
 
 def load_range_calibration(path) -> RangeCalibration:

@@ -28,6 +28,10 @@ class RangeLocalizer:
         self.config = config or EstimatorConfig(constraints="primary")
         self.estimator = estimator or RangeOnlyEstimator(self.config)
 
+    def check(self, est: Estimate, meas: RangeMeasurements) -> None:
+        """The consistency test of a fix (``consistency.check_range``)."""
+        check_range(est, meas, self.config.consistency_level)
+
     def localize(self, anchor_ids, ranges, stamp: float | None = None, sigmas=None) -> Estimate:
         try:
             ids = np.asarray(anchor_ids).reshape(-1).astype(np.int64)
@@ -75,7 +79,7 @@ class RangeLocalizer:
         sig = None if sigmas is None else np.asarray(sigmas, dtype=float).reshape(-1)[keep]
         meas = RangeMeasurements(anchors=anchors[keep], ranges=r[keep], sigmas=sig, ids=ids[keep])
         est = self.estimator.estimate(meas, stamp=stamp)
-        check_range(est, meas, self.config.consistency_level)
+        self.check(est, meas)
         est.gap_rel_cost = gap_rel_cost(est.cost, est.dual_cost)
         est.n_rejected = n_rej
         if drops:

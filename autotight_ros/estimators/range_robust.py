@@ -44,6 +44,12 @@ from autotight_ros.estimators import trust
 from autotight_ros.estimators.ambiguity import mirror_through_plane
 from autotight_ros.estimators.consistency import chi2_bound
 from autotight_ros.estimators.range import RangeLocalizer
+from autotight_ros.estimators.range_height import (
+    HeightRangeLocalizer,
+    TagHeight,
+    effective_sigmas,
+    leave_one_out_shift_height,
+)
 from autotight_ros.kernels.range_consensus import fit_masks as _fit_masks
 from autotight_ros.kernels.range_consensus import levenberg_marquardt
 from autotight_ros.types import Estimate, Status
@@ -79,8 +85,14 @@ class RobustRangeConfig:
     # range the gates let through moves the fix; the ellipse does not model it); off by
     # default: on STAR-loc it cost 20-77 % of the trusted fixes (docs/range-robust.md)
     influence_gate: bool = False
+    # a declared tag height [m] and its std (NaN: none): the d = 2 certified fix of
+    # ``estimators.range_height`` replaces the 3-D one (no consensus search then)
+    tag_height_m: float = math.nan
+    tag_height_sigma_m: float = 0.1
 
     def __post_init__(self) -> None:
+        if not math.isnan(self.tag_height_m):
+            TagHeight(self.tag_height_m, self.tag_height_sigma_m)  # its checks
         if not 0.0 <= self.max_outlier_fraction < 0.5:
             raise ValueError("max_outlier_fraction must lie in [0, 0.5)")
         if self.min_inliers < 4:
@@ -158,8 +170,12 @@ class RobustRangeLocalizer:
     ``estimate.outlier_ids`` state what it did."""
 
     def __init__(self, base: RangeLocalizer, config: RobustRangeConfig | None = None):
-        self.base = base
         self.config = config or RobustRangeConfig()
+        self.height: TagHeight | None = None
+        if not math.isnan(self.config.tag_height_m):
+            self.height = TagHeight(self.config.tag_height_m, self.config.tag_height_sigma_m)
+            base = HeightRangeLocalizer(base.map, self.height, base.config)
+        self.base = base
         self.level = float(base.config.consistency_level)
         self.gate1 = chi2_bound(1, self.config.range_gate_level)  # one range, squared
         self._rng = np.random.default_rng(self.config.seed)
@@ -195,7 +211,11 @@ class RobustRangeLocalizer:
                 return
             ids, A, _, s = data
             keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
-            semi = offset_free_semi_axis(A[keep], s[keep], np.asarray(est.position, float))
+            x = np.asarray(est.position, float)
+            if self.height is not None:
+                semi = offset_free_semi_axis(A[keep], s[keep], x, self.height.sigma_m)
+            else:
+                semi = offset_free_semi_axis(A[keep], s[keep], x)
             what = "with a common range offset unknown (no calibration file) the 99 % ellipse"
         else:
             semi = ellipse_semi_axis(est.covariance)
@@ -221,6 +241,9 @@ class RobustRangeLocalizer:
             return
         ids, A, r, s = data
         keep = ~np.isin(ids, np.asarray(est.outlier_ids or [], dtype=np.int64))
+        if self.height is not None:
+            self._influence_gate_height(est, ids[keep], A[keep], r[keep], s[keep])
+            return
         if int(keep.sum()) < 5:
             est.confident = False
             _note(
@@ -243,8 +266,34 @@ class RobustRangeLocalizer:
                 f"> max_error_m {limit:g} m; not trusted",
             )
 
+    def _influence_gate_height(self, est: Estimate, ids, A, r, s) -> None:
+        """:meth:`_influence_gate` of a height fix: the d = 2 leave-one-out shift (>= 4
+        ranges: 3 remain for the 2 unknowns)."""
+        assert self.height is not None
+        x = np.asarray(est.position, float)
+        if len(r) < 4:
+            est.confident = False
+            _note(est, f"error bound: {len(r)} ranges leave none out to test; not trusted")
+            return
+        se = effective_sigmas(r, s, x[2] - A[:, 2], self.height.sigma_m)
+        shift, k = leave_one_out_shift_height(A, r, se, x, nlos_only=True)
+        published = ellipse_semi_axis(est.covariance)
+        limit = self.config.max_error_m
+        if not published + shift <= limit:
+            est.confident = False
+            who = int(ids[k]) if k >= 0 else -1
+            _note(
+                est,
+                f"error bound: 99 % semi-axis {published:.2f} m + leave-one-out shift "
+                f"{shift:.2f} m (without anchor {who}) > max_error_m {limit:g} m; not trusted",
+            )
+
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         cfg = self.config
+        if self.height is not None:  # the d = 2 fix of every range, no consensus search
+            fix = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            fix.robust = ROBUST_CONSENSUS if (cfg.enabled and fix.trusted) else ROBUST_NONE
+            return fix
         data = self._clean(anchor_ids, ranges, sigmas) if cfg.enabled else None
         est = None
         if data is not None and len(data[2]) > cfg.min_inliers:
@@ -464,19 +513,22 @@ def ellipse_semi_axis(covariance) -> float:
     return math.sqrt(CHI2_3_99 * lam) if lam >= 0 else math.inf
 
 
-def offset_free_semi_axis(anchors, sigmas, position) -> float:
+def offset_free_semi_axis(anchors, sigmas, position, z_sigma: float = 0.0) -> float:
     """Largest semi-axis [m] of the 99 % ellipse of a range fix whose ranges share one unknown
     offset b (``r_k = |x - a_k| + b + e_k``: an uncalibrated antenna delay, the usual UWB bias):
     the position block of the inverse Gauss-Newton information of (x, b) (paper 000 eq 26 with
-    b a nuisance); inf when (x, b) is not determined."""
+    b a nuisance); inf when (x, b) is not determined. ``z_sigma`` > 0: a declared tag height
+    of that std adds 1 / z_sigma^2 to the z information, and 4 ranges suffice (else 5)."""
     A = np.asarray(anchors, float).reshape(-1, 3)
     x = np.asarray(position, float).reshape(1, 3)
     d = np.linalg.norm(x - A, axis=1, keepdims=True)
-    if len(A) < 5 or not np.all(d > 0):
+    if len(A) < (4 if z_sigma > 0.0 else 5) or not np.all(d > 0):
         return math.inf
     J = np.hstack([(x - A) / d, np.ones((len(A), 1))])
     w = 1.0 / np.asarray(sigmas, float).reshape(-1) ** 2
     info = (J * w[:, None]).T @ J
+    if z_sigma > 0.0:
+        info[2, 2] += 1.0 / z_sigma**2
     try:
         cov = np.linalg.inv(info)
     except np.linalg.LinAlgError:

@@ -113,6 +113,22 @@ RANGE_PARAMS = (
             "always with a calibration_file, else never",
             choices=("auto", "always", "never"),
         ),
+        Param(
+            "tag_height_m",
+            0.0,
+            "declared tag height [m, map frame] (used when tag_height_sigma_m > 0): the "
+            "height-constrained d = 2 certified fix (docs/range-robust.md)",
+            at_least=-1e4,
+            at_most=1e4,
+        ),
+        Param(
+            "tag_height_sigma_m",
+            0.0,
+            "std of the declared tag height [m]; 0: no height declared by parameter (the "
+            "calibration_file's tag_height_m / tag_height_sigma_m then apply, if any)",
+            at_least=0.0,
+            at_most=10.0,
+        ),
     ]
     + frame_params("tag_frame", "uwb_tag", extrinsic=False)
 )
@@ -225,11 +241,24 @@ class RangeLocalizerNode(LocalizerNode):
                     uncalibrated=self._calibration is None,
                     influence_gate=self.params["influence_gate"] == "always"
                     or (self.params["influence_gate"] == "auto" and self._calibration is not None),
+                    **self._tag_height(),
                 ),
             )
         except (EstimatorSetupError, ValueError) as err:
             self._setup_error = str(err)
             self.get_logger().error(f"estimator not ready: {err}")
+
+    def _tag_height(self) -> dict:
+        """``RobustRangeConfig`` fields of the declared tag height: the parameters when
+        ``tag_height_sigma_m`` > 0, else the calibration file's keys, else none."""
+        p, cal = self.params, self._calibration
+        if float(p["tag_height_sigma_m"]) > 0.0:
+            z, s = float(p["tag_height_m"]), float(p["tag_height_sigma_m"])
+        elif cal is not None and cal.tag_height is not None and cal.tag_height_sigma:
+            z, s = float(cal.tag_height), float(cal.tag_height_sigma)
+        else:
+            return {}
+        return {"tag_height_m": z, "tag_height_sigma_m": s}
 
     # -- ranges ---------------------------------------------------------------------------------
     def _on_range(self, msg: Range, info: Any = None) -> None:

@@ -1,0 +1,166 @@
+"""Declared tag height: the d = 2 certified range fix, its file keys and its front-end route."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from autotight_ros.calibration.range_calibration_file import (
+    CalibrationFileError,
+    calibration_from_data,
+    load_range_calibration,
+    write_range_calibration,
+)
+from autotight_ros.calibration.range_tag_height import declared_tag_height
+from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
+from autotight_ros.estimators.range_height import HeightRangeEstimator, TagHeight
+from autotight_ros.estimators.range_robust import RobustRangeConfig, RobustRangeLocalizer
+from autotight_ros.types import PointMap, RangeMeasurements
+
+# near-coplanar anchors as STAR-loc s5 (heights 1.54-1.66 m), tag ~0.5 m above their plane
+ANCHORS = np.array([[0.0, 0.0, 1.54], [6.0, 0.2, 1.60], [5.8, 5.0, 1.66], [0.3, 4.8, 1.58]])
+Z0 = 2.1
+
+
+def _oracle_cost(a, r, s, z0, sh):
+    """Weighted squared-range cost of a horizontal position (written here from the model:
+    residual r_k^2 - |a_k - (p, z0)|^2, variance 4 r^2 s^2 + 4 dz^2 sh^2; no package code)."""
+    dz = z0 - a[:, 2]
+    w = 1.0 / (4.0 * (r * r + s * s) * s * s + 4.0 * dz * dz * sh * sh)
+
+    def f(p):
+        e = r * r - ((a[:, 0] - p[0]) ** 2 + (a[:, 1] - p[1]) ** 2 + dz * dz)
+        return float(np.sum(w * e * e))
+
+    return f
+
+
+def _oracle_min(f, lo, hi):
+    """Grid 0.1 m over the box + Nelder-Mead from the best 5 grid points."""
+    xs = np.arange(lo[0], hi[0], 0.1)
+    ys = np.arange(lo[1], hi[1], 0.1)
+    pts = np.array([(x, y) for x in xs for y in ys])
+    vals = np.array([f(p) for p in pts])
+    best = np.inf
+    for i in np.argsort(vals)[:5]:
+        res = minimize(f, pts[i], method="Nelder-Mead", options={"xatol": 1e-9, "fatol": 1e-14})
+        best = min(best, float(res.fun))
+    return best
+
+
+def test_height_fix_certified_and_globally_optimal():
+    rng = np.random.default_rng(3)
+    est = HeightRangeEstimator(TagHeight(Z0, 0.05))
+    n_cert = 0
+    for _ in range(12):
+        p = np.array([rng.uniform(0.5, 5.5), rng.uniform(0.5, 4.5), Z0 + 0.03 * rng.normal()])
+        r = np.linalg.norm(ANCHORS - p, axis=1) + 0.05 * rng.normal(size=4)
+        s = np.full(4, 0.05)
+        e = est.estimate(RangeMeasurements(anchors=ANCHORS, ranges=r, sigmas=s))
+        assert e.ok and e.position is not None and e.position[2] == Z0
+        assert e.covariance is not None and e.covariance[2, 2] == pytest.approx(0.05**2)
+        if not e.certified:
+            continue
+        n_cert += 1
+        f = _oracle_cost(ANCHORS, r, s, Z0, 0.05)
+        # the certificate says no position is better than the fix: the oracle must agree
+        assert f(e.position[:2]) <= _oracle_min(f, (-3, -3), (9, 8)) * (1 + 1e-6) + 1e-9
+        assert np.linalg.norm(e.position[:2] - p[:2]) < 0.5
+    assert n_cert >= 10
+
+
+def test_near_coplanar_anchors_without_height_are_not_trusted_but_with_height_are():
+    rng = np.random.default_rng(7)
+    pm = PointMap(ids=np.arange(4), points=ANCHORS)
+    plain = RobustRangeLocalizer(RangeLocalizer(pm, EstimatorConfig()), RobustRangeConfig())
+    high = RobustRangeLocalizer(
+        RangeLocalizer(pm, EstimatorConfig()),
+        RobustRangeConfig(tag_height_m=Z0, tag_height_sigma_m=0.05),
+    )
+    n_plain = n_high = 0
+    for _ in range(10):
+        p = np.array([rng.uniform(1, 5), rng.uniform(1, 4), Z0])
+        r = np.linalg.norm(ANCHORS - p, axis=1) + 0.03 * rng.normal(size=4)
+        s = np.full(4, 0.05)
+        n_plain += plain.localize(np.arange(4), r, sigmas=s).trusted
+        e = high.localize(np.arange(4), r, sigmas=s)
+        if e.trusted:
+            n_high += 1
+            assert np.linalg.norm(e.position - p) < 0.3
+            assert e.robust == "consensus" and "tag height declared" in e.reason
+    assert n_plain <= 2 and n_high >= 8
+
+
+def test_height_route_refuses_an_nlos_range():
+    """One range 1 m long (NLOS) among five: the chi-square / leave-one-out test refuses it."""
+    a = np.vstack([ANCHORS, [[3.0, -0.5, 1.62]]])
+    pm = PointMap(ids=np.arange(5), points=a)
+    loc = RobustRangeLocalizer(
+        RangeLocalizer(pm, EstimatorConfig()),
+        RobustRangeConfig(tag_height_m=Z0, tag_height_sigma_m=0.05, max_error_m=1.0),
+    )
+    p = np.array([2.5, 2.0, Z0])
+    r = np.linalg.norm(a - p, axis=1)
+    r[2] += 1.0
+    e = loc.localize(np.arange(5), r, sigmas=np.full(5, 0.05))
+    assert not e.trusted
+    assert "inconsistent" in e.reason
+
+
+def test_wrong_height_is_caught_by_the_chi_square_with_varied_anchor_heights():
+    a = np.array([[0, 0, 0.3], [6, 0, 2.8], [6, 5, 0.4], [0, 5, 2.9], [3, -1, 1.5]], float)
+    est_loc = RobustRangeLocalizer(
+        RangeLocalizer(PointMap(ids=np.arange(5), points=a), EstimatorConfig()),
+        RobustRangeConfig(tag_height_m=1.0, tag_height_sigma_m=0.05),
+    )
+    p = np.array([1.0, 1.2, 2.0])  # 1 m above the declared height, near anchors 0 and 1
+    r = np.linalg.norm(a - p, axis=1)
+    e = est_loc.localize(np.arange(5), r, sigmas=np.full(5, 0.03))
+    assert not e.trusted
+
+
+def test_tag_height_config_is_validated():
+    with pytest.raises(ValueError):
+        RobustRangeConfig(tag_height_m=1.0, tag_height_sigma_m=0.0)
+    with pytest.raises(ValueError):
+        RobustRangeConfig(tag_height_m=float("inf"))
+    with pytest.raises(ValueError):
+        TagHeight(1.0, -0.1)
+
+
+def test_calibration_file_tag_height_keys(tmp_path):
+    base = {
+        "format": "autotight_range_calibration",
+        "version": 1,
+        "anchors": [{"id": 3, "bias_m": 0.2, "sigma_m": 0.05}],
+    }
+    cal = calibration_from_data({**base, "tag_height_m": 2.13, "tag_height_sigma_m": 0.05})
+    assert cal.tag_height == 2.13 and cal.tag_height_sigma == 0.05
+    back = load_range_calibration(write_range_calibration(tmp_path / "c.yaml", cal))
+    assert (back.tag_height, back.tag_height_sigma) == (2.13, 0.05)
+    assert calibration_from_data(base).tag_height is None
+    bad = [
+        {**base, "tag_height_m": 2.0},
+        {**base, "tag_height_sigma_m": 0.1},
+        {**base, "tag_height_m": "high", "tag_height_sigma_m": 0.1},
+        {**base, "tag_height_m": 2.0, "tag_height_sigma_m": 0.0},
+        {**base, "tag_height_m": float("nan"), "tag_height_sigma_m": 0.1},
+        {**base, "tag_height_m": 2e4, "tag_height_sigma_m": 0.1},
+    ]
+    for b in bad:
+        with pytest.raises(CalibrationFileError):
+            calibration_from_data(b, "f.yaml")
+    no_height = dataclasses.replace(cal, tag_height=None, tag_height_sigma=None)
+    assert "tag_height_m" not in no_height.to_data()
+
+
+def test_declared_tag_height_from_ground_truth():
+    z, s = declared_tag_height([2.10, 2.12, 2.11, 2.13, 2.09, 2.10, 2.11, 2.12, 2.10, 2.11])
+    assert z == pytest.approx(2.11) and s == 0.05  # std below the floor
+    z, s = declared_tag_height(np.r_[np.full(10, 1.0), np.full(10, 2.0), [np.nan]])
+    assert s == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        declared_tag_height([1.0, 2.0])
