@@ -164,3 +164,31 @@ def test_declared_tag_height_from_ground_truth():
     assert s == pytest.approx(0.5)
     with pytest.raises(ValueError):
         declared_tag_height([1.0, 2.0])
+
+
+def test_node_tag_height_from_parameters_or_calibration_file():
+    from types import SimpleNamespace
+
+    from autotight_ros.nodes.range_localizer import RANGE_PARAMS, RangeLocalizerNode
+
+    names = {p.name: p for p in RANGE_PARAMS}
+    assert names["tag_height_m"].default == 0.0 and names["tag_height_sigma_m"].default == 0.0
+    cal = calibration_from_data(
+        {
+            "format": "autotight_range_calibration",
+            "version": 1,
+            "tag_height_m": 2.1,
+            "tag_height_sigma_m": 0.07,
+            "anchors": [{"id": 1, "bias_m": 0.0}],
+        }
+    )
+    off = {"tag_height_m": 0.0, "tag_height_sigma_m": 0.0}
+    fake = SimpleNamespace(params=off, _calibration=None)
+    assert RangeLocalizerNode._tag_height(fake) == {}  # type: ignore[arg-type]
+    fake = SimpleNamespace(params=off, _calibration=cal)
+    got = RangeLocalizerNode._tag_height(fake)  # type: ignore[arg-type]
+    assert got == {"tag_height_m": 2.1, "tag_height_sigma_m": 0.07}
+    on = {"tag_height_m": 0.4, "tag_height_sigma_m": 0.02}
+    fake = SimpleNamespace(params=on, _calibration=cal)  # the parameters win
+    got = RangeLocalizerNode._tag_height(fake)  # type: ignore[arg-type]
+    assert got == {"tag_height_m": 0.4, "tag_height_sigma_m": 0.02}

@@ -42,6 +42,7 @@ from autotight_ros.estimators.consistency import apply_test, chi2_bound
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
 from autotight_ros.estimators.range import RangeLocalizer
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
+from autotight_ros.kernels.range_newton import newton_range_2d
 from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.problems.range_only import (
     RangeConditioning,
@@ -88,44 +89,10 @@ def _lift(p: np.ndarray) -> np.ndarray:
 
 
 def newton_2d(Q: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """Damped Newton on f(p) = x(p)^T Q x(p), x = [1, p, |p|^2] (the d = 2 eq 26 cost):
-    gradient 2 L^T Q x, Hessian 2 L^T Q L + 4 (Q x)_3 I, L = dx/dp; backtracking, a
-    Levenberg shift when the Hessian is not positive definite."""
-    p = np.asarray(start, float).reshape(2).copy()
-    x = _lift(p)
-    f = float(x @ Q @ x)
-    for _ in range(_NEWTON_ITER):
-        L = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2 * p[0], 2 * p[1]]])
-        Qx = Q @ x
-        g = 2.0 * L.T @ Qx
-        H = 2.0 * L.T @ Q @ L + 4.0 * Qx[3] * np.eye(2)
-        lam = 0.0
-        improved = False
-        for _ in range(30):
-            A = H + lam * np.eye(2)
-            ev = np.linalg.eigvalsh(A)
-            if ev[0] > 1e-14 * max(abs(ev[1]), 1e-300):
-                step = -np.linalg.solve(A, g)
-                t = 1.0
-                for _ in range(20):
-                    pn = p + t * step
-                    xn = _lift(pn)
-                    fn = float(xn @ Q @ xn)
-                    if fn <= f:
-                        improved = True
-                        break
-                    t *= 0.5
-                if improved:
-                    break
-            lam = max(10.0 * lam, 1e-9 * max(abs(np.trace(H)), 1e-300))
-        if not improved:
-            break
-        size = float(np.linalg.norm(pn - p))
-        rel = (f - fn) / max(abs(f), 1e-300)
-        p, x, f = pn, xn, fn
-        if size < 1e-12 * (1.0 + float(np.linalg.norm(p))) or rel < 1e-15:
-            break
-    return p
+    """The local solve of the d = 2 problem (``kernels.range_newton.newton_range_2d``)."""
+    q = np.ascontiguousarray(Q, dtype=np.float64)
+    p = np.ascontiguousarray(start, dtype=np.float64).reshape(2)
+    return newton_range_2d(q, p, _NEWTON_ITER)
 
 
 class _HeightAdapter:
@@ -326,7 +293,7 @@ def fit_horizontal(anchors, ranges, sigmas, z0: float, start, iterations: int = 
 def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, level: float):
     """Chi-square test of a height fix on N - 2 dof with the effective sigmas
     (:func:`effective_sigmas`), then the leave-one-out test: each range against the fit of
-    the others (needs >= 3 others), Bonferroni over the N ranges, chi2(1)."""
+    the others, linearised at the fix (needs >= 3 others), Bonferroni over the N ranges."""
     if not est.ok or est.position is None or meas.sigmas is None:
         return est
     a = np.asarray(meas.anchors, float)
@@ -337,20 +304,25 @@ def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, lev
     apply_test(est, float(e @ e), len(r) - 2, level)
     if not est.consistent or len(r) - 1 < 3:
         return est
+    # externally studentised deleted residuals t_k^2 = e_k^2 / (1 - h_kk) of the linearised
+    # model (the d = 2 form of ``consistency.range_leave_one_out``)
+    d = np.maximum(np.linalg.norm(x[None] - a, axis=1), 1e-12)
+    J = ((x[None] - a) / d[:, None])[:, :2] / se[:, None]
+    try:
+        hat = np.einsum("ij,jk,ik->i", J, np.linalg.inv(J.T @ J), J)
+    except np.linalg.LinAlgError:
+        return est
+    t2 = e * e / np.maximum(1.0 - hat, 1e-12)
     bound = chi2_bound(1, 1.0 - (1.0 - level) / len(r))
-    ids = np.arange(len(r)) if meas.ids is None else np.asarray(meas.ids).reshape(-1)
-    for k in range(len(r)):
-        keep = np.arange(len(r)) != k
-        xk, _ = fit_horizontal(a[keep], r[keep], se[keep], x[2], x)
-        t = (r[k] - float(np.linalg.norm(xk - a[k]))) / se[k]
-        if t * t > bound:
-            est.consistent = False
-            _note(
-                est,
-                f"inconsistent: leave-one-out (anchor {int(ids[k])}: deleted residual^2 "
-                f"{t * t:.3g} > {bound:.3g} with the declared height)",
-            )
-            break
+    k = int(np.argmax(t2))
+    if t2[k] > bound:
+        ids = np.arange(len(r)) if meas.ids is None else np.asarray(meas.ids).reshape(-1)
+        est.consistent = False
+        _note(
+            est,
+            f"inconsistent: leave-one-out (anchor {int(ids[k])}: deleted residual^2 "
+            f"{t2[k]:.3g} > {bound:.3g} with the declared height)",
+        )
     return est
 
 

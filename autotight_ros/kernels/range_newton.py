@@ -155,3 +155,67 @@ def information_z(H, theta):
     if ev[0] > 0:
         cov = (V / ev) @ V.T
     return ev, 0.5 * (cov + cov.T)
+
+
+@njit
+def _cost2(Q, p0, p1):
+    """x^T Q x at x = [1, p0, p1, p0^2 + p1^2]."""
+    x = np.array([1.0, p0, p1, p0 * p0 + p1 * p1])
+    f = 0.0
+    for i in range(4):
+        for j in range(4):
+            f += x[i] * Q[i, j] * x[j]
+    return f
+
+
+@njit
+def newton_range_2d(Q, start, max_iter):
+    """Damped Newton on f(p) = x(p)^T Q x(p), x = [1, p, |p|^2] (paper 000 eq 26 in d = 2,
+    a declared tag height: ``estimators.range_height``): gradient 2 L^T Q x, Hessian
+    2 L^T Q L + 4 (Q x)_3 I, L = dx/dp; backtracking, a Levenberg shift when the Hessian is not
+    positive definite (2 x 2, in scalars). Returns p (2,)."""
+    q = Q
+    p0, p1 = start[0], start[1]
+    f = _cost2(q, p0, p1)
+    for _ in range(max_iter):
+        x = np.array([1.0, p0, p1, p0 * p0 + p1 * p1])
+        qx = q @ x
+        # L columns: l0 = [0, 1, 0, 2 p0], l1 = [0, 0, 1, 2 p1]
+        g0 = 2.0 * (qx[1] + 2.0 * p0 * qx[3])
+        g1 = 2.0 * (qx[2] + 2.0 * p1 * qx[3])
+        l0 = np.array([0.0, 1.0, 0.0, 2.0 * p0])
+        l1 = np.array([0.0, 0.0, 1.0, 2.0 * p1])
+        ql0, ql1 = q @ l0, q @ l1
+        h00 = 2.0 * np.sum(l0 * ql0) + 4.0 * qx[3]
+        h11 = 2.0 * np.sum(l1 * ql1) + 4.0 * qx[3]
+        h01 = 2.0 * np.sum(l0 * ql1)
+        lam, improved = 0.0, False
+        n0, n1, fn = p0, p1, f
+        scale = max(abs(h00) + abs(h11), 1e-300)
+        for _ in range(30):
+            a00, a11 = h00 + lam, h11 + lam
+            det = a00 * a11 - h01 * h01
+            if a00 > 0.0 and det > 1e-14 * scale * scale:
+                s0 = -(a11 * g0 - h01 * g1) / det
+                s1 = -(a00 * g1 - h01 * g0) / det
+                t = 1.0
+                for _ in range(20):
+                    n0, n1 = p0 + t * s0, p1 + t * s1
+                    fn = _cost2(q, n0, n1)
+                    if fn <= f:
+                        improved = True
+                        break
+                    t *= 0.5
+                if improved:
+                    break
+            lam = max(10.0 * lam, 1e-9 * scale)
+        if not improved:
+            break
+        size = math.hypot(n0 - p0, n1 - p1)
+        rel = (f - fn) / max(abs(f), 1e-300)
+        p0, p1, f = n0, n1, fn
+        if size < 1e-12 * (1.0 + math.hypot(p0, p1)) or rel < 1e-15:
+            break
+    out = np.empty(2)
+    out[0], out[1] = p0, p1
+    return out
