@@ -3,7 +3,8 @@
 ``python -m benchmarks.range_robust --out benchmarks/results [--n 300]`` writes
 ``range_robust.json``: p50 / p90 ms of ``RangeLocalizer.localize`` (plain), of
 ``RobustRangeLocalizer.localize`` on clean windows (no consensus needed) and on windows with 1-2
-NLOS-like ranges (+0.5..2 m, consensus runs), and the share of trusted fixes of each.
+NLOS-like ranges (+0.5..2 m, consensus runs), of the fix with a declared tag height (d = 2,
+``estimators/range_height.py``) on clean windows, and the share of trusted fixes of each.
 """
 
 from __future__ import annotations
@@ -33,13 +34,13 @@ def _windows(rng, n: int, n_anchors: int, outliers: tuple[int, int]):
         k = int(rng.integers(outliers[0], outliers[1] + 1))
         bad = rng.choice(n_anchors, k, replace=False)
         r[bad] += rng.uniform(0.5, 2.0, k)
-        out.append((A, r, s))
+        out.append((A, r, s, x))
     return out
 
 
 def bench(n: int = 300, n_anchors: int = 8, seed: int = 0) -> dict:
     from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
-    from autotight_ros.estimators.range_robust import RobustRangeLocalizer
+    from autotight_ros.estimators.range_robust import RobustRangeConfig, RobustRangeLocalizer
     from autotight_ros.types import PointMap
 
     rng = np.random.default_rng(seed)
@@ -49,13 +50,19 @@ def bench(n: int = 300, n_anchors: int = 8, seed: int = 0) -> dict:
         "robust_clean": ("robust", (0, 0)),
         "plain_nlos_1_2": ("plain", (1, 2)),
         "robust_nlos_1_2": ("robust", (1, 2)),
+        # a declared tag height (the true one, sigma 0.05 m): the d = 2 certified fix
+        "height_clean": ("height", (0, 0)),
     }
     res = {}
     for name, (kind, outl) in cases.items():
         ms, trusted = [], 0
-        for A, r, s in _windows(np.random.default_rng(seed + len(res)), n, n_anchors, outl):
+        for A, r, s, x in _windows(np.random.default_rng(seed + len(res)), n, n_anchors, outl):
             base = RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig())
             loc = base if kind == "plain" else RobustRangeLocalizer(base)
+            if kind == "height":
+                loc = RobustRangeLocalizer(
+                    base, RobustRangeConfig(tag_height_m=float(x[2]), tag_height_sigma_m=0.05)
+                )
             loc.localize(ids, r, sigmas=s)  # warm (map-dependent set-up)
             t0 = time.perf_counter()
             e = loc.localize(ids, r, sigmas=s)
