@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
 
 from autotight_ros.calibration.range_calibration_file import (
     CalibrationFileError,
@@ -25,35 +26,20 @@ ANCHORS = np.array([[0.0, 0.0, 1.54], [6.0, 0.2, 1.60], [5.8, 5.0, 1.66], [0.3, 
 Z0 = 2.1
 
 
-def _oracle_cost(a, r, s, z0, sh):
-    """Weighted squared-range cost of a horizontal position (written here from the model:
-    residual r_k^2 - |a_k - (p, z0)|^2, variance 4 r^2 s^2 + 4 dz^2 sh^2; no package code)."""
-    dz = z0 - a[:, 2]
-    w = 1.0 / (4.0 * (r * r + s * s) * s * s + 4.0 * dz * dz * sh * sh)
-
-    def f(p):
-        e = r * r - ((a[:, 0] - p[0]) ** 2 + (a[:, 1] - p[1]) ** 2 + dz * dz)
-        return float(np.sum(w * e * e))
-
-    return f
-
-
-def _oracle_min(f, lo, hi):
-    """Grid 0.1 m over the box + Nelder-Mead from the best 5 grid points."""
-    xs = np.arange(lo[0], hi[0], 0.1)
-    ys = np.arange(lo[1], hi[1], 0.1)
-    pts = np.array([(x, y) for x in xs for y in ys])
-    vals = np.array([f(p) for p in pts])
-    best = np.inf
-    for i in np.argsort(vals)[:5]:
-        res = minimize(f, pts[i], method="Nelder-Mead", options={"xatol": 1e-9, "fatol": 1e-14})
-        best = min(best, float(res.fun))
-    return best
+def _oracle():
+    """tools/range_height_soundness.py (the oracle: numpy grid + scipy, no package code)."""
+    path = Path(__file__).resolve().parent.parent / "tools" / "range_height_soundness.py"
+    spec = importlib.util.spec_from_file_location("range_height_soundness", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_height_fix_certified_and_globally_optimal():
     rng = np.random.default_rng(3)
     est = HeightRangeEstimator(TagHeight(Z0, 0.05))
+    oracle = _oracle()
     n_cert = 0
     for _ in range(12):
         p = np.array([rng.uniform(0.5, 5.5), rng.uniform(0.5, 4.5), Z0 + 0.03 * rng.normal()])
@@ -65,9 +51,10 @@ def test_height_fix_certified_and_globally_optimal():
         if not e.certified:
             continue
         n_cert += 1
-        f = _oracle_cost(ANCHORS, r, s, Z0, 0.05)
+        f = oracle.oracle_cost(ANCHORS, r, s, Z0, 0.05)
         # the certificate says no position is better than the fix: the oracle must agree
-        assert f(e.position[:2]) <= _oracle_min(f, (-3, -3), (9, 8)) * (1 + 1e-6) + 1e-9
+        best, _ = oracle.oracle_min(f, (-3, -3), (9, 8))
+        assert f(e.position[:2]) <= best * (1 + 1e-6) + 1e-9
         assert np.linalg.norm(e.position[:2] - p[:2]) < 0.5
     assert n_cert >= 10
 
