@@ -179,3 +179,20 @@ def test_node_tag_height_from_parameters_or_calibration_file():
     fake = SimpleNamespace(params=on, _calibration=cal)  # the parameters win
     got = RangeLocalizerNode._tag_height(fake)  # type: ignore[arg-type]
     assert got == {"tag_height_m": 0.4, "tag_height_sigma_m": 0.02}
+
+
+def test_one_nlos_range_on_near_collinear_anchors_is_not_trusted():
+    """Four anchors near a line, the tag off to one side, one range 1.96 m long (NLOS): the full
+    fit lands on the other side (8 m off) and is consistent; without that range the others fit
+    the true side, so the fix is refused as ambiguous."""
+    a = np.array([[-2.7, 1.86, 1.59], [2.7, -0.26, 1.55], [-1.29, 2.42, 1.56], [0.38, 1.37, 1.57]])
+    truth = np.array([-1.502, -2.389, 1.451])
+    r = np.linalg.norm(a - truth, axis=1) + np.array([1.96, -0.08, -0.01, -0.05])
+    loc = RobustRangeLocalizer(
+        RangeLocalizer(PointMap(ids=np.arange(4), points=a), EstimatorConfig()),
+        RobustRangeConfig(tag_height_m=1.4427, tag_height_sigma_m=0.02, max_error_m=1.0),
+    )
+    e = loc.localize(np.arange(4), r, sigmas=np.full(4, 0.1))
+    assert e.position is not None
+    assert not e.trusted or np.linalg.norm(e.position - truth) < 1.0
+    assert not e.trusted and "ambiguity" in e.reason

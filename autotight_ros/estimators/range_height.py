@@ -326,6 +326,28 @@ def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, lev
     return est
 
 
+def height_ambiguity(anchors, ranges, sigmas, position, unique_m: float, level: float):
+    """(k, x2) when the ranges without range k are consistent (chi-square at ``level``) with a
+    position x2 more than ``unique_m`` from the fix, fitted from the fix and from its reflection
+    through the principal horizontal line of those anchors (the d = 2 twin): the fix has a second
+    explanation, e.g. one NLOS range that picks the side of near-collinear anchors; None when
+    every subset agrees (needs >= 4 ranges: 3 remain, 1 dof)."""
+    a, r, s = (np.asarray(v, float) for v in (anchors, ranges, sigmas))
+    x = np.asarray(position, float).reshape(3)
+    n = len(r)
+    if n < 4:
+        return None
+    bound = chi2_bound(n - 1 - 2, level)
+    for k in range(n):
+        keep = np.arange(n) != k
+        twin = line_twin(a[keep, :2], x[:2])
+        for start in (x[:2], twin):
+            x2, chi2 = fit_horizontal(a[keep], r[keep], s[keep], x[2], start)
+            if chi2 <= bound and float(np.linalg.norm(x2 - x)) > unique_m:
+                return k, x2
+    return None
+
+
 def leave_one_out_shift_height(anchors, ranges, sigmas, position, nlos_only: bool = True):
     """(largest horizontal shift [m] of the fix when one range is left out, k) for a height fix
     (``range_robust.leave_one_out_shift`` in d = 2); needs >= 4 ranges, else (inf, -1)."""

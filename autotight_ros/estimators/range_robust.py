@@ -48,6 +48,7 @@ from autotight_ros.estimators.range_height import (
     HeightRangeLocalizer,
     TagHeight,
     effective_sigmas,
+    height_ambiguity,
     leave_one_out_shift_height,
 )
 from autotight_ros.kernels.range_consensus import fit_masks as _fit_masks
@@ -266,6 +267,24 @@ class RobustRangeLocalizer:
                 f"> max_error_m {limit:g} m; not trusted",
             )
 
+    def _height_unique(self, est: Estimate, data) -> None:
+        """Not trusted when a leave-one-out subset is consistent with a position more than
+        ``unique_m`` away (``range_height.height_ambiguity``), the reason names it."""
+        assert self.height is not None
+        ids, A, r, s = data
+        x = np.asarray(est.position, float)
+        se = effective_sigmas(r, s, x[2] - A[:, 2], self.height.sigma_m)
+        other = height_ambiguity(A, r, se, x, self.config.unique_m, self.level)
+        if other is None:
+            return
+        k, x2 = other
+        est.status, est.certified = Status.NOT_CERTIFIED, False
+        _note(
+            est,
+            f"ambiguity: without anchor {int(ids[k])} the other ranges are consistent with "
+            f"{np.round(x2, 3).tolist()}, {np.linalg.norm(x2 - x):.2f} m away; not trusted",
+        )
+
     def _influence_gate_height(self, est: Estimate, ids, A, r, s) -> None:
         """:meth:`_influence_gate` of a height fix: the d = 2 leave-one-out shift (>= 4
         ranges: 3 remain for the 2 unknowns)."""
@@ -290,11 +309,14 @@ class RobustRangeLocalizer:
 
     def _localize(self, anchor_ids, ranges, stamp, sigmas) -> Estimate:
         cfg = self.config
+        data = self._clean(anchor_ids, ranges, sigmas)
         if self.height is not None:  # the d = 2 fix of every range, no consensus search
             fix = self.base.localize(anchor_ids, ranges, stamp=stamp, sigmas=sigmas)
+            if fix.trusted and data is not None:
+                self._height_unique(fix, data)
             fix.robust = ROBUST_CONSENSUS if (cfg.enabled and fix.trusted) else ROBUST_NONE
             return fix
-        data = self._clean(anchor_ids, ranges, sigmas) if cfg.enabled else None
+        data = data if cfg.enabled else None
         est = None
         if data is not None and len(data[2]) > cfg.min_inliers:
             # pre-screen by the compiled fit of every anchor: a window whose fit fails the
