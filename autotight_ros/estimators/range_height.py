@@ -42,7 +42,7 @@ from autotight_ros.estimators.consistency import apply_test, chi2_bound
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
 from autotight_ros.estimators.range import RangeLocalizer
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
-from autotight_ros.kernels.range_newton import newton_range_2d
+from autotight_ros.kernels.range_newton import gauss_newton_horizontal, newton_range_2d
 from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.problems.range_only import (
     RangeConditioning,
@@ -272,22 +272,12 @@ def height_covariance(anchors, sigmas, position, sigma_h: float) -> np.ndarray |
 
 
 def fit_horizontal(anchors, ranges, sigmas, z0: float, start, iterations: int = 20):
-    """Gauss-Newton of ``sum_k ((r_k - |a_k - (p, z0)|) / sigma_k)^2`` over p from ``start``;
-    returns (position (3,), chi2)."""
-    a, r, s = (np.asarray(v, float) for v in (anchors, ranges, sigmas))
-    p = np.asarray(start, float).reshape(-1)[:2].copy()
-    for _ in range(iterations):
-        x = np.array([p[0], p[1], z0])
-        d = np.maximum(np.linalg.norm(x[None] - a, axis=1), 1e-9)
-        e = (r - d) / s
-        J = ((x[None] - a) / d[:, None])[:, :2] / s[:, None]
-        step, *_ = np.linalg.lstsq(J, e, rcond=None)
-        p = p + step
-        if float(np.linalg.norm(step)) < 1e-10:
-            break
-    x = np.array([p[0], p[1], z0])
-    e = (r - np.linalg.norm(x[None] - a, axis=1)) / s
-    return x, float(e @ e)
+    """Gauss-Newton of ``sum_k ((r_k - |a_k - (p, z0)|) / sigma_k)^2`` over p from ``start``
+    (``kernels.range_newton.gauss_newton_horizontal``); returns (position (3,), chi2)."""
+    a, r, s = (np.ascontiguousarray(v, dtype=np.float64) for v in (anchors, ranges, sigmas))
+    st = np.ascontiguousarray(np.asarray(start, float).reshape(-1)[:2])
+    x, chi2 = gauss_newton_horizontal(a, r, s, float(z0), st, int(iterations))
+    return x, float(chi2)
 
 
 def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, level: float):

@@ -219,3 +219,41 @@ def newton_range_2d(Q, start, max_iter):
     out = np.empty(2)
     out[0], out[1] = p0, p1
     return out
+
+
+@njit
+def gauss_newton_horizontal(a, r, s, z0, start, iterations):
+    """Gauss-Newton of ``sum_k ((r_k - |a_k - (p, z0)|) / s_k)^2`` over the horizontal p from
+    ``start`` (2,) (the range residuals with a declared tag height, ``estimators.range_height``):
+    2 x 2 normal equations per step. Returns (position (3,), chi2)."""
+    n = a.shape[0]
+    p0, p1 = start[0], start[1]
+    for _ in range(iterations):
+        h00 = h01 = h11 = b0 = b1 = 0.0
+        for k in range(n):
+            dx, dy, dz = p0 - a[k, 0], p1 - a[k, 1], z0 - a[k, 2]
+            d = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+            e = (r[k] - d) / s[k]
+            j0, j1 = dx / d / s[k], dy / d / s[k]
+            h00 += j0 * j0
+            h01 += j0 * j1
+            h11 += j1 * j1
+            b0 += j0 * e
+            b1 += j1 * e
+        det = h00 * h11 - h01 * h01
+        if not det > 1e-300:
+            break
+        st0 = (h11 * b0 - h01 * b1) / det
+        st1 = (h00 * b1 - h01 * b0) / det
+        p0 += st0
+        p1 += st1
+        if math.sqrt(st0 * st0 + st1 * st1) < 1e-10:
+            break
+    chi2 = 0.0
+    for k in range(n):
+        dx, dy, dz = p0 - a[k, 0], p1 - a[k, 1], z0 - a[k, 2]
+        e = (r[k] - math.sqrt(dx * dx + dy * dy + dz * dz)) / s[k]
+        chi2 += e * e
+    out = np.empty(3)
+    out[0], out[1], out[2] = p0, p1, z0
+    return out, chi2
