@@ -48,11 +48,13 @@ from autotight_ros.estimators.range_height import (
     HeightRangeLocalizer,
     TagHeight,
     effective_sigmas,
+    fit_horizontal,
     height_ambiguity,
     leave_one_out_shift_height,
 )
 from autotight_ros.kernels.range_consensus import fit_masks as _fit_masks
 from autotight_ros.kernels.range_consensus import levenberg_marquardt
+from autotight_ros.kernels.range_newton import newton_range_2d
 from autotight_ros.types import Estimate, Status
 
 ROBUST_TLS = "tls-certified"
@@ -132,14 +134,18 @@ def fit_subsets(
 
 
 def warm_up() -> float:
-    """Compile / load the subset-fit kernel (seconds taken), so the first NLOS window of a node
-    does not pay for it."""
+    """Compile / load the subset-fit and tag-height kernels (seconds taken), so the first NLOS
+    window of a node does not pay for them."""
     import time
 
     t0 = time.perf_counter()
     a = np.array([[0.0, 0, 0], [4, 0, 0], [0, 4, 0], [0, 0, 3], [4, 4, 2]])
     r = np.linalg.norm(a - np.array([1.0, 1.0, 1.0]), axis=1)
     fit_subsets(a, r, np.full(5, 0.1), np.ones((2, 5), dtype=bool), np.zeros(3))
+    # the kernels of a declared tag height (estimators/range_height.py): d = 2 Newton and the
+    # horizontal Gauss-Newton of its leave-one-out fits
+    fit_horizontal(a, r, np.full(5, 0.1), 1.0, np.zeros(2))
+    newton_range_2d(np.eye(4), np.zeros(2), 2)
     return time.perf_counter() - t0
 
 
