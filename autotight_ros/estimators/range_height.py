@@ -156,11 +156,24 @@ class _HeightConditioning(RangeConditioning):
 
 
 def line_twin(m: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """p reflected through the principal line of the horizontal anchors (the d = 2 mirror)."""
+    """p reflected through the principal line of the horizontal anchors m (the d = 2 mirror):
+    the line through their centroid along the major eigenvector of their 2 x 2 scatter (closed
+    form; its normal is the minor eigenvector)."""
+    m = np.asarray(m, float)
     c = m.mean(axis=0)
-    _, _, vt = np.linalg.svd(m - c)
-    n = vt[-1]
-    return p - 2.0 * float((p - c) @ n) * n
+    d = m - c
+    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+    lam = 0.5 * (sxx + syy) - math.hypot(0.5 * (sxx - syy), sxy)  # minor eigenvalue
+    n = (
+        np.array([sxy, lam - sxx])
+        if abs(sxy) > 1e-300
+        else np.array([1.0, 0.0] if sxx <= syy else [0.0, 1.0])
+    )
+    if abs(sxy) > 1e-300 and abs(lam - sxx) < abs(lam - syy):
+        n = np.array([lam - syy, sxy])
+    n = n / max(float(np.linalg.norm(n)), 1e-300)
+    q = np.asarray(p, float).reshape(2)
+    return q - 2.0 * float((q - c) @ n) * n
 
 
 class HeightRangeEstimator:
