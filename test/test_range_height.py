@@ -196,3 +196,37 @@ def test_one_nlos_range_on_near_collinear_anchors_is_not_trusted():
     assert e.position is not None
     assert not e.trusted or np.linalg.norm(e.position - truth) < 1.0
     assert not e.trusted and "ambiguity" in e.reason
+
+
+def test_calibrate_cli_tag_height(tmp_path):
+    """``autotight-calibrate --node range --tag-height`` writes the median ground-truth height
+    and its std (floored) to the calibration file; without the flag it writes none."""
+    import yaml
+
+    from autotight_ros.bags import calibrate_cli
+    from autotight_ros.bags.mcap_io import write_recording
+    from autotight_ros.bags.recording import RangeSample, Recording
+
+    rng = np.random.default_rng(0)
+    a = np.vstack([ANCHORS, [[3.0, -0.5, 2.9], [3.0, 5.5, 0.4]]])
+    amap = PointMap(ids=np.arange(10, 16), points=a)
+    samples, t, heights = [], 1_000_000_000, []
+    for k in range(120):
+        x = np.array([3 + 2 * np.cos(k / 10), 2.5 + 2 * np.sin(k / 10), 2.1 + 0.2 * np.sin(k)])
+        heights.append(x[2])
+        for i, p in zip(amap.ids.tolist(), amap.points):
+            t += 10_000_000
+            r = float(np.linalg.norm(p - x) + 0.02 * rng.normal())
+            samples.append(RangeSample(t, i, r, 0.0, x))
+    bag = tmp_path / "r.mcap"
+    write_recording(Recording(name="r", source="test", anchors=amap, ranges=samples), bag)
+    out = tmp_path / "params.yaml"
+    args = [str(bag), "--node", "range", "--out", str(out)]
+    assert calibrate_cli.main([*args, "--tag-height"]) == 0
+    params = yaml.safe_load(out.read_text())["range_localizer"]["ros__parameters"]
+    cal = load_range_calibration(params["calibration_file"])
+    assert cal.tag_height is not None and cal.tag_height_sigma is not None
+    assert abs(cal.tag_height - 2.1) < 0.05 and 0.1 < cal.tag_height_sigma < 0.2
+    assert calibrate_cli.main(args) == 0
+    params = yaml.safe_load(out.read_text())["range_localizer"]["ros__parameters"]
+    assert load_range_calibration(params["calibration_file"]).tag_height is None
