@@ -32,24 +32,22 @@ $(STAMP): requirements.txt
 	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
 	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
-	# the numba kernels of both nodes, one process per kernel group (2 cores: 2 at a time), and,
-	# beside them, the nodes' --help texts; NODES=stereo or NODES=range compiles only that node's
-	# kernels; LLVM level 1 unless OPT=2|3|max (docs/robot.md, "First run")
-	$(PY) -m autotight_ros.nodes.entry --write-help-cache & help=$$!; \
-	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT)) \
-		&& wait $$help
+	# the nodes' --help texts (the kernels: the kernels target, or the demo beside its simulation)
+	$(PY) -m autotight_ros.nodes.entry --write-help-cache
 	touch $(STAMP)
 
-venv: $(STAMP)
+# install, then the numba kernels of both nodes (docs/robot.md, "First run")
+venv: $(STAMP) kernels
 
-# compile the numba kernels into the venv's cache (also done by the venv step above);
+# compile the numba kernels into the kernel cache, one process per kernel group (2 cores: 2 at a
+# time); groups already compiled by these sources are skipped (precompile --force: all);
 # NODES=stereo|range: only that node's kernels; OPT=1|2|3|max: LLVM level (default 1)
 NODES ?=
 OPT ?=
 kernels: $(STAMP)
 	$(PY) -m autotight_ros.estimators.precompile $(if $(NODES),--nodes $(NODES)) $(if $(OPT),--opt $(OPT))
 
-test: $(STAMP)
+test: kernels
 	$(PY) -m pytest -q test
 
 # ruff (lint + format check) and mypy, configured in pyproject.toml; CI runs this before the tests
@@ -67,23 +65,24 @@ format: $(STAMP)
 mypy: $(STAMP)
 	$(VENV)/bin/mypy
 
+# the demo compiles missing kernels itself, in background processes beside its simulation
 demo: $(STAMP)
 	$(PY) -m autotight_ros.bags.demo --out $(OUT)/demo
 
 # autotight-eval (same main as the console script); CLUSTER=tcp://HOST:PORT, WORKERS=1 for in-process
 CLUSTER ?= local
 WORKERS ?=
-eval: $(STAMP)
+eval: kernels
 	$(PY) -m autotight_ros.bags.evaluate --datasets ../shared/datasets --out $(OUT)/eval \
 		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
 # range-only tables on identical node windows: robust on/off, calibration, scipy and RANSAC peers
-eval-range: $(STAMP)
+eval-range: kernels
 	$(PY) -m autotight_ros.bags.range_robust_eval --datasets ../shared/datasets --out $(OUT)/eval-range
 
 # paper 001-style tightness maps and the paper 000 fig 7 scaling study, as Dask tasks
 STUDIES := tools/results/studies
-studies: $(STAMP)
+studies: kernels
 	$(PY) -m autotight_ros.studies.cli tightness --problem wahba --grid noise=0.1:10:5,distance=1:10:5 \
 		--trials 20 --out $(STUDIES) --cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 	$(PY) -m autotight_ros.studies.cli tightness --problem range-only --grid noise=0.01:1:5,distance=1:30:5 \
@@ -91,23 +90,23 @@ studies: $(STAMP)
 	$(PY) -m autotight_ros.studies.cli scaling --sizes 1 2 5 10 20 --out $(STUDIES) \
 		--cluster $(CLUSTER) $(if $(WORKERS),--workers $(WORKERS))
 
-bench: $(STAMP)
+bench: kernels
 	$(PY) -m benchmarks.run --out benchmarks/results
 
-bench-quick: $(STAMP)
+bench-quick: kernels
 	$(PY) -m benchmarks.run --quick --out $(OUT)/bench-quick
 
-templates: $(STAMP)
+templates: kernels
 	$(PY) -m autotight_ros.learning.cli wahba --out config/templates
 	$(PY) -m autotight_ros.learning.cli range-only --lifting z --out config/templates
 	$(PY) -m autotight_ros.learning.cli range-only --lifting y --out config/templates
 	$(PY) -m autotight_ros.learning.cli range-tls --out config/templates
 
-soundness: $(STAMP)
+soundness: kernels
 	$(PY) tools/soundness_at_scale.py --n 10000 --node-n 1000 --out tools/results/soundness_10k.json --readme docs/results.md
 	$(PY) tools/range_robust_soundness.py --n 300 --out tools/results/range_robust_soundness.json
 
-overload: $(STAMP)
+overload: kernels
 	$(PY) tools/overload.py --seconds 30 --out tools/results/overload_30s.json
 
 clean:

@@ -39,3 +39,35 @@ def test_unknown_group_and_level_zero_are_refused(capsys):
     with pytest.raises(SystemExit):
         precompile.main(["--opt", "0"])
     assert "must be one of" in capsys.readouterr().err
+
+
+def test_ready_markers_skip_compiled_groups_and_expire_with_the_sources(
+    tmp_path, monkeypatch, capsys
+):
+    from autotight_ros.nodes import entry
+
+    monkeypatch.setenv("AUTOTIGHT_KERNEL_CACHE", str(tmp_path))
+    assert precompile.missing_groups(["range"]) == ["sdp", "range"]
+    assert precompile.missing_groups(["stereo"]) == ["wahba", "sdp", "front"]
+    precompile._mark_ready("sdp")
+    precompile._mark_ready("range")
+    assert precompile.missing_groups(["range"]) == []
+    assert precompile.missing_groups(["stereo", "range"]) == ["wahba", "front"]
+    assert precompile.main(["--nodes", "range"]) == 0  # nothing left to compile: no worker
+    assert "already in" in capsys.readouterr().out
+    monkeypatch.setattr(entry, "source_hash", lambda: "other-sources")
+    assert precompile.missing_groups(["range"]) == ["sdp", "range"]
+
+
+def test_slice_assignment_shape_error_is_still_raised():
+    from autotight_ros.kernels import backend
+
+    @numba.njit
+    def assign(a, b):
+        a[0] = b
+        return a
+
+    assert backend.PLAIN_SHAPE_MISMATCH  # numba's overload was found and replaced
+    assert assign(np.zeros((2, 3)), np.ones(3))[0].tolist() == [1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match=backend.SHAPE_MISMATCH):
+        assign(np.zeros((2, 3)), np.ones(4))

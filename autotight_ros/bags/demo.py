@@ -2,6 +2,9 @@
 
 Simulates a noisy stereo + UWB recording (no data download), replays it through the stereo and
 the range node (with ``--local-inits`` random local starts per pose) and prints one table.
+Kernels missing from the kernel cache (a first run) are compiled in background processes
+(``estimators.precompile``) while the recording is simulated; each node is replayed as soon as
+its kernels are in (docs/robot.md, "First run").
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ import shutil
 import sys
 import time
 from pathlib import Path
+
+from autotight_ros.estimators.precompile import GROUPS, Background, missing_groups
 
 from .mcap_io import write_recording
 from .replay import ReplayError, ReplayOptions, replay
@@ -28,6 +33,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n-frames", type=int, default=60)
     p.add_argument("--local-inits", type=int, default=5)
     p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=0,
+        help="processes that compile the kernels missing from the cache beside the simulation "
+        "(default 0: the CPU count; none start when the cache holds them)",
+    )
     args = p.parse_args(argv)
     t0 = time.monotonic()
     out = args.out
@@ -43,6 +55,25 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         shutil.rmtree(out)
     out.mkdir(parents=True)
+    compiling = _start_compile(args.jobs, args.quiet)
+    try:
+        return _run(args, out, t0, compiling)
+    finally:
+        if compiling is not None:
+            compiling.close()
+
+
+def _start_compile(jobs: int, quiet: bool) -> Background | None:
+    """Background compile of the kernel groups the two nodes need and the cache lacks."""
+    missing = missing_groups(("stereo", "range"))
+    if not missing:
+        return None
+    if not quiet:
+        print(f"compiling kernels ({', '.join(missing)}) beside the simulation (first run)")
+    return Background(missing, jobs=jobs)
+
+
+def _run(args, out: Path, t0: float, compiling: Background | None) -> int:
     bag = write_recording(
         simulate(SimulationConfig(seed=args.seed, n_frames=args.n_frames)), out / "sim.mcap"
     )
@@ -50,6 +81,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     try:
         for node in ("stereo", "range"):
+            if compiling is not None:  # this node's kernels, compiled in the background
+                for g, wall, cpu, _ in compiling.wait(GROUPS[node]):
+                    if not args.quiet:
+                        print(f"kernels {g}: {wall:.1f} s ({cpu:.1f} s CPU)")
             s = replay(
                 bag,
                 out / node,

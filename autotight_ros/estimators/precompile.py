@@ -17,9 +17,11 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from multiprocessing import get_context
+from pathlib import Path
 from typing import Any
 
 #: kernel groups (functions of this module run in a worker) of each node
@@ -27,6 +29,10 @@ GROUPS = {"stereo": ("wahba", "front", "sdp"), "range": ("range", "sdp")}
 #: LLVM level of the kernels compiled here (measured: docs/robot.md, "First run")
 DEFAULT_OPT = 1
 OPT_LEVELS = ("1", "2", "3", "max")
+#: compile order: the stereo node's groups first (the demo replays the stereo node first), the
+#: largest first (it sets the wall time); with 2 processes the Wahba group runs beside SDP,
+#: triangulation, then range (docs/robot.md, "First run")
+ORDER = ("wahba", "sdp", "front", "range")
 
 
 def set_opt_level(level: str) -> None:
@@ -132,7 +138,56 @@ def compile_group(group: str, profile: int = 0) -> tuple[str, float, float, list
         warm_up_sdp_post()  # the fused per-pose call of sdp.fast
     else:
         raise ValueError(f"unknown kernel group {group!r}; one of {sorted(_all_groups())}")
+    _mark_ready(group)
     return group, time.perf_counter() - wall, time.process_time() - cpu, []
+
+
+def ready_marker(group: str) -> Path:
+    """File that says the kernels of ``group`` were compiled into the kernel cache by these
+    sources (the key: ``nodes.entry.source_hash``, every .py file of the package)."""
+    from autotight_ros.kernels.backend import kernel_cache_dir
+    from autotight_ros.nodes.entry import source_hash
+
+    return Path(kernel_cache_dir()) / f"ready-{group}-{source_hash()}"
+
+
+def _mark_ready(group: str) -> None:
+    try:
+        marker = ready_marker(group)
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+    except OSError:  # a read-only cache: the next process checks (loads) again
+        pass
+
+
+def groups_of(nodes: Sequence[str]) -> list[str]:
+    """The kernel groups of ``nodes`` in compile order (``ORDER``)."""
+    return [g for g in ORDER if any(g in GROUPS[node] for node in nodes)]
+
+
+def missing_groups(nodes: Sequence[str]) -> list[str]:
+    """The groups of ``nodes`` without a ready marker (``ready_marker``), in compile order."""
+    return [g for g in groups_of(nodes) if not ready_marker(g).exists()]
+
+
+class Background:
+    """Compile ``groups`` in ``jobs`` spawned processes while the caller does other work (the
+    demo simulates its recording meanwhile); :meth:`wait` blocks until the named groups are
+    in the cache. Errors of a group are raised by :meth:`wait`."""
+
+    def __init__(self, groups: Sequence[str], jobs: int = 0, opt: str | None = None) -> None:
+        set_opt_level(opt or os.environ.get("NUMBA_OPT", str(DEFAULT_OPT)))
+        jobs = max(1, min(jobs or (os.cpu_count() or 1), len(groups)))
+        self._pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+        self.started = time.perf_counter()
+        self.futures = {g: self._pool.submit(compile_group, g) for g in groups}
+
+    def wait(self, groups: Sequence[str]) -> list[tuple[str, float, float, list]]:
+        """Results ``(group, wall s, CPU s, [])`` of those of ``groups`` started here."""
+        return [self.futures[g].result() for g in groups if g in self.futures]
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _all_groups() -> set[str]:
@@ -164,6 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         "those kernels",
     )
     p.add_argument(
+        "--force",
+        action="store_true",
+        help="compile (load) every group, also those with a ready marker of these sources",
+    )
+    p.add_argument(
         "--profile",
         type=int,
         default=0,
@@ -177,9 +237,10 @@ def main(argv: list[str] | None = None) -> int:
     set_opt_level(args.opt)
     from autotight_ros.kernels.backend import kernel_cache_dir
 
-    # largest group first: it sets the wall time
-    order = ("wahba", "range", "sdp", "front")
-    groups = [g for g in order if any(g in GROUPS[node] for node in args.nodes)]
+    groups = groups_of(args.nodes) if args.force or args.profile else missing_groups(args.nodes)
+    if not groups:
+        print(f"kernels of {' + '.join(args.nodes)} already in {kernel_cache_dir()} (--force)")
+        return 0
     jobs = max(1, min(args.jobs or (os.cpu_count() or 1), len(groups)))
     started = time.perf_counter()
     task = partial(compile_group, profile=max(0, args.profile))
