@@ -25,16 +25,17 @@ $(STAMP): FORCE
 endif
 FORCE:
 
+# A .venv that is a symlink (to another checkout's venv) belongs to that checkout: nothing here
+# installs into it or touches its stamp (a fresh clone's requirements.txt is newer than that stamp).
 $(STAMP): requirements.txt
-	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.txt
+	test -L $(VENV) || test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
+	test -L $(VENV) || $(PY) -m pip install --quiet --upgrade pip
+	test -L $(VENV) || $(PY) -m pip install --quiet -r requirements.txt
 	# console scripts (nodes, autotight-learn/-bag/-replay) on $(VENV)/bin; sources stay editable.
-	# Skipped where .venv is a symlink to another checkout's venv (it would point that venv here).
 	test -L $(VENV) || $(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	# the nodes' --help texts (the kernels: the kernels target, or the demo beside its simulation)
-	$(PY) -m autotight_ros.nodes.entry --write-help-cache
-	touch $(STAMP)
+	test -L $(VENV) || $(PY) -m autotight_ros.nodes.entry --write-help-cache
+	test -L $(VENV) || touch $(STAMP)
 
 # install, then the numba kernels of both nodes (docs/robot.md, "First run")
 venv: $(STAMP) kernels
