@@ -79,12 +79,14 @@ def _run(args, out: Path, t0: float, compiling: Background | None) -> int:
     )
     print(f"simulated {bag}")
     rows = []
+    reported: set[str] = set()
     try:
         for node in ("stereo", "range"):
             if compiling is not None:  # this node's kernels, compiled in the background
                 for g, wall, cpu, _ in compiling.wait(GROUPS[node]):
-                    if not args.quiet:
+                    if not args.quiet and g not in reported:
                         print(f"kernels {g}: {wall:.1f} s ({cpu:.1f} s CPU)")
+                    reported.add(g)
             s = replay(
                 bag,
                 out / node,
