@@ -71,3 +71,20 @@ def test_slice_assignment_shape_error_is_still_raised():
     assert assign(np.zeros((2, 3)), np.ones(3))[0].tolist() == [1.0, 1.0, 1.0]
     with pytest.raises(ValueError, match=backend.SHAPE_MISMATCH):
         assign(np.zeros((2, 3)), np.ones(4))
+
+
+def test_background_compile_reports_a_failing_group_and_skips_groups_it_did_not_start():
+    compiling = precompile.Background(["nope"], jobs=1)
+    try:
+        assert compiling.wait(["range"]) == []  # not started here: nothing to wait for
+        with pytest.raises(ValueError, match="unknown kernel group"):
+            compiling.wait(["nope"])  # the worker's error, raised in the caller
+    finally:
+        compiling.close()
+
+
+def test_demo_starts_no_compiler_on_a_filled_cache(monkeypatch):
+    from autotight_ros.bags import demo
+
+    monkeypatch.setattr(demo, "missing_groups", lambda nodes: [])
+    assert demo._start_compile(0, quiet=True) is None
