@@ -39,3 +39,52 @@ def test_unknown_group_and_level_zero_are_refused(capsys):
     with pytest.raises(SystemExit):
         precompile.main(["--opt", "0"])
     assert "must be one of" in capsys.readouterr().err
+
+
+def test_ready_markers_skip_compiled_groups_and_expire_with_the_sources(
+    tmp_path, monkeypatch, capsys
+):
+    from autotight_ros.nodes import entry
+
+    monkeypatch.setenv("AUTOTIGHT_KERNEL_CACHE", str(tmp_path))
+    assert precompile.missing_groups(["range"]) == ["sdp", "range"]
+    assert precompile.missing_groups(["stereo"]) == ["wahba", "sdp", "front"]
+    precompile._mark_ready("sdp")
+    precompile._mark_ready("range")
+    assert precompile.missing_groups(["range"]) == []
+    assert precompile.missing_groups(["stereo", "range"]) == ["wahba", "front"]
+    assert precompile.main(["--nodes", "range"]) == 0  # nothing left to compile: no worker
+    assert "already in" in capsys.readouterr().out
+    monkeypatch.setattr(entry, "source_hash", lambda: "other-sources")
+    assert precompile.missing_groups(["range"]) == ["sdp", "range"]
+
+
+def test_slice_assignment_shape_error_is_still_raised():
+    from autotight_ros.kernels import backend
+
+    @numba.njit
+    def assign(a, b):
+        a[0] = b
+        return a
+
+    assert backend.PLAIN_SHAPE_MISMATCH  # numba's overload was found and replaced
+    assert assign(np.zeros((2, 3)), np.ones(3))[0].tolist() == [1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match=backend.SHAPE_MISMATCH):
+        assign(np.zeros((2, 3)), np.ones(4))
+
+
+def test_background_compile_reports_a_failing_group_and_skips_groups_it_did_not_start():
+    compiling = precompile.Background(["nope"], jobs=1)
+    try:
+        assert compiling.wait(["range"]) == []  # not started here: nothing to wait for
+        with pytest.raises(ValueError, match="unknown kernel group"):
+            compiling.wait(["nope"])  # the worker's error, raised in the caller
+    finally:
+        compiling.close()
+
+
+def test_demo_starts_no_compiler_on_a_filled_cache(monkeypatch):
+    from autotight_ros.bags import demo
+
+    monkeypatch.setattr(demo, "missing_groups", lambda nodes: [])
+    assert demo._start_compile(0, quiet=True) is None
