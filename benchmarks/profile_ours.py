@@ -155,7 +155,8 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
         _kf.local_certify_wahba = inner
     total, kern = float(np.median(total_us)), float(np.median(kernel_us))
     lines = [
-        f"wahba / local_certify, {n_landmarks} landmarks, {calls} poses: median us per pose",
+        f"wahba / local_certify, {n_landmarks} landmarks, {calls} poses: median us per pose"
+        f" ({_compiled_with()})",
         f"  estimate (WahbaEstimator.estimate)          {total:8.1f}",
         f"  compiled call local_certify_wahba           {kern:8.1f}",
         f"  Python around it (verdict, Estimate)        {total - kern:8.1f}",
@@ -252,6 +253,17 @@ def stage_profile(case: str, calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> 
     return "\n".join(lines)
 
 
+def _compiled_with() -> str:
+    """The LLVM optimisation level numba compiles with in this process (``NUMBA_OPT``) and the
+    kernel cache: a cached kernel keeps the level it was compiled at, so A/B runs name both."""
+    import os
+
+    import numba
+
+    cache = os.environ.get("AUTOTIGHT_KERNEL_CACHE", "the venv's kernel cache")
+    return f"NUMBA_OPT {numba.config.OPT}, cache {cache}"
+
+
 def _reference_package(commit: str, where: str) -> str:
     """``autotight_ros`` of ``commit`` (``git archive``) as the package ``autotight_ros_ref``
     under ``where``, with its own kernel cache (``AUTOTIGHT_REF_KERNEL_CACHE``, default
@@ -296,7 +308,10 @@ def ab_profile(commit: str, calls: int, where: str) -> str:
     ref = importlib.import_module("autotight_ros_ref.estimators")
     from autotight_ros.estimators import EstimatorConfig, RangeOnlyEstimator, WahbaEstimator
 
-    lines = [f"local_certify, this tree against {commit}, {calls} poses each, interleaved:"]
+    lines = [
+        f"local_certify, this tree against {commit}, {calls} poses each, interleaved "
+        f"({_compiled_with()}):"
+    ]
     for case in ("wahba", "range"):
         if case == "wahba":
             cur = WahbaEstimator(EstimatorConfig(strategy="local_certify"))

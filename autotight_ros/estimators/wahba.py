@@ -19,6 +19,7 @@ fewer than ``BOTH_STARTS_BELOW`` landmarks both (the lower local minimum is kept
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -129,21 +130,33 @@ class _Checked:
         if not pd:
             raise InvalidMeasurement("weights W_k must be positive definite")
         ev = ev.tolist()  # squared singular values of mc
-        sv = [math.sqrt(max(v, 0.0)) for v in ev]
-        cut = RANK_TOL * sv[-1]
-        self.rank = [v > cut for v in sv].count(True) if (sv[-1] > 0 and n >= 2) else 0
+        e0, e1, e2 = ev
+        sv0, sv1, sv2 = math.sqrt(max(e0, 0.0)), math.sqrt(max(e1, 0.0)), math.sqrt(max(e2, 0.0))
+        cut = RANK_TOL * sv2
+        self.rank = (sv0 > cut) + (sv1 > cut) + (sv2 > cut) if (sv2 > 0 and n >= 2) else 0
         if self.rank < 2:
             raise InvalidMeasurement(
                 "landmarks are collinear (rank of centred landmarks < 2): "
                 "rotation about their line is not observable"
             )
         self.note = _COPLANAR_NOTE if self.rank == 2 else ""
-        if sv[-1] > 0 and sv[-2] < NEAR_COLLINEAR_RATIO * sv[-1]:
+        if sv2 > 0 and sv1 < NEAR_COLLINEAR_RATIO * sv2:
             self.note = _COLLINEAR_NOTE
         self.n, self.mbar, self.mc, self.p, self.W = n, mbar, mc, p, Ws
         self.raw = (m, W)  # contiguous as given (the published cost)
         s = math.sqrt(max(sum(ev), 0.0) / n)  # RMS distance to the centroid (condition_wahba)
         self.scale = s if (math.isfinite(s) and s >= 1e-9) else 1.0
+
+
+_GAMMA_8 = gamma(8)
+_ONE_GAMMA_8 = 1.0 + _GAMMA_8
+
+
+@functools.lru_cache(maxsize=256)
+def _gamma_q(n: int) -> float:
+    """``gamma(n + 28) + gamma(4)``, the gamma_q of ``wahba_cost_roundoff`` for n landmarks
+    (memoised: the same number for every pose with n landmarks)."""
+    return gamma(n + 28) + gamma(4)
 
 
 class _Conditioned:
@@ -218,9 +231,8 @@ class _Conditioned:
             sigma = self._sigma
         else:
             sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
-        margin = 1.0 if self.Q1 is not None else 1.0 + gamma(8)
-        n = len(mc)
-        return CostRoundoff(sigma * self.scale**2 * margin, gamma(8), gamma(n + 28) + gamma(4))
+        margin = 1.0 if self.Q1 is not None else _ONE_GAMMA_8
+        return CostRoundoff(sigma * self.scale**2 * margin, _GAMMA_8, _gamma_q(len(mc)))
 
     @property
     def initial_pose(self) -> Pose:

@@ -169,7 +169,8 @@ class Certifier:
         # else: the step's preamble holds Qn (symmetrised, normalised) and Q is not read again
         x = np.asarray(x_hat, dtype=float).reshape(-1)
         n = cons.n
-        if np.shape(Q) != (n, n) or len(x) != n:
+        q_shape = Q.shape if isinstance(Q, np.ndarray) else np.shape(Q)
+        if q_shape != (n, n) or len(x) != n:
             raise ValueError(f"Q {np.shape(Q)} / x_hat {x.shape} do not match dimension {n}")
         if evaluated is None:
             q_scale, Qn, Qnx, cost_n, MX, max_viol = _kc.preamble(
