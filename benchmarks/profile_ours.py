@@ -6,7 +6,8 @@ prints the functions by cumulative time, plus how often each estimator path was 
 
 ``--floor`` (Wahba ``local_certify``) instead times, interleaved in one run, one pose end to end,
 the one compiled call of the fused path (``kernels.wahba_fused.local_certify_wahba``) within it,
-and the arithmetic it cannot avoid, each primitive in a compiled loop: the cost matrix of the
+the same call stopped before the frame candidates (the local solve's share; outside the pose's
+time), and the arithmetic it cannot avoid, each primitive in a compiled loop: the cost matrix of the
 landmarks, one 13x13 symmetric eigen-decomposition (the certificate and the radius share it),
 one 3x3 SVD (the closed-form start), one 10x10 Cholesky solve (a Newton step).
 
@@ -111,9 +112,13 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     solve = ours.make_ours_wahba("local_certify")
     insts = stereo_instances(1, 20, n_landmarks)
     kernel_us: list[float] = []
+    solve_us: list[float] = []
     inner = _kf.local_certify_wahba
 
+    last_args: list = []
+
     def timed(*args):
+        last_args[:] = args
         t0 = time.perf_counter()
         try:
             return inner(*args)
@@ -146,6 +151,13 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
             t0 = time.perf_counter()
             solve(insts[k % len(insts)])
             total_us.append((time.perf_counter() - t0) * 1e6)
+            # the same call without the frame candidates (``P_FRAME_STEPS`` -1: it returns
+            # after the local solve, shift, sigma, preamble and bound), outside the pose's time
+            params = last_args[4].copy()
+            params[_kf.P_FRAME_STEPS] = -1
+            t0 = time.perf_counter()
+            inner(*last_args[:4], params, *last_args[5:])
+            solve_us.append((time.perf_counter() - t0) * 1e6)
             if k % 10 == 0:  # the primitives interleaved with the poses (same load)
                 for name, fn in prims.items():
                     t0 = time.perf_counter()
@@ -154,11 +166,14 @@ def floor_profile(calls: int, n_landmarks: int = WAHBA_LANDMARKS) -> str:
     finally:
         _kf.local_certify_wahba = inner
     total, kern = float(np.median(total_us)), float(np.median(kernel_us))
+    local = float(np.median(solve_us))
     lines = [
         f"wahba / local_certify, {n_landmarks} landmarks, {calls} poses: median us per pose"
         f" ({_compiled_with()})",
         f"  estimate (WahbaEstimator.estimate)          {total:8.1f}",
         f"  compiled call local_certify_wahba           {kern:8.1f}",
+        f"    of which up to the bound (no candidates)  {local:8.1f}",
+        f"    the frame candidates, radius, information {kern - local:8.1f}",
         f"  Python around it (verdict, Estimate)        {total - kern:8.1f}",
         "arithmetic primitives, median us per call (compiled loop):",
     ]
