@@ -276,7 +276,7 @@ def _compiled_with() -> str:
     import numba
 
     cache = os.environ.get("AUTOTIGHT_KERNEL_CACHE", "the venv's kernel cache")
-    return f"NUMBA_OPT {numba.config.OPT}, cache {cache}"
+    return f"NUMBA_OPT {getattr(numba.config.OPT, '_raw_value', numba.config.OPT)}, cache {cache}"
 
 
 def _reference_package(commit: str, where: str) -> str:
