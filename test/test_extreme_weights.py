@@ -172,10 +172,13 @@ def test_redteam_catches_a_planted_zero_allowance(tool, monkeypatch):
     count it (every route takes the allowance from the one judge)."""
     import autotight_ros.sdp.judge as judge
 
-    def zero(cost_roundoff, q_scale, cost_n, scale_h, B, lower_n):
-        return cost_n, 0.0
+    def zero(cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr):
+        lower, gap, inconsistent, ok = judge.trial_verdict(
+            cost_n, min_eig, rho, eps, roundoff, lambda: B, Hn, thr
+        )
+        return lower, gap, inconsistent, ok, cost_n, 0.0  # the gap test without any allowance
 
-    monkeypatch.setattr(judge, "allowance_terms", zero)
+    monkeypatch.setattr(judge, "judgement", zero)
     res = tool.run(6, 0, ["wahba_iso_14_heavy"])
     assert res["total"]["bound"] > 0, res["summary"]
 

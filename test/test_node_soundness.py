@@ -43,14 +43,17 @@ def test_node_pass_detects_a_broken_certifier(monkeypatch):
     import autotight_ros.estimators.ambiguity as ambiguity
     import autotight_ros.sdp.judge as judge
 
-    real = judge.trial_verdict
+    real = judge.judgement
 
-    def zero_gap(cost_n, min_eig, rho, eps, roundoff, bound, Hn, thr):
-        lower, _, inconsistent, _ = real(cost_n, min_eig, rho, eps, roundoff, bound, Hn, thr)
-        return lower, 0.0, inconsistent, bool(eps <= thr.eps_max and not inconsistent)
+    def zero_gap(cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr):
+        lower, _, inconsistent, _, cost_up, allowance = real(
+            cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr
+        )
+        certified = bool(eps <= thr.eps_max and not inconsistent)
+        return lower, 0.0, inconsistent, certified, cost_up, allowance
 
     # the one judge (sdp/judge.py) reports a zero gap and a zero radius
-    monkeypatch.setattr(judge, "trial_verdict", zero_gap)
+    monkeypatch.setattr(judge, "judgement", zero_gap)
     monkeypatch.setattr(judge.Judge, "lifted_radius", lambda *args, **kwargs: 0.0)
     monkeypatch.setattr(ambiguity, "range_mirror", lambda *args, **kwargs: None)
     out = node_soundness.run_nodes([1, 3], seed=0)

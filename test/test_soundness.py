@@ -47,13 +47,16 @@ def _break_the_judge(monkeypatch):
     """The one judge (sdp/judge.py) reports a zero gap and a zero radius."""
     import autotight_ros.sdp.judge as judge
 
-    real = judge.trial_verdict
+    real = judge.judgement
 
-    def zero_gap(cost_n, min_eig, rho, eps, roundoff, bound, Hn, thr):
-        lower, _, inconsistent, _ = real(cost_n, min_eig, rho, eps, roundoff, bound, Hn, thr)
-        return lower, 0.0, inconsistent, bool(eps <= thr.eps_max and not inconsistent)
+    def zero_gap(cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr):
+        lower, _, inconsistent, _, cost_up, allowance = real(
+            cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr
+        )
+        certified = bool(eps <= thr.eps_max and not inconsistent)
+        return lower, 0.0, inconsistent, certified, cost_up, allowance
 
-    monkeypatch.setattr(judge, "trial_verdict", zero_gap)
+    monkeypatch.setattr(judge, "judgement", zero_gap)
     monkeypatch.setattr(judge.Judge, "lifted_radius", lambda *args, **kwargs: 0.0)
 
 

@@ -58,6 +58,67 @@ def gap_verdict(cost_n, lower_n, eps, roundoff, rdg_max, eps_max, rdg_floor):
 
 
 @njit
+def allowance(scale_h, B, lower_n, cost_up0, allow0, rnd_tol, gamma_back):
+    """(cost_up_n, allowance_n) of one multiplier vector (docs/certificate-radius.md,
+    "Round-off of building Q"): ``(cost_up0, allow0)`` is the forward error of building Q at
+    x_hat (``CostRoundoff.terms``; ``(cost_n, 0)`` for an exact Q); with a finite B the
+    allowance adds ``delta_H B`` (delta_H = ``rnd_tol`` (1 + sum |y_k|) = ``rnd_tol scale_h``,
+    H and its eigenvalues as computed) and ``gamma_back |lower_n|`` (the scaling back)."""
+    if not math.isfinite(B):
+        return cost_up0, allow0
+    delta_h = rnd_tol * scale_h
+    return cost_up0, allow0 + delta_h * B + gamma_back * abs(lower_n)
+
+
+@njit
+def roundoff_verdict(lower_n, gap, certified, cost_n, cost_up_n, allowance_n, rdg_max, floor):
+    """(lower bound, rdg, certified) once the allowance enters: the bound drops by
+    ``allowance_n`` and the gap is taken from ``cost_up_n >= f(x_hat)``, i.e. the rdg grows by
+    ``(cost_up_n - cost_n + allowance_n) / max(|cost_n|, floor)`` (NaN: nothing proved)."""
+    den = abs(cost_n)
+    if floor > den:
+        den = floor
+    extra = (cost_up_n - cost_n) + allowance_n
+    if not extra >= 0.0:  # NaN or inf - inf
+        return -np.inf, np.inf, False
+    gap2 = gap + extra / den
+    return lower_n - allowance_n, gap2, certified and gap2 <= rdg_max
+
+
+@njit
+def judge_trial(
+    cost_n,
+    min_eig,
+    rho,
+    eps,
+    roundoff,
+    B,
+    h_norm,
+    scale_h,
+    cost_up0,
+    allow0,
+    rnd_tol,
+    gamma_back,
+    rdg_max,
+    eps_max,
+    floor,
+):
+    """The judge's verdict on one multiplier vector (conditioned units, ``||Qn||_F = 1``), the
+    rule written once: :func:`lower_bound` (B = inf when unknown; ``h_norm = |H|_F`` only read
+    then), :func:`gap_verdict`, :func:`allowance`, :func:`roundoff_verdict`. Returns
+    ``(lower_n, rdg, inconsistent, certified, cost_up_n, allowance_n)``."""
+    lower = lower_bound(min_eig, rho, B, h_norm)
+    gap, inconsistent, certified = gap_verdict(
+        cost_n, lower, eps, roundoff, rdg_max, eps_max, floor
+    )
+    cost_up, allow = allowance(scale_h, B, lower, cost_up0, allow0, rnd_tol, gamma_back)
+    lower2, gap2, certified2 = roundoff_verdict(
+        lower, gap, certified, cost_n, cost_up, allow, rdg_max, floor
+    )
+    return lower2, gap2, inconsistent, certified2, cost_up, allow
+
+
+@njit
 def certificate_matrix(Qn, y, mats_flat):
     """H = sym(Qn + sum_k y_k M_k) (conditioned units)."""
     n = Qn.shape[0]

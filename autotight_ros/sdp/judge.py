@@ -140,6 +140,19 @@ def trial_verdict(
     return lower_n, float(gap_rdg), bool(inconsistent), bool(certified)
 
 
+def allowance_base(
+    cost_roundoff: CostRoundoff | None, q_scale: float, cost_n: float, B: float
+) -> tuple[float, float]:
+    """``(cost_up0, allow0)`` of :func:`kernels.certificate.allowance`: the forward error of
+    building Q (``cost_roundoff.terms``; None: Q exact, ``(cost_n, 0)``); without a finite B
+    only an exact Q gives a bound (``(inf, inf)`` otherwise)."""
+    if cost_roundoff is None:
+        return cost_n, 0.0
+    if not math.isfinite(B):
+        return math.inf, math.inf
+    return cost_roundoff.terms(q_scale, cost_n, B)
+
+
 def allowance_terms(
     cost_roundoff: CostRoundoff | None,
     q_scale: float,
@@ -148,17 +161,55 @@ def allowance_terms(
     B: float | None,
     lower_n: float,
 ) -> tuple[float, float]:
-    """:meth:`Judge.roundoff_terms` for ``scale_h = 1 + sum |y_k|`` and a known B (the fused
-    routes call it with the numbers their kernel returned)."""
-    if B is None or not math.isfinite(B):
-        if cost_roundoff is None:
-            return cost_n, 0.0
-        return math.inf, math.inf
-    delta_h = radius.ROUNDOFF_TOL * scale_h
-    cost_up, allow = cost_n, 0.0
-    if cost_roundoff is not None:
-        cost_up, allow = cost_roundoff.terms(q_scale, cost_n, float(B))
-    return cost_up, allow + delta_h * float(B) + _GAMMA_16 * abs(lower_n)
+    """:meth:`Judge.roundoff_terms` for ``scale_h = 1 + sum |y_k|`` and a known B
+    (``kernels.certificate.allowance``)."""
+    Bf = math.inf if B is None else float(B)
+    cu0, al0 = allowance_base(cost_roundoff, q_scale, cost_n, Bf)
+    return _kc.allowance(scale_h, Bf, lower_n, cu0, al0, radius.ROUNDOFF_TOL, _GAMMA_16)
+
+
+def judgement(
+    cost_n: float,
+    min_eig: float,
+    rho: float,
+    eps: float,
+    roundoff: float,
+    B: float | None,
+    Hn: np.ndarray | None,
+    scale_h: float,
+    cost_roundoff: CostRoundoff | None,
+    q_scale: float,
+    thr: TightnessThresholds,
+) -> tuple[float, float, bool, bool, float, float]:
+    """``(lower_n, rdg, inconsistent, certified, cost_up_n, allowance_n)`` of one multiplier
+    vector: the gap test of :func:`trial_verdict` with the round-off allowance
+    (:func:`allowance_terms`, :func:`with_roundoff`) in one compiled call
+    (``kernels.certificate.judge_trial``, the rule written once); ``Hn`` only for |H|_F when B
+    is unknown and lambda_min < 0."""
+    Bf = math.inf if B is None else float(B)
+    h_norm = 0.0
+    if min_eig < 0.0 and not math.isfinite(Bf):
+        if Hn is None:
+            raise ValueError("the round-off scale without B needs the certificate matrix")
+        h_norm = float(np.linalg.norm(Hn))
+    cu0, al0 = allowance_base(cost_roundoff, q_scale, cost_n, Bf)
+    return _kc.judge_trial(
+        cost_n,
+        min_eig,
+        rho,
+        eps,
+        roundoff,
+        Bf,
+        h_norm,
+        scale_h,
+        cu0,
+        al0,
+        radius.ROUNDOFF_TOL,
+        _GAMMA_16,
+        thr.rdg_max,
+        thr.eps_max,
+        thr.rdg_floor_rel,
+    )
 
 
 def allowance_share(tr: Trial, cost_n: float, thr: TightnessThresholds) -> float:
@@ -181,12 +232,9 @@ def with_roundoff(
     allowance enters (docs/certificate-radius.md, "Round-off of building Q"): the bound drops by
     ``allowance_n`` and the gap is taken from ``cost_up_n >= f(x_hat)``, i.e. the rdg grows by
     ``(cost_up_n - cost_n + allowance_n) / max(|cost_n|, floor)``."""
-    den = max(abs(cost_n), thr.rdg_floor_rel)
-    extra = (cost_up_n - cost_n) + allowance_n
-    if not extra >= 0.0:  # NaN or inf-inf: nothing proved
-        return -math.inf, math.inf, False
-    gap2 = gap + extra / den
-    return lower_n - allowance_n, gap2, bool(certified and gap2 <= thr.rdg_max)
+    return _kc.roundoff_verdict(
+        lower_n, gap, certified, cost_n, cost_up_n, allowance_n, thr.rdg_max, thr.rdg_floor_rel
+    )
 
 
 def weight_span_verdict(est: Any, span: float, thr: TightnessThresholds) -> None:
@@ -320,15 +368,19 @@ class Judge:
         rho = float(y[0] / self.norm0)
         if round_off is None:
             round_off = self.roundoff(cost_n, y, x)
-        lower_n, gap_rdg, inconsistent, certified = trial_verdict(
-            cost_n, min_eig, rho, eps, round_off, bound, Hn, self.thresholds
-        )
         scale_h = h_scale(y)
-        cost_up, allowance = allowance_terms(
-            cost_roundoff, q_scale, cost_n, scale_h, bound(), lower_n
-        )
-        lower_n, gap_rdg, certified = with_roundoff(
-            lower_n, gap_rdg, certified, cost_n, cost_up, allowance, self.thresholds
+        lower_n, gap_rdg, inconsistent, certified, cost_up, allowance = judgement(
+            cost_n,
+            min_eig,
+            rho,
+            eps,
+            round_off,
+            bound(),
+            Hn,
+            scale_h,
+            cost_roundoff,
+            q_scale,
+            self.thresholds,
         )
         return Trial(
             certified,
@@ -503,14 +555,24 @@ class Judge:
         rho_n = float(y[0] / self.norm0)
         lazy = LazyBound(bound)
         w = lapack.eigvalsh(Hn)
-        lower_n = -rho_n if w[0] >= 0 else lower_bound_from_min_eig(w[0], rho_n, lazy(), Hn)
-        inconsistent = bool(lower_n > cost_n + self.roundoff(cost_n, y, x))
-        thr = self.thresholds
-        gap = float(_kc.relative_gap(cost_n, lower_n, thr.rdg_floor_rel))
-        cost_up, allowance = self.roundoff_terms(cost_roundoff, q_scale, cost_n, y, lazy, lower_n)
-        lower_n, gap, _ = with_roundoff(lower_n, gap, True, cost_n, cost_up, allowance, thr)
-        lifted = self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy)
+        min_eig = float(w[0])
+        rnd = self.roundoff(cost_n, y, x)
         scale_h = h_scale(y)
+        # the judge's rule (gap, bound, allowance) with no residual test (eps 0)
+        lower_n, gap, inconsistent, _, cost_up, allowance = judgement(
+            cost_n,
+            min_eig,
+            rho_n,
+            0.0,
+            rnd,
+            lazy(),
+            Hn,
+            scale_h,
+            cost_roundoff,
+            q_scale,
+            self.thresholds,
+        )
+        lifted = self.lifted_radius(Hn, x, cost_n, rho_n, y, lazy)
         extra = radius_extra(cost_n, cost_up, allowance, scale_h, lazy())
         return lower_n * q_scale, gap, raised_radius(lifted, extra, scale_h, lazy()), inconsistent
 
@@ -518,7 +580,9 @@ class Judge:
 __all__ = [
     "Certificate",
     "Judge",
+    "allowance_base",
     "allowance_terms",
+    "judgement",
     "LazyBound",
     "Trial",
     "h_scale",
