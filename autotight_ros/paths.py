@@ -4,6 +4,7 @@ there: ``<prefix>/lib/pythonX.Y/site-packages/autotight_ros/paths.py``), else th
 
 from __future__ import annotations
 
+import hashlib
 import re
 from pathlib import Path
 
@@ -13,6 +14,8 @@ PACKAGE = "autotight_ros"
 _SOURCE_ROOT = Path(__file__).resolve().parent.parent
 _HERE = Path(__file__).resolve()
 # <prefix>/lib/pythonX.Y/site-packages/autotight_ros/paths.py -> <prefix>/share/autotight_ros
+#: the installed sources whose content keys the help cache and the kernel-ready markers
+_PACKAGES = (_SOURCE_ROOT / PACKAGE, _SOURCE_ROOT / "msg_adapters")
 _PREFIX_SHARE = _HERE.parents[4] / "share" / PACKAGE if len(_HERE.parents) > 4 else None
 
 
@@ -82,3 +85,14 @@ def inside(out, path) -> Path:
     if target == root or root not in target.parents:
         raise UnsafePathError(f"{path} is not inside the output directory {root}")
     return target
+
+
+def source_hash() -> str:
+    """SHA-256 of every .py file of the installed autotight_ros and msg_adapters (sorted paths):
+    the key of the node help cache and of the precompiled-kernel markers."""
+    digest = hashlib.sha256()
+    for root in _PACKAGES:
+        for path in sorted(root.rglob("*.py")) if root.is_dir() else ():
+            digest.update(str(path.relative_to(root.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:32]

@@ -12,78 +12,15 @@ from scipy.optimize import least_squares
 
 from autotight_ros.estimators import EstimatorConfig, StereoLocalizer, trust
 from autotight_ros.estimators.pixel_consistency import twin_start
-from autotight_ros.geometry.so3 import exp_so3, log_so3
+from autotight_ros.geometry.so3 import exp_so3
 from autotight_ros.geometry.stereo import project
-from autotight_ros.types import PointMap, Pose, StereoCamera
+from autotight_ros.types import PointMap, Pose
 from autotight_ros.validation import trust_scenes as ts
+from autotight_ros.validation.confidence_reach import CAM, chart_move, reach, wahba_cost
+from autotight_ros.validation.confidence_reach import random_frame as _frame
 
-CAM = StereoCamera(fu=480.0, fv=480.0, cu=320.0, cv=240.0, baseline=0.24, sigma_u=1.0, sigma_v=1.0)
 DELTA = trust.confidence_delta(0.999, 6)
 ALWAYS = EstimatorConfig(always_conf_radius=True)
-
-
-def _cost(meas, C, p):
-    """Wahba cost (paper 001 eq 16) of camera rotation C and position p: q_k = C (m_k - p)."""
-    e = (meas.landmarks - p) @ C.T - meas.points
-    W = 0.5 * (meas.weights + np.swapaxes(meas.weights, 1, 2))
-    return float(np.einsum("ki,kij,kj->", e, W, e))
-
-
-def _at(C, p, xi):
-    """The pose moved by the chart step xi = [dp, psi] (world position, right rotation)."""
-    return C @ exp_so3(xi[3:]), p + xi[:3]
-
-
-def _reach(meas, C, p, f_max, rng, n_dirs=40):
-    """(largest position distance [m], largest rotation angle [deg]) among poses of cost <=
-    f_max found by bisection along the principal directions of the local Hessian (chart
-    [dp, psi]) and random directions."""
-    f = lambda xi: _cost(meas, *_at(C, p, xi))
-    h, E = 1e-5, np.eye(6)
-    H = np.array(
-        [
-            [
-                (
-                    f(h * (E[i] + E[j]))
-                    - f(h * (E[i] - E[j]))
-                    - f(h * (E[j] - E[i]))
-                    + f(-h * (E[i] + E[j]))
-                )
-                / (4 * h * h)
-                for j in range(6)
-            ]
-            for i in range(6)
-        ]
-    )
-    Hi = np.linalg.inv(0.5 * (H + H.T))
-    _, Vp = np.linalg.eigh(Hi[:3, :3])
-    _, Vr = np.linalg.eigh(Hi[3:, 3:])
-    dirs = [Hi[:, :3] @ Vp[:, -1], Hi[:, 3:] @ Vr[:, -1]]
-    dirs += [Hi @ rng.normal(size=6) for _ in range(n_dirs)]
-    best_p = best_r = 0.0
-    for d0 in dirs:
-        for d in (d0, -d0):
-            lo, hi = 0.0, 1e-6 / max(np.linalg.norm(d), 1e-300)
-            while f(hi * d) <= f_max and hi < 1e6:
-                hi *= 2.0
-            for _ in range(50):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if f(mid * d) <= f_max else (lo, mid)
-            C2, p2 = _at(C, p, lo * d)
-            best_p = max(best_p, float(np.linalg.norm(p2 - p)))
-            best_r = max(best_r, math.degrees(float(np.linalg.norm(log_so3(C2 @ C.T)))))
-    return best_p, best_r
-
-
-def _frame(seed, n=12):
-    rng = np.random.default_rng(seed)
-    C = exp_so3(rng.normal(size=3) * 0.5)
-    t = rng.normal(size=3)
-    p_cam = np.column_stack(
-        [rng.uniform(-1.5, 1.5, n), rng.uniform(-1, 1, n), rng.uniform(2, 5, n)]
-    )
-    world = (p_cam + t) @ C
-    return world, project(CAM, p_cam) + rng.normal(size=(n, 4))
 
 
 def _solved(world, px, camera=CAM, config=ALWAYS):
@@ -95,8 +32,8 @@ def _solved(world, px, camera=CAM, config=ALWAYS):
 
 def _check(e, meas, seed):
     C, p = e.pose.C, e.pose.position
-    f = _cost(meas, C, p)
-    return _reach(meas, C, p, f + DELTA, np.random.default_rng(seed))
+    f = wahba_cost(meas, C, p)
+    return reach(meas, C, p, f + DELTA, np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -130,13 +67,13 @@ def _wahba_minimum(meas, start: Pose):
     Lc = np.linalg.cholesky(W)
 
     def res(xi):
-        C, p = _at(start.C, start.position, xi)
+        C, p = chart_move(start.C, start.position, xi)
         e = (meas.landmarks - p) @ C.T - meas.points
         return np.einsum("kji,kj->ki", Lc, e).reshape(-1)
 
     sol = least_squares(res, np.zeros(6), xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    C, p = _at(start.C, start.position, sol.x)
-    return C, p, _cost(meas, C, p)
+    C, p = chart_move(start.C, start.position, sol.x)
+    return C, p, wahba_cost(meas, C, p)
 
 
 def test_second_minimum_within_delta_is_inside_the_radius():
@@ -156,7 +93,7 @@ def test_second_minimum_within_delta_is_inside_the_radius():
             continue
         C2, p2, f2 = _wahba_minimum(meas, twin)
         dist = float(np.linalg.norm(p2 - p))
-        if dist > 0.05 and f2 <= _cost(meas, C, p) + DELTA:
+        if dist > 0.05 and f2 <= wahba_cost(meas, C, p) + DELTA:
             found += 1
             assert dist <= e.conf_radius_pos_m
             gated = dataclasses.replace(ALWAYS, conf_radius_max_pos_m=0.5 * dist)

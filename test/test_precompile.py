@@ -44,7 +44,7 @@ def test_unknown_group_and_level_zero_are_refused(capsys):
 def test_ready_markers_skip_compiled_groups_and_expire_with_the_sources(
     tmp_path, monkeypatch, capsys
 ):
-    from autotight_ros.nodes import entry
+    from autotight_ros import paths
 
     monkeypatch.setenv("AUTOTIGHT_KERNEL_CACHE", str(tmp_path))
     assert precompile.missing_groups(["range"]) == ["sdp", "range"]
@@ -55,7 +55,7 @@ def test_ready_markers_skip_compiled_groups_and_expire_with_the_sources(
     assert precompile.missing_groups(["stereo", "range"]) == ["wahba", "front"]
     assert precompile.main(["--nodes", "range"]) == 0  # nothing left to compile: no worker
     assert "already in" in capsys.readouterr().out
-    monkeypatch.setattr(entry, "source_hash", lambda: "other-sources")
+    monkeypatch.setattr(paths, "source_hash", lambda: "other-sources")
     assert precompile.missing_groups(["range"]) == ["sdp", "range"]
 
 

@@ -2,7 +2,7 @@
 """Cost and tightness of the stereo confidence radius (docs/trust.md, "Certified confidence
 radius"); writes JSON.
 
-Frames: 12 landmarks 2-5 m, test camera, 1 px (``test/test_confidence_radius.py``'s draw).
+Frames: 12 landmarks 2-5 m, test camera, 1 px (``validation.confidence_reach.random_frame``, the test's draw).
 Interleaved in one process: ``StereoLocalizer.localize`` with the default configuration and with
 ``always_conf_radius`` (the difference is the radius' cost on the pose), and
 ``trust.wahba_confidence_radius`` alone; tightness: the published radius against the largest
@@ -29,12 +29,10 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "test"))
-
-import test_confidence_radius as frames_of  # noqa: E402
 
 from autotight_ros.estimators import EstimatorConfig, StereoLocalizer, trust  # noqa: E402
 from autotight_ros.types import PointMap  # noqa: E402
+from autotight_ros.validation import confidence_reach as oracle  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -48,13 +46,13 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     ids = np.arange(12)
-    frames = [frames_of._frame(s) for s in range(1, args.frames + 1)]
+    frames = [oracle.random_frame(s) for s in range(1, args.frames + 1)]
     cfgs = {
         "default": EstimatorConfig(),
         "always_conf_radius": EstimatorConfig(always_conf_radius=True),
     }
     locs = {
-        k: [StereoLocalizer(frames_of.CAM, PointMap(ids, w), c) for w, _ in frames]
+        k: [StereoLocalizer(oracle.CAM, PointMap(ids, w), c) for w, _ in frames]
         for k, c in cfgs.items()
     }
     ms: dict[str, list[float]] = {"default": [], "always_conf_radius": [], "radius_alone": []}
@@ -73,8 +71,11 @@ def main(argv=None) -> int:
                 ms["radius_alone"].append((time.perf_counter() - t0) * 1e3)
     tight = []
     for k, (w, px) in enumerate(frames):
-        e, meas = frames_of._solved(w, px)
-        rp, rr = frames_of._check(e, meas, k)
+        loc = StereoLocalizer(oracle.CAM, PointMap(ids, w), cfgs["always_conf_radius"])
+        e = loc.localize(ids, px)
+        meas = loc.measurements(ids, px)[0]
+        f_max = oracle.wahba_cost(meas, e.pose.C, e.pose.position) + delta
+        rp, rr = oracle.reach(meas, e.pose.C, e.pose.position, f_max, np.random.default_rng(k))
         tight.append(
             {
                 "conf_radius_pos_m": e.conf_radius_pos_m,

@@ -144,9 +144,9 @@ def compile_group(group: str, profile: int = 0) -> tuple[str, float, float, list
 
 def ready_marker(group: str) -> Path:
     """File that says the kernels of ``group`` were compiled into the kernel cache by these
-    sources (the key: ``nodes.entry.source_hash``, every .py file of the package)."""
+    sources (the key: ``paths.source_hash``, every .py file of the package)."""
     from autotight_ros.kernels.backend import kernel_cache_dir
-    from autotight_ros.nodes.entry import source_hash
+    from autotight_ros.paths import source_hash
 
     return Path(kernel_cache_dir()) / f"ready-{group}-{source_hash()}"
 

@@ -12,7 +12,6 @@ Without a valid entry the node module answers (and writes the entry); ``make ven
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import os
 import sys
@@ -20,6 +19,8 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from autotight_ros import paths
 
 if TYPE_CHECKING:
     from .params import Param
@@ -32,10 +33,6 @@ NODE_MODULES = {
     "range_localizer": "autotight_ros.nodes.range_localizer",
     "stereo_tag_detector": "autotight_ros.nodes.stereo_tag_detector",
 }
-_PACKAGES = (
-    Path(__file__).resolve().parent.parent,
-    Path(__file__).resolve().parent.parent.parent / "msg_adapters",
-)
 
 
 def _wants_help(argv: Sequence[str]) -> bool:
@@ -44,23 +41,13 @@ def _wants_help(argv: Sequence[str]) -> bool:
     return "-h" in user_args or "--help" in user_args
 
 
-def source_hash() -> str:
-    """SHA-256 of every .py file of the installed autotight_ros and msg_adapters (sorted paths)."""
-    digest = hashlib.sha256()
-    for root in _PACKAGES:
-        for path in sorted(root.rglob("*.py")) if root.is_dir() else ():
-            digest.update(str(path.relative_to(root.parent)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:32]
-
-
 def help_cache_path(name: str) -> Path:
     """Help cache file of node ``name`` for the current sources (``AUTOTIGHT_HELP_CACHE``
     overrides the directory)."""
     base = os.environ.get("AUTOTIGHT_HELP_CACHE") or os.path.join(
         sys.prefix, "var", "cache", "autotight_ros", "help"
     )
-    return Path(base) / f"{name}-{source_hash()}.txt"
+    return Path(base) / f"{name}-{paths.source_hash()}.txt"
 
 
 def _store_help(name: str, text: str) -> None:
