@@ -59,20 +59,6 @@ def test_ready_markers_skip_compiled_groups_and_expire_with_the_sources(
     assert precompile.missing_groups(["range"]) == ["sdp", "range"]
 
 
-def test_slice_assignment_shape_error_is_still_raised():
-    from autotight_ros.kernels import backend
-
-    @numba.njit
-    def assign(a, b):
-        a[0] = b
-        return a
-
-    assert backend.PLAIN_SHAPE_MISMATCH  # numba's overload was found and replaced
-    assert assign(np.zeros((2, 3)), np.ones(3))[0].tolist() == [1.0, 1.0, 1.0]
-    with pytest.raises(ValueError, match=backend.SHAPE_MISMATCH):
-        assign(np.zeros((2, 3)), np.ones(4))
-
-
 def test_background_compile_reports_a_failing_group_and_skips_groups_it_did_not_start():
     compiling = precompile.Background(["nope"], jobs=1)
     try:

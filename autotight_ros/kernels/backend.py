@@ -108,43 +108,9 @@ def _install_cache_locator() -> None:
         locators.insert(0, _KernelCacheLocator)
 
 
-#: the message of a slice assignment whose shapes differ (numba's generic-target text)
-SHAPE_MISMATCH = "cannot assign slice from input of different size"
-
-
-def _plain_shape_mismatch_error() -> bool:
-    """Compile the error branch of every array slice assignment (``a[i] = b``) with a constant
-    message instead of numba's CPU one, which formats both shapes with ``str``/``join``: that
-    string code (about 30 numba library functions) was compiled into every kernel that assigns a
-    slice, ~4 s CPU of the Wahba kernels' first compile and ~2 s of the range ones
-    (docs/robot.md, "First run"). The branch only runs on a shape bug (a ValueError either way);
-    results are unchanged. True when applied (numba's overload found as expected)."""
-    from numba.core.typing.templates import builtin_registry
-    from numba.np import arrayobj  # registers its overloads (at import)
-
-    def ol_cpu(src_shapes, index_shape):
-        def impl(src_shapes, index_shape):
-            raise ValueError(SHAPE_MISMATCH)
-
-        return impl
-
-    stub = getattr(arrayobj, "raise_with_shape_context", None)
-    if stub is None:
-        return False
-    done = False
-    for func, fnty in builtin_registry.globals:
-        for template in getattr(fnty, "templates", ()) if func is stub else ():
-            overload = getattr(template, "_overload_func", None)
-            if getattr(overload, "__name__", "") == "ol_raise_with_shape_context_cpu":
-                template._overload_func = staticmethod(ol_cpu)
-                done = True
-    return done
-
-
 def njit(fn):
     """``numba.njit(cache=True, nogil=True)`` of ``fn``."""
     return numba.njit(cache=True, nogil=True)(fn)
 
 
 _install_cache_locator()
-PLAIN_SHAPE_MISMATCH = _plain_shape_mismatch_error()
