@@ -5,7 +5,7 @@ import pytest
 
 from autotight_ros.constraints.apply import apply_templates
 from autotight_ros.learning.autotemplate import VariableGroup, learn_group, primary_templates
-from autotight_ros.learning.specs import make_spec
+from autotight_ros.learning.specs import ROBUST_PAIR_GROUP, make_spec
 from autotight_ros.problems.registration_tls import (
     RegistrationMeasurements,
     RegistrationTLSLifter,
@@ -40,18 +40,53 @@ def _theta(R, t, w) -> np.ndarray:
     return np.concatenate([t, R.T.reshape(-1), w])  # R.T row-major == vec(R) column-major
 
 
-@pytest.mark.parametrize("n", [4, 6])
-def test_lifted_cost_equals_direct_tls_cost(n):
+def _tls_cost_point_line(R, t, w, p, v, beta) -> float:
+    """eq 41: the part of R p + t orthogonal to the measured direction v, truncated."""
+    total = 0.0
+    for i in range(len(p)):
+        q = R @ p[i] + t
+        u = v[i] / np.linalg.norm(v[i])
+        r = q - (q @ u) * u
+        total += float(r @ r) / beta**2 if w[i] > 0 else 1.0
+    return total
+
+
+@pytest.mark.parametrize("n,residual", [(4, "point"), (6, "point"), (6, "point-line")])
+def test_lifted_cost_equals_direct_tls_cost(n, residual):
     rng = np.random.default_rng(n)
-    lifter = RegistrationTLSLifter(n_points=n, beta=0.3)
+    lifter = RegistrationTLSLifter(n_points=n, beta=0.3, residual=residual)
     p = rng.uniform(-1, 1, size=(n, 3))
     y = rng.uniform(-1, 1, size=(n, 3))
-    Q = lifter.get_Q(RegistrationMeasurements(points=p, targets=y))
+    meas = RegistrationMeasurements(points=p, targets=y)
+    Q = lifter.get_Q(meas)
     np.testing.assert_allclose(Q, Q.T)
+    direct = _tls_cost if residual == "point" else _tls_cost_point_line
     for _ in range(5):
         R, t, w = _rotation(rng), rng.normal(size=3), rng.choice([-1.0, 1.0], size=n)
-        x = lifter.lift(_theta(R, t, w))
-        assert x @ Q @ x == pytest.approx(_tls_cost(R, t, w, p, y, 0.3), rel=1e-10, abs=1e-10)
+        theta = _theta(R, t, w)
+        x = lifter.lift(theta)
+        assert x @ Q @ x == pytest.approx(direct(R, t, w, p, y, 0.3), rel=1e-10, abs=1e-10)
+        assert lifter.cost(meas, theta) == pytest.approx(direct(R, t, w, p, y, 0.3), rel=1e-10)
+
+
+def test_point_line_local_solver_is_consistent_with_its_indicators():
+    """Indicators of the local rPLR solution are w_i = sign(beta^2 - |e_i|^2) at its pose, the
+    pose is a rotation and the cost is no higher than at ground truth; on the learning example
+    (seed 0) the simulated outlier is the one flagged."""
+    spec = make_spec("rplr")
+    beta = spec.lifter.beta
+    for seed in range(3):
+        theta_gt, meas = spec.simulate(np.random.default_rng(seed))
+        sol = spec.local_solve(meas, theta_gt)
+        R, t = sol[3:12].reshape(3, 3, order="F"), sol[:3]
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-10)
+        v = meas.targets / np.linalg.norm(meas.targets, axis=1, keepdims=True)
+        q = meas.points @ R.T + t
+        r2 = np.sum((q - np.sum(q * v, 1, keepdims=True) * v) ** 2, 1)
+        np.testing.assert_array_equal(sol[12:], np.where(r2 <= beta**2, 1.0, -1.0))
+        assert spec.lifter.cost(meas, sol) <= spec.lifter.cost(meas, theta_gt) + 1e-9
+        if seed == 0:
+            np.testing.assert_array_equal(sol[12:], theta_gt[12:])
 
 
 def test_primary_constraints_hold_and_reject_non_feasible_points():
@@ -97,14 +132,25 @@ def _learn(groups, n_apply):
         known = [t for t in known if t not in now]
         templates += now
         templates += learn_group(lifter, VariableGroup(g), templates, rng, gi).templates
+    return templates
+
+
+def _apply(templates, n_apply):
     target = RegistrationTLSLifter(n_points=n_apply)
     mats, _ = apply_templates(templates, target.var_dims)
     return target, mats
 
 
+@pytest.fixture(scope="module")
+def seven_group_templates():
+    """The six groups of table II/III, then the pair group {h, theta, w_0, w_1, z_0, z_1}."""
+    groups = [g.variables for g in make_spec("rppr").groups] + [ROBUST_PAIR_GROUP]
+    return _learn(groups, n_apply=3)
+
+
 def test_learned_constraints_hold_on_fresh_samples_and_include_the_substitution():
     th = ("h", "t", "c")
-    target, mats = _learn([th, th + ("w_0",), th + ("w_0", "z_0")], n_apply=4)
+    target, mats = _apply(_learn([th, th + ("w_0",), th + ("w_0", "z_0")], 4), 4)
     rng = np.random.default_rng(7)
     for _ in range(5):
         x = target.sample_x(rng)
@@ -117,25 +163,39 @@ def test_learned_constraints_hold_on_fresh_samples_and_include_the_substitution(
     assert np.abs(target.constraint_violation(x, mats)).max() > 1e-3
 
 
-def test_found_constraints_are_independent_and_bounded_by_the_full_nullspace():
-    """The six groups of table II applied to N = 4 give linearly independent constraints, no
-    more than the nullspace dimension of vech(x x^T) over feasible samples, computed here by
-    plain SVD (pair templates miss relations among three or more matches, so it is smaller;
-    docs/learning.md reports both counts)."""
-    spec = make_spec("rppr")
-    groups = [g.variables for g in spec.groups]
-    target, mats = _learn(groups, n_apply=4)
-    rng = np.random.default_rng(11)
-    n = target.dim
-    iu = np.triu_indices(n)
+def _quadratic_rank_se3(rng) -> int:
+    """Dimension of the quadratic functions of [1, t, vec(C)] on SE(3), by SVD over poses drawn
+    with the quaternion sampler of this file (no package code)."""
+    rows = []
+    for _ in range(200):
+        v = np.concatenate([[1.0], rng.normal(size=3), _rotation(rng).T.reshape(-1)])
+        rows.append(np.outer(v, v)[np.triu_indices(13)])
+    s = np.linalg.svd(np.array(rows), compute_uv=False)
+    return int(np.sum(s > s[0] * 1e-10))
+
+
+def test_seven_groups_give_every_constraint_and_six_groups_miss_the_cross_pairs(
+    seven_group_templates,
+):
+    """Count check independent of the learner: the lifted monomials are (quadratic functions of
+    theta on SE(3), r of them) times (the N-choose-<=2 products of the indicators), so the
+    quadratic relations number vech(13 + 13 N) - r (1 + N + N(N-1)/2). The seven groups, applied
+    to N = 3, give exactly that many independent constraints; the six of table III fewer (they
+    have no group holding w_j and z_i, i != j)."""
+    n = 3
+    r = _quadratic_rank_se3(np.random.default_rng(5))
+    dim = 13 + 13 * n
+    expected = dim * (dim + 1) // 2 - r * (1 + n + n * (n - 1) // 2)
+    target, mats = _apply(seven_group_templates, n)
+    iu = np.triu_indices(target.dim)
     scale = np.where(iu[0] == iu[1], 1.0, np.sqrt(2.0))
-    samples = [target.sample_x(rng) for _ in range(n * (n + 1) // 2 + 200)]
-    Y = np.array([scale * np.outer(x, x)[iu] for x in samples])
-    s = np.linalg.svd(Y, compute_uv=False)
-    null_dim = len(iu[0]) - int(np.sum(s > s[0] * 1e-10))
-    M = np.array(
-        [scale * np.asarray(A.todense() if hasattr(A, "todense") else A)[iu] for A in mats]
-    )
+    M = np.array([scale * A.toarray()[iu] for A in mats])
     sm = np.linalg.svd(M, compute_uv=False)
     assert int(np.sum(sm > sm[0] * 1e-10)) == len(mats)  # independent
-    assert 0 < len(mats) < null_dim
+    assert len(mats) == expected
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        assert np.abs(target.constraint_violation(target.sample_x(rng), mats)).max() < 1e-8
+    six = [t for t in seven_group_templates if t.group < 6]
+    _, mats6 = _apply(six, n)
+    assert 0 < len(mats6) < expected

@@ -6,7 +6,13 @@
 For each number of anchors N and outlier fraction: random setups of the learning example (unit
 box, noise 1e-2, NLOS-like outliers +0.5..1.5 box), the local TLS solution from ground truth, the
 templates of ``config/templates/range-tls.json`` applied to the size-N lifter (paper 000 V-C), the
-SDP (Clarabel, learning settings) and its cost / rank tightness (learning thresholds).
+SDP (Clarabel, learning settings; ``--kkt faer`` by default, the supernodal KKT solver of the
+robust problems) and its cost / rank tightness (learning thresholds). ``n_null_analytic`` is the
+dimension of all quadratic relations of the lifting, ``vech(5 + 5N) - 14 (1 + N + N(N-1)/2)``
+(14 independent quadratic monomials of ``[h, x, z]``, times each indicator monomial of degree
+<= 2), so ``n_constraints == n_null_analytic + 1`` says the templates give every constraint
+there is. ``twin_gap`` (N - n_out = 3 only): TLS cost of the mirror image of the inlier fit
+across the plane of the three inlier anchors, minus the local cost; ~0 means two global minima.
 """
 
 from __future__ import annotations
@@ -28,10 +34,37 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def study(sizes, fractions, trials: int, templates: Path) -> list[dict]:
+def n_null_analytic(n: int) -> int:
+    """Dimension of the quadratic relations of the range-TLS lifting with n anchors."""
+    dim = 5 + 5 * n
+    return dim * (dim + 1) // 2 - 14 * (1 + n + n * (n - 1) // 2)
+
+
+def twin_gap(lifter, meas, theta) -> float | None:
+    """Cost of the mirror twin of theta's position across its inlier anchors' plane, minus the
+    cost at theta (only when exactly three ranges are inliers: then both fit them equally)."""
+    from autotight_ros.problems.range_tls import tls_local_solve
+
+    inl = np.flatnonzero(np.asarray(theta[3:]) > 0)
+    if len(inl) != 3:
+        return None
+    a = np.asarray(meas.anchors, float)[inl]
+    nrm = np.cross(a[1] - a[0], a[2] - a[0])
+    nrm /= np.linalg.norm(nrm)
+    p = np.asarray(theta[:3], float)
+    mirror = p - 2.0 * ((p - a[0]) @ nrm) * nrm
+    twin = tls_local_solve(lifter, meas, np.concatenate([mirror, theta[3:]]))
+    return float(lifter.cost(meas, twin) - lifter.cost(meas, theta))
+
+
+def study(sizes, fractions, trials: int, templates: Path, kkt: str = "faer") -> list[dict]:
+    import dataclasses
+
     from autotight_ros.constraints.templates import load_templates
-    from autotight_ros.learning.tightness import check_tightness, make_setup
+    from autotight_ros.learning.tightness import LEARNING_SDP_SETTINGS, check_tightness, make_setup
     from autotight_ros.problems.range_tls import RangeTLSLifter, tls_local_solve
+
+    settings = dataclasses.replace(LEARNING_SDP_SETTINGS, direct_solve_method=kkt)
 
     tset = load_templates(templates)
     rows = []
@@ -50,7 +83,8 @@ def study(sizes, fractions, trials: int, templates: Path) -> list[dict]:
                 def local(m, init, lf=lifter):
                     return tls_local_solve(lf, m, init)
 
-                setup = make_setup(lifter, simulate, local, rng)
+                setup = make_setup(lifter, simulate, local, rng, settings=settings)
+                th_hat = lifter.theta_from_x(setup.x_hat)
                 t0 = time.perf_counter()
                 res = check_tightness(setup, mats)
                 rows.append(
@@ -59,7 +93,11 @@ def study(sizes, fractions, trials: int, templates: Path) -> list[dict]:
                         "outlier_fraction": frac,
                         "trial": trial,
                         "dim": lifter.dim,
+                        "n_outliers": int(np.sum(setup.theta_gt[3:] < 0)),
                         "n_constraints": len(mats) + 1,
+                        "n_null_analytic": n_null_analytic(n),
+                        "local_outliers": int(np.sum(th_hat[3:] < 0)),
+                        "twin_gap": twin_gap(lifter, setup.measurements, th_hat),
                         "cost_tight": bool(res.cost_tight),
                         "rank_tight": bool(res.rank_tight),
                         "rdg": float(res.rdg),
@@ -79,9 +117,10 @@ def main(argv=None) -> int:
     p.add_argument("--fractions", type=float, nargs="+", default=[0.0, 0.2, 0.4])
     p.add_argument("--trials", type=int, default=2)
     p.add_argument("--templates", type=Path, default=REPO / "config/templates/range-tls.json")
+    p.add_argument("--kkt", choices=("faer", "qdldl"), default="faer", help="Clarabel KKT solver")
     p.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
-    rows = study(a.sizes, a.fractions, a.trials, a.templates)
+    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     cmd = " ".join(["tools/range_tls_study.py"] + (argv or sys.argv[1:]))
     a.out.write_text(json.dumps({"command": cmd, "rows": rows}, indent=1))

@@ -29,7 +29,8 @@ from pathlib import Path  # noqa: E402
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="autotight-learn", description=__doc__.split("\n\n")[0])
     p.add_argument(
-        "problem", choices=("wahba", "range-only", "point-line", "stereo-2d", "range-tls", "rppr")
+        "problem",
+        choices=("wahba", "range-only", "point-line", "stereo-2d", "range-tls", "rppr", "rplr"),
     )
     p.add_argument(
         "--lifting",

@@ -59,7 +59,9 @@ def run_learning(
     say = progress or (lambda msg: None)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    setup = make_setup(spec.lifter, spec.simulate, spec.local_solve, rng)
+    setup = make_setup(
+        spec.lifter, spec.simulate, spec.local_solve, rng, settings=spec.sdp_settings
+    )
     t_setup = time.perf_counter() - t0
     say("example problem ready")
     if spec.mode == "autotight":
@@ -176,7 +178,7 @@ def run_learning(
         variable_groups=[g.to_json() for g in spec.groups],
         groups_used=learning.groups_used,
         solver={
-            "sdp": dataclasses.asdict(LEARNING_SDP_SETTINGS),
+            "sdp": dataclasses.asdict(spec.sdp_settings or LEARNING_SDP_SETTINGS),
             "l1_gap_rel": 1e-1,
             "solver": "clarabel",
         },

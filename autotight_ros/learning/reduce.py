@@ -56,6 +56,7 @@ def l1_order(setup: ToySetup, constraints: Sequence[sp.spmatrix]) -> L1Result:
     base = [cp.vec(S, order="F") == Qn.reshape(-1, order="F") + V @ y]
     objective = cp.Minimize(cp.norm1(y[1:]))
     status = "unsolved"
+    method = setup.settings.direct_solve_method if setup.settings is not None else "qdldl"
     for eq in ("exact", "relaxed"):
         lin = (B @ y + Qn @ x == 0) if eq == "exact" else (cp.abs(B @ y + Qn @ x) <= L1_EQ_SLACK)
         prob = cp.Problem(objective, base + [lin])
@@ -65,7 +66,11 @@ def l1_order(setup: ToySetup, constraints: Sequence[sp.spmatrix]) -> L1Result:
             ):  # "inaccurate" is expected at this gap; only the order is used
                 warnings.simplefilter("ignore", UserWarning)
                 prob.solve(
-                    solver=cp.CLARABEL, tol_gap_rel=L1_GAP_REL, tol_gap_abs=1e-6, tol_feas=1e-7
+                    solver=cp.CLARABEL,
+                    tol_gap_rel=L1_GAP_REL,
+                    tol_gap_abs=1e-6,
+                    tol_feas=1e-7,
+                    direct_solve_method=method,
                 )
         except cp.error.SolverError as exc:
             status = f"exception: {exc}"

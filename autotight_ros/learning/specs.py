@@ -31,9 +31,10 @@ from autotight_ros.local.range_gn import gauss_newton_range
 from autotight_ros.local.wahba_gn import gauss_newton_se3
 from autotight_ros.problems.range_only import RangeOnlyLifter
 from autotight_ros.problems.wahba import WahbaLifter
+from autotight_ros.sdp import SdpSettings
 from autotight_ros.types import Pose, WahbaMeasurements
 
-PROBLEMS = ("wahba", "range-only", "point-line", "stereo-2d", "range-tls", "rppr")
+PROBLEMS = ("wahba", "range-only", "point-line", "stereo-2d", "range-tls", "rppr", "rplr")
 #: Side of the cube that range-only positions and anchors are drawn from when learning. A unit
 #: cube keeps Q well scaled (with the lifter's default 10 m box, |Q| ~ 1e5 q_hat and Clarabel's
 #: SDP answers are off by more than the 0.1 % RDG threshold). The templates are scale-free, and
@@ -56,6 +57,7 @@ class LearningSpec:
     use_primary: bool = True
     target: str = "rank"
     mode: str = "autotemplate"  # "autotight": learn on the whole example only (no templates)
+    sdp_settings: SdpSettings | None = None  # tightness-check SDP (None: LEARNING_SDP_SETTINGS)
 
     @property
     def name(self) -> str:
@@ -205,48 +207,63 @@ def make_spec(
                 "cbar2": lifter.cbar2,
             },
         )
-    if problem == "rppr":
-        return _rppr_spec(lifting, n_landmarks, noise)
+    if problem in ("rppr", "rplr"):
+        return _robust_registration_spec(problem, lifting, n_landmarks, noise)
     raise ValueError(f"unknown problem {problem!r}; choose one of {PROBLEMS}")
 
 
-def _rppr_spec(lifting: str | None, n_landmarks: int | None, noise: float | None) -> LearningSpec:
-    """Robust point-point registration (table II/III row rPPR)."""
+#: The six variable groups of table II for rPPR / rPLR (dimensions 91 105 325 120 351 703 of
+#: table III); :data:`ROBUST_PAIR_GROUP` is the next one (the "..." of table II).
+_TH = ("h", "t", "c")
+ROBUST_GROUPS = (
+    _TH,
+    _TH + ("w_0",),
+    _TH + ("z_0",),
+    _TH + ("w_0", "w_1"),
+    _TH + ("w_0", "z_0"),
+    _TH + ("z_0", "z_1"),
+)
+ROBUST_PAIR_GROUP = _TH + ("w_0", "w_1", "z_0", "z_1")
+
+
+def _robust_registration_spec(
+    problem: str, lifting: str | None, n_landmarks: int | None, noise: float | None
+) -> LearningSpec:
+    """Robust point-point (rPPR, d = 3, N = 4) or point-line (rPLR, N = 6) registration, one
+    outlier (tables II/III): inlier noise 1e-2 (1e0) and 1e-3 (1e-1)."""
+    from autotight_ros.learning.tightness import LEARNING_SDP_SETTINGS_LARGE
     from autotight_ros.problems.registration_tls import (
         RegistrationTLSLifter,
         tls_registration_solve,
     )
 
     if lifting not in (None, ""):
-        raise ValueError("rppr has no lifting option (z_i = w_i theta)")
-    n = n_landmarks or 4
-    sigma = 1e-2 if noise is None else noise
+        raise ValueError(f"{problem} has no lifting option (z_i = w_i theta)")
+    point_line = problem == "rplr"
+    n = n_landmarks or (6 if point_line else 4)
+    sigma = noise if noise is not None else (1e-3 if point_line else 1e-2)
+    out_sigma = 10.0 * sigma if point_line else 1.0
     if n < 4:
-        raise ValueError("rppr needs at least 4 matches (3 inliers and an outlier)")
-    lifter = RegistrationTLSLifter(n_points=n)
-    th = ("h", "t", "c")
-    groups = [
-        th,
-        th + ("w_0",),
-        th + ("z_0",),
-        th + ("w_0", "w_1"),
-        th + ("w_0", "z_0"),
-        th + ("z_0", "z_1"),
-    ]
+        raise ValueError(f"{problem} needs at least 4 matches (3 inliers and an outlier)")
+    lifter = RegistrationTLSLifter(n_points=n, residual="point-line" if point_line else "point")
     return LearningSpec(
-        problem="rppr",
+        problem=problem,
         lifting=None,
         lifter=lifter,
-        groups=[VariableGroup(g) for g in groups],
-        simulate=lambda rng: lifter.simulate(rng, noise=sigma, n_outliers=1, outlier_noise=1.0),
+        groups=[VariableGroup(g) for g in ROBUST_GROUPS],
+        simulate=lambda rng: lifter.simulate(
+            rng, noise=sigma, n_outliers=1, outlier_noise=out_sigma
+        ),
         local_solve=lambda meas, init: tls_registration_solve(lifter, meas, init),
         setup_info={
             "n_landmarks": n,
             "n_outliers": 1,
             "noise": sigma,
-            "outlier_noise": 1.0,
+            "outlier_noise": out_sigma,
             "beta": lifter.beta,
             "box": lifter.box,
+            "residual": lifter.residual,
         },
         target="cost",
+        sdp_settings=LEARNING_SDP_SETTINGS_LARGE,
     )

@@ -15,13 +15,20 @@ call relaxations with a 100 % gap cost-tight. The example problems always have n
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import clarabel
 import numpy as np
+import scipy.sparse as sp
 
-from autotight_ros.sdp import FastSdpSolver, SdpSettings, TightnessThresholds, rdg
+from autotight_ros.linalg.svec import smat, svec
+from autotight_ros.sdp import FastSdpSolver, SdpResult, SdpSettings, TightnessThresholds, rdg, svr
+from autotight_ros.sdp.conditioning import as_dense
+from autotight_ros.sdp.fast import clarabel_settings, status_name
 
 #: Thresholds of the learning stage: sdp defaults, RDG relative to q_hat (paper 000 IV-C).
 # cost-tight at RDG < 0.1 % as in paper 000 VI-A (per-pose certificates use a stricter rdg_max)
@@ -33,6 +40,10 @@ LEARNING_THRESHOLDS = TightnessThresholds(rdg_max=1e-3, rdg_floor_rel=1e-12)
 LEARNING_SDP_SETTINGS = SdpSettings(
     tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, solver="clarabel"
 )
+#: The same with Clarabel's supernodal ``faer`` KKT solver, for the robust problems (65 x 65 and
+#: larger, > 1000 constraints): the dense PSD block of the KKT system dominates and faer factors
+#: it 6x faster than qdldl (rPPR N = 4: 33 s vs 199 s on the loaded 2-core machine).
+LEARNING_SDP_SETTINGS_LARGE = dataclasses.replace(LEARNING_SDP_SETTINGS, direct_solve_method="faer")
 
 
 @dataclass
@@ -46,6 +57,9 @@ class ToySetup:
     theta_gt: Any = None
     measurements: Any = None
     parameters: Mapping[str, np.ndarray] = field(default_factory=dict)
+    settings: SdpSettings | None = None  # SDP settings of its checks (None: LEARNING_SDP_SETTINGS)
+    #: primary inequality constraints x^T B x <= 0 (the domain of paper 000 VI-D, e.g. |t| <= T)
+    inequalities: list = field(default_factory=list)
 
 
 def make_setup(
@@ -54,6 +68,8 @@ def make_setup(
     local_solve: Callable,
     rng: np.random.Generator,
     parameters: Mapping[str, np.ndarray] | None = None,
+    settings: SdpSettings | None = None,
+    inequalities: Sequence | None = None,
 ) -> ToySetup:
     """Draw ``(theta_gt, measurements) = simulate(rng)``, run ``local_solve(measurements,
     theta_gt)`` (a local solver started at ground truth, IV-C) and build the :class:`ToySetup`."""
@@ -69,6 +85,8 @@ def make_setup(
         theta_gt=theta_gt,
         measurements=meas,
         parameters=dict(parameters or {}),
+        settings=settings,
+        inequalities=list(inequalities or []),
     )
 
 
@@ -108,11 +126,18 @@ def check_tightness(
 ) -> TightnessResult:
     """Solve the relaxation of ``setup`` with ``A0`` + ``constraints`` and judge its tightness."""
     thresholds = thresholds or LEARNING_THRESHOLDS
-    settings = settings or LEARNING_SDP_SETTINGS
+    settings = settings or setup.settings or LEARNING_SDP_SETTINGS
     lifter = setup.lifter
     try:
-        solver = FastSdpSolver(lifter.get_A0(), list(constraints), settings, h_index=lifter.h_index)
-        res = solver.solve(setup.Q)
+        if setup.inequalities:
+            res = solve_with_inequalities(
+                setup.Q, lifter.get_A0(), list(constraints), setup.inequalities, settings
+            )
+        else:
+            solver = FastSdpSolver(
+                lifter.get_A0(), list(constraints), settings, h_index=lifter.h_index
+            )
+            res = solver.solve(setup.Q)
     except (ValueError, np.linalg.LinAlgError) as exc:  # e.g. empty or inconsistent constraint set
         return TightnessResult(
             len(constraints),
@@ -151,4 +176,51 @@ def check_tightness(
         status=res.status,
         solve_ms=float(res.solve_ms),
         eigenvalues=[float(v) for v in ev],
+    )
+
+
+def solve_with_inequalities(
+    Q: np.ndarray, A0: Any, As: Sequence, Bs: Sequence, settings: SdpSettings
+) -> SdpResult:
+    """Dual SDP with primary inequalities (paper 000 eq 1, 8): max rho s.t.
+    ``H = Q - rho A0 + sum lam_i A_i + sum mu_j B_j >= 0``, ``mu >= 0``, for constraints
+    ``<A_i, X> = 0`` and ``<B_j, X> <= 0``; Clarabel's cone dual is the primal ``X``. Q is scaled
+    to unit Frobenius norm and the costs are scaled back."""
+    t0 = time.perf_counter()
+    Q = np.asarray(Q, dtype=float)
+    n = Q.shape[0]
+    q_scale = max(float(np.linalg.norm(Q)), 1e-300)
+    mats = [A0] + list(As)
+    m, k = len(mats), len(Bs)
+    cols = [svec(A0)] + [-svec(A) for A in As] + [-svec(B) for B in Bs]
+    A_psd = np.stack(cols, axis=1)
+    A_nn = np.hstack([np.zeros((k, m)), -np.eye(k)])
+    A = sp.csc_matrix(np.vstack([A_psd, A_nn]))
+    b = np.concatenate([svec(Q / q_scale), np.zeros(k)])
+    q = np.zeros(m + k)
+    q[0] = -1.0
+    cones = [clarabel.PSDTriangleConeT(n), clarabel.NonnegativeConeT(k)]
+    st = clarabel_settings(settings)
+    sol = clarabel.DefaultSolver(sp.csc_matrix((m + k, m + k)), q, A, b, cones, st).solve()
+    status = status_name(sol.status, settings)
+    ms = (time.perf_counter() - t0) * 1e3
+    z = np.asarray(sol.z, dtype=float)
+    if status not in ("optimal", "inaccurate") or not np.all(np.isfinite(z)):
+        return SdpResult.failure(status, ms, iterations=sol.iterations)
+    X = smat(z[: len(b) - k], n)
+    y = np.asarray(sol.x, dtype=float) * q_scale
+    H = Q - y[0] * as_dense(A0)
+    for yi, M in zip(y[1:], list(As) + list(Bs)):
+        H = H + yi * as_dense(M)
+    return SdpResult(
+        X=X,
+        cost=float(np.sum(Q * X)),
+        dual_cost=float(y[0]),
+        H=H,
+        rho=float(y[0]),
+        lam=y[1:],
+        status=status,
+        svr=svr(X),
+        solve_ms=ms,
+        iterations=int(sol.iterations),
     )

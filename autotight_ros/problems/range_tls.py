@@ -85,6 +85,22 @@ class RangeTLSLifter(Lifter):
             out.append(sym_csr({(t, t): 1.0, (h, h): -1.0}, self.dim))
         return out
 
+    def get_B_domain(self, radius: float | None = None) -> list[sp.csr_matrix]:
+        """Domain |x| <= R (paper 000 VI-D: the Archimedean condition of [7]) as inequalities
+        ``x^T B x <= 0``: ``h z - R^2 h^2`` and its products with ``h +- theta_k`` (both factors
+        are >= 0 on the domain). Default R: the diagonal of the box, twice."""
+        R2 = float(radius) ** 2 if radius is not None else 12.0 * self.box**2
+        sl, h = self.var_slices(), self.h_index
+        zs = sl["z"].start
+        out = [sym_csr({(h, zs): 1.0, (h, h): -R2}, self.dim)]
+        for k in range(self.n_anchors):
+            t = sl[f"u_{k}"].start  # theta_k; theta_k z sits at u_k's last entry
+            tz = sl[f"u_{k}"].stop - 1
+            for sign in (1.0, -1.0):
+                e = {(h, zs): 1.0, (h, h): -R2, (h, tz): sign, (h, t): -sign * R2}
+                out.append(sym_csr(e, self.dim))
+        return out
+
     # ------------------------------------------------------------------ cost
     def get_Q(self, meas: RangeMeasurements) -> np.ndarray:
         """Q with x^T Q x = f of the module docstring (weights from ``meas.sigmas``)."""

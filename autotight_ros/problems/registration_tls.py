@@ -1,5 +1,5 @@
-"""Truncated-least-squares point-point registration (rPPR), lifted with inlier indicators and the
-sparse-Lasserre products ``z_i = w_i theta`` (paper 000 VI-D, eq 40, 42, 43).
+"""Truncated-least-squares point-point (rPPR) and point-line (rPLR) registration, lifted with
+inlier indicators and the sparse-Lasserre products ``z_i = w_i theta`` (paper 000 VI-D, eq 40-43).
 
 State ``theta = [t (3), vec(C) (9, column-major)]`` with ``C`` in SO(3), and one indicator
 ``w_i in {-1, 1}`` per matched pair ``(p_i, y_i)`` (1: inlier). Residual (eq 40)
@@ -7,6 +7,11 @@ State ``theta = [t (3), vec(C) (9, column-major)]`` with ``C`` in SO(3), and one
 with the squared residual norm as the robustified quantity)::
 
     f = sum_i (1 + w_i)/2 |e_i|^2 / beta^2 + (1 - w_i)/2
+
+Point-line (``residual="point-line"``, eq 41): the targets are unit directions ``v_i`` of the
+landmarks ``p_i`` seen from the camera, ``e_i = (I - v_i v_i^T)(C p_i + t) = P_i A_i [h, theta]``
+with ``A_i = [0, I3, p_i^T kron I3]``. The lifted vector and every constraint are the same for
+both residuals (only Q differs), so the two problems share their templates.
 
 Lifted vector (eq 43, blocks): ``h``, ``t`` (3), ``c`` (9), ``w_i`` (1 each), then
 ``z_i = w_i [t, c]`` (12 each), so ``w_i |e_i|^2 = (A_i [h, theta])^T (A_i [w_i, z_i])`` is
@@ -54,6 +59,9 @@ def _check(meas: RegistrationMeasurements, n: int) -> tuple[np.ndarray, np.ndarr
     return p, y
 
 
+RESIDUALS = ("point", "point-line")
+
+
 def residual_matrix(p: np.ndarray, y: np.ndarray) -> np.ndarray:
     """A (3, 13) with A [h, t, vec(C)] = C p + t - y h."""
     return np.hstack(
@@ -66,12 +74,21 @@ class RegistrationTLSLifter(Lifter):
 
     name = "registration_tls"
 
-    def __init__(self, n_points: int = 4, beta: float = DEFAULT_BETA, box: float = 1.0):
+    def __init__(
+        self,
+        n_points: int = 4,
+        beta: float = DEFAULT_BETA,
+        box: float = 1.0,
+        residual: str = "point",
+    ):
         if n_points < 1:
             raise ValueError("need n_points >= 1")
         if not beta > 0:
             raise ValueError("beta must be > 0")
+        if residual not in RESIDUALS:
+            raise ValueError(f"residual must be one of {RESIDUALS}, got {residual!r}")
         self.n_points, self.beta, self.box = int(n_points), float(beta), float(box)
+        self.residual = residual
         dims = {"h": 1, "t": 3, "c": 9}
         for i in range(self.n_points):
             dims[f"w_{i}"] = 1
@@ -135,6 +152,17 @@ class RegistrationTLSLifter(Lifter):
             out.append(sym_csr({(w, w): 1.0, (h, h): -1.0}, n))
         return out
 
+    def get_B_domain(self, radius: float | None = None) -> list[sp.csr_matrix]:
+        """Domain ``|t| <= T`` of [7] (paper 000 VI-D, the Archimedean condition) as the
+        inequality ``|t|^2 - T^2 h^2 <= 0``. Default T: twice the box diagonal (point) or 11
+        (point-line, the camera is up to 10 from the landmarks)."""
+        if radius is None:
+            radius = 11.0 if self.residual == "point-line" else 2.0 * np.sqrt(3.0) * self.box
+        sl, h = self.var_slices(), self.h_index
+        e = {(int(i), int(i)): 1.0 for i in range(sl["t"].start, sl["t"].stop)}
+        e[(h, h)] = -(float(radius) ** 2)
+        return [sym_csr(e, self.dim)]
+
     # ------------------------------------------------------------------ cost
     def get_Q(self, meas: RegistrationMeasurements) -> np.ndarray:
         """Q with x^T Q x = f of the module docstring."""
@@ -144,7 +172,7 @@ class RegistrationTLSLifter(Lifter):
         base = np.arange(0, sl["c"].stop)  # h, t, c
         assert base[0] == h
         for i in range(self.n_points):
-            A = residual_matrix(p[i], y[i])
+            A = self._residual_matrix(p[i], y[i])
             M = A.T @ A / self.beta**2
             u = np.r_[sl[f"w_{i}"].start, np.arange(sl[f"z_{i}"].start, sl[f"z_{i}"].stop)]
             Q[np.ix_(base, base)] += 0.5 * M
@@ -155,12 +183,29 @@ class RegistrationTLSLifter(Lifter):
             Q[u[0], h] -= 0.25
         return Q
 
+    def _residual_matrix(self, p: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(3, 13) matrix with e_i = A [h, theta] (eq 40, or eq 41 with y the direction v)."""
+        if self.residual == "point":
+            return residual_matrix(p, y)
+        v = y / np.linalg.norm(y)
+        return (np.eye(3) - np.outer(v, v)) @ residual_matrix(p, np.zeros(3))
+
+    def residuals_sq(
+        self, meas: RegistrationMeasurements, C: np.ndarray, t: np.ndarray
+    ) -> np.ndarray:
+        """|e_i|^2 of every match at the pose (C, t) (eq 40 / 41)."""
+        p, y = _check(meas, self.n_points)
+        q = p @ C.T + t
+        if self.residual == "point":
+            return np.sum((q - y) ** 2, axis=1)
+        v = y / np.linalg.norm(y, axis=1, keepdims=True)
+        return np.sum(q * q, axis=1) - np.sum(q * v, axis=1) ** 2
+
     def cost(self, meas: RegistrationMeasurements, theta) -> float:
         """f evaluated directly (no lifting)."""
-        p, y = _check(meas, self.n_points)
         th = np.asarray(theta, float).reshape(-1)
         C, t, w = th[3:12].reshape(3, 3, order="F"), th[:3], th[12:]
-        r2 = np.sum((p @ C.T + t - y) ** 2, axis=1)
+        r2 = self.residuals_sq(meas, C, t)
         return float(np.sum(0.5 * (1 + w) * r2 / self.beta**2 + 0.5 * (1 - w)))
 
     # ------------------------------------------------------------------ simulation
@@ -174,10 +219,15 @@ class RegistrationTLSLifter(Lifter):
     ):
         """Pose ``C`` uniform, ``t`` and points in [-box, box]^3, ``y_i = C p_i + t + N(0, noise^2)``;
         ``n_outliers`` of them get an extra N(0, outlier_noise^2) (table II: 1e-2 (1e0)).
+        Point-line: landmarks N(0, I), camera ``t = [U(0, .1), U(0, .1), U(1, 10)]`` (the field
+        of view of [7]), ``v_i`` the unit direction of ``C p_i + t`` plus N(0, noise^2) per
+        component, renormalised (outliers: N(0, outlier_noise^2)).
         Returns (theta_gt with the true indicators, RegistrationMeasurements)."""
         n = self.n_points
         if not 0 <= n_outliers <= n:
             raise ValueError("n_outliers must be in [0, n_points]")
+        if self.residual == "point-line":
+            return self._simulate_point_line(rng, noise, n_outliers, outlier_noise)
         C = random_rotation(rng)
         t = rng.uniform(-self.box, self.box, 3)
         p = rng.uniform(-self.box, self.box, size=(n, 3))
@@ -188,6 +238,25 @@ class RegistrationTLSLifter(Lifter):
         w[bad] = -1.0
         theta = np.concatenate([t, C.reshape(-1, order="F"), w])
         return theta, RegistrationMeasurements(points=p, targets=y)
+
+    def _simulate_point_line(
+        self, rng: np.random.Generator, noise: float, n_outliers: int, outlier_noise: float
+    ) -> tuple[np.ndarray, RegistrationMeasurements]:
+        n = self.n_points
+        C = random_rotation(rng)
+        t = np.array([rng.uniform(0, 0.1), rng.uniform(0, 0.1), rng.uniform(1.0, 10.0)])
+        p = rng.normal(size=(n, 3))
+        q = p @ C.T + t
+        v = q / np.linalg.norm(q, axis=1, keepdims=True)
+        sig = np.full((n, 1), float(noise))
+        bad = rng.choice(n, size=n_outliers, replace=False)
+        sig[bad] = outlier_noise
+        v = v + sig * rng.normal(size=(n, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        w = np.ones(n)
+        w[bad] = -1.0
+        theta = np.concatenate([t, C.reshape(-1, order="F"), w])
+        return theta, RegistrationMeasurements(points=p, targets=v)
 
 
 def kabsch(p: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +273,12 @@ def tls_registration_solve(
 ):
     """Global TLS solution by enumeration: for every inlier set of >= 3 matches, Kabsch on it,
     then alternate indicators ``w_i = sign(beta^2 - |e_i|^2)`` and Kabsch to a fixed point; keep
-    the cheapest (exponential in N: for the learning examples only). ``init`` is ignored."""
+    the cheapest (exponential in N: for the learning examples only). ``init`` is ignored.
+    Point-line: the local solution from ``init`` (IV-C), :func:`tls_point_line_solve`."""
+    if lifter.residual == "point-line":
+        if init is None:
+            raise ValueError("point-line TLS needs an initial theta")
+        return tls_point_line_solve(lifter, meas, init)
     p, y = _check(meas, lifter.n_points)
     n, best, best_cost = lifter.n_points, None, np.inf
     for k in range(n, 2, -1):
@@ -225,3 +299,47 @@ def tls_registration_solve(
     if best is None:
         raise InvalidMeasurement("TLS registration needs at least 3 matches")
     return best
+
+
+def _point_line_fit(
+    p: np.ndarray, v: np.ndarray, C0: np.ndarray, t0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton-type least squares of sum |(I - v v^T)(C p + t)|^2 from (C0, t0)."""
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    P = np.eye(3)[None] - v[:, :, None] * v[:, None, :]
+
+    def pose(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return Rotation.from_rotvec(z[:3]).as_matrix() @ C0, t0 + z[3:]
+
+    def res(z: np.ndarray) -> np.ndarray:
+        C, t = pose(z)
+        return np.einsum("nij,nj->ni", P, p @ C.T + t).ravel()
+
+    z = least_squares(res, np.zeros(6), xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+    return pose(z)
+
+
+def tls_point_line_solve(
+    lifter: RegistrationTLSLifter, meas: RegistrationMeasurements, init: np.ndarray
+) -> np.ndarray:
+    """Local rPLR solution: fit the inliers of ``init`` (full theta), re-assign the indicators
+    ``w_i = sign(beta^2 - |e_i|^2)`` and refit until they no longer change (at most 10 rounds)."""
+    p, y = _check(meas, lifter.n_points)
+    v = y / np.linalg.norm(y, axis=1, keepdims=True)
+    th = np.asarray(init, float).reshape(-1)
+    if len(th) != 12 + lifter.n_points:
+        raise ValueError(f"init needs {12 + lifter.n_points} entries, got {len(th)}")
+    C, t = project_so3(th[3:12].reshape(3, 3, order="F")), th[:3].copy()
+    inl = th[12:] > 0
+    for _ in range(10):
+        if inl.sum() < 3:
+            raise InvalidMeasurement("TLS point-line registration needs at least 3 inliers")
+        C, t = _point_line_fit(p[inl], v[inl], C, t)
+        new = lifter.residuals_sq(meas, C, t) <= lifter.beta**2
+        if np.array_equal(new, inl):
+            break
+        inl = new
+    w = np.where(lifter.residuals_sq(meas, C, t) <= lifter.beta**2, 1.0, -1.0)
+    return np.concatenate([t, C.reshape(-1, order="F"), w])
