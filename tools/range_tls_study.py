@@ -57,7 +57,9 @@ def twin_gap(lifter, meas, theta) -> float | None:
     return float(lifter.cost(meas, twin) - lifter.cost(meas, theta))
 
 
-def study(sizes, fractions, trials: int, templates: Path, kkt: str = "faer") -> list[dict]:
+def study(
+    sizes, fractions, trials: int, templates: Path, kkt: str = "faer", out: Path | None = None
+) -> list[dict]:
     import dataclasses
 
     from autotight_ros.constraints.templates import load_templates
@@ -108,7 +110,15 @@ def study(sizes, fractions, trials: int, templates: Path, kkt: str = "faer") -> 
                     }
                 )
                 print(json.dumps(rows[-1]), flush=True)
+                if out is not None:  # after every row, so a stopped run keeps what it measured
+                    _write(out, rows, partial=True)
     return rows
+
+
+def _write(out: Path, rows: list, partial: bool) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = " ".join(["tools/range_tls_study.py"] + sys.argv[1:])
+    out.write_text(json.dumps({"command": cmd, "partial": partial, "rows": rows}, indent=1))
 
 
 def main(argv=None) -> int:
@@ -120,10 +130,8 @@ def main(argv=None) -> int:
     p.add_argument("--kkt", choices=("faer", "qdldl"), default="faer", help="Clarabel KKT solver")
     p.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
-    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = " ".join(["tools/range_tls_study.py"] + (argv or sys.argv[1:]))
-    a.out.write_text(json.dumps({"command": cmd, "rows": rows}, indent=1))
+    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out)
+    _write(a.out, rows, partial=False)
     return 0
 
 

@@ -26,6 +26,10 @@ L1_GAP_REL = 1e-1
 #: Feasibility tolerance of eq 25; the equality H x_hat = 0 is relaxed to |.|_inf <= this when the
 #: exact version is reported infeasible (x_hat comes from a local solver, so it is not exact).
 L1_EQ_SLACK = 1e-6
+#: Last resort of eq 25 when no certificate with H x_hat = 0 exists (a relaxation that is only
+#: cost-tight to within the RDG threshold, e.g. rPPR at RDG 6e-4): drop H x_hat = 0 and ask for
+#: a bound -rho within this relative gap of q_hat (the cost-tightness threshold, 0.1 %).
+L1_BOUND_GAP = 1e-3
 
 
 @dataclass
@@ -57,8 +61,14 @@ def l1_order(setup: ToySetup, constraints: Sequence[sp.spmatrix]) -> L1Result:
     objective = cp.Minimize(cp.norm1(y[1:]))
     status = "unsolved"
     method = setup.settings.direct_solve_method if setup.settings is not None else "qdldl"
-    for eq in ("exact", "relaxed"):
-        lin = (B @ y + Qn @ x == 0) if eq == "exact" else (cp.abs(B @ y + Qn @ x) <= L1_EQ_SLACK)
+    q_hat = float(x @ Qn @ x)
+    for eq in ("exact", "relaxed", "bound"):
+        if eq == "exact":
+            lin = B @ y + Qn @ x == 0
+        elif eq == "relaxed":
+            lin = cp.abs(B @ y + Qn @ x) <= L1_EQ_SLACK
+        else:
+            lin = -y[0] >= q_hat - L1_BOUND_GAP * abs(q_hat)
         prob = cp.Problem(objective, base + [lin])
         try:
             with (
