@@ -1,7 +1,9 @@
 """Where the TLS range-only relaxation (problems/range_tls.py) is tight, with the shipped templates.
 
-    python tools/range_tls_study.py --sizes 4 6 8 12 16 --fractions 0 0.2 0.4 --trials 2 \
+    python tools/range_tls_study.py --sizes 4 5 6 8 12 16 --fractions 0 0.2 0.4 --trials 1 \
         --out tools/results/range_tls_study.json
+    python tools/range_tls_study.py --sizes 4 5 --fractions 0 0.2 0.4 --trials 1 --domain \
+        --out tools/results/range_tls_study_domain.json
 
 For each number of anchors N and outlier fraction: random setups of the learning example (unit
 box, noise 1e-2, NLOS-like outliers +0.5..1.5 box), the local TLS solution from ground truth, the
@@ -58,7 +60,13 @@ def twin_gap(lifter, meas, theta) -> float | None:
 
 
 def study(
-    sizes, fractions, trials: int, templates: Path, kkt: str = "faer", out: Path | None = None
+    sizes,
+    fractions,
+    trials: int,
+    templates: Path,
+    kkt: str = "faer",
+    out: Path | None = None,
+    domain: bool = False,
 ) -> list[dict]:
     import dataclasses
 
@@ -85,7 +93,10 @@ def study(
                 def local(m, init, lf=lifter):
                     return tls_local_solve(lf, m, init)
 
-                setup = make_setup(lifter, simulate, local, rng, settings=settings)
+                ineq = lifter.get_B_domain() if domain else None
+                setup = make_setup(
+                    lifter, simulate, local, rng, settings=settings, inequalities=ineq
+                )
                 th_hat = lifter.theta_from_x(setup.x_hat)
                 t0 = time.perf_counter()
                 res = check_tightness(setup, mats)
@@ -95,6 +106,7 @@ def study(
                         "outlier_fraction": frac,
                         "trial": trial,
                         "dim": lifter.dim,
+                        "domain": domain,
                         "n_outliers": int(np.sum(setup.theta_gt[3:] < 0)),
                         "n_constraints": len(mats) + 1,
                         "n_null_analytic": n_null_analytic(n),
@@ -128,9 +140,14 @@ def main(argv=None) -> int:
     p.add_argument("--trials", type=int, default=2)
     p.add_argument("--templates", type=Path, default=REPO / "config/templates/range-tls.json")
     p.add_argument("--kkt", choices=("faer", "qdldl"), default="faer", help="Clarabel KKT solver")
+    p.add_argument(
+        "--domain",
+        action="store_true",
+        help="impose |x| <= R and its products with h +- theta_k (RangeTLSLifter.get_B_domain)",
+    )
     p.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
-    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out)
+    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out, a.domain)
     _write(a.out, rows, partial=False)
     return 0
 
