@@ -76,3 +76,24 @@ def test_three_inliers_give_twin_minima():
     for q in (p, twin):
         x = _lift(q, s)
         assert x @ Q @ x == pytest.approx(DEFAULT_CBAR2, abs=1e-9)
+
+
+@pytest.mark.parametrize("r2,expected", [(1.0, 4.0), (100.0, 0.0)])
+def test_sdp_with_a_primary_inequality_gives_the_constrained_minimum(r2, expected):
+    """min (y - 3)^2 over x = [h, y, z = y^2] with z <= r2: one quadratic inequality in one
+    variable, so the relaxation is exact (S-lemma): 4 at y = 1 when r2 = 1; 0 when inactive."""
+    import scipy.sparse as sp
+
+    from autotight_ros.learning.tightness import LEARNING_SDP_SETTINGS, solve_with_inequalities
+    from autotight_ros.linalg.sym_sparse import sym_csr
+
+    Q = np.array([[9.0, -3.0, 0.0], [-3.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    A0 = sp.csr_matrix(np.diag([1.0, 0.0, 0.0]))
+    A = sym_csr({(0, 2): 1.0, (1, 1): -1.0}, 3)
+    B = sym_csr({(0, 2): 1.0, (0, 0): -r2}, 3)
+    res = solve_with_inequalities(Q, A0, [A], [B], LEARNING_SDP_SETTINGS)
+    assert res.dual_cost == pytest.approx(expected, abs=1e-6)
+    assert res.cost == pytest.approx(expected, abs=1e-6)
+    assert np.sum(B.toarray() * res.X) <= 1e-8  # the inequality holds at X*
+    y = res.X[0, 1] / res.X[0, 0]
+    assert y == pytest.approx(1.0 if r2 == 1.0 else 3.0, abs=1e-4)
