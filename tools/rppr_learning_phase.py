@@ -6,6 +6,7 @@ sections of docs/learning-robust.md.
     python tools/rppr_learning_phase.py --fresh 0 1 2   # templates (no SDP) -> instances 0, 1, 2
     python tools/rppr_learning_phase.py --problem rplr --fresh 0
     python tools/rppr_learning_phase.py --fresh 0 --groups 7 --domain   # + pair group, |t| <= T
+    python tools/rppr_learning_phase.py --problem rplr --fresh 0 --templates DIR/rppr.json
 
 ``--groups 7`` adds the pair group {h, theta, w_0, w_1, z_0, z_1} (the "..." of table II) to the
 six of table III, which completes the set (every quadratic relation of the lifting); ``--domain``
@@ -46,12 +47,19 @@ def robust_templates(groups, rng) -> list:
     return templates
 
 
-def fresh(problem: str, seeds, n_groups: int, domain: bool) -> None:
-    """All groups learned (no tightness checks), applied to the example size, checked on seeds."""
+def fresh(problem: str, seeds, n_groups: int, domain: bool, templates_file=None) -> None:
+    """All groups learned (no tightness checks), or the templates of ``templates_file`` (e.g. the
+    rppr.json of ``autotight-learn rppr``: rPPR and rPLR share the lifting), applied to the
+    example size, checked on seeds."""
     spec = make_spec(problem)
     groups = list(spec.groups) + ([VariableGroup(ROBUST_PAIR_GROUP)] if n_groups == 7 else [])
     t0 = time.perf_counter()
-    templates = robust_templates(groups, np.random.default_rng(0))
+    if templates_file:
+        from autotight_ros.constraints.templates import load_templates
+
+        templates = load_templates(templates_file).templates
+    else:
+        templates = robust_templates(groups, np.random.default_rng(0))
     mats, _ = apply_templates(templates, spec.lifter.var_dims)
     print(
         f"{problem} N={spec.lifter.n_points}: {len(templates)} templates, {len(mats) + 1} "
@@ -84,9 +92,10 @@ def main() -> None:
     ap.add_argument("--fresh", type=int, nargs="+", help="seeds of instances to check")
     ap.add_argument("--groups", type=int, choices=(6, 7), default=6)
     ap.add_argument("--domain", action="store_true", help="impose |t| <= T (inequality)")
+    ap.add_argument("--templates", help="template file to apply instead of learning (--fresh)")
     args = ap.parse_args()
     if args.fresh:
-        fresh(args.problem, args.fresh, args.groups, args.domain)
+        fresh(args.problem, args.fresh, args.groups, args.domain, args.templates)
         return
     spec = make_spec(args.problem)
     rng = np.random.default_rng(0)  # as run_learning(spec, seed=0)

@@ -324,22 +324,33 @@ def _point_line_fit(
 def tls_point_line_solve(
     lifter: RegistrationTLSLifter, meas: RegistrationMeasurements, init: np.ndarray
 ) -> np.ndarray:
-    """Local rPLR solution: fit the inliers of ``init`` (full theta), re-assign the indicators
-    ``w_i = sign(beta^2 - |e_i|^2)`` and refit until they no longer change (at most 10 rounds)."""
+    """rPLR solution: for every inlier set of >= 3 matches, a point-line fit from the pose of
+    ``init`` (full theta), then alternate indicators ``w_i = sign(beta^2 - |e_i|^2)`` and refits
+    to a fixed point (at most 10 rounds); keep the cheapest (exponential in N: learning examples
+    only). From ground truth this is the global TLS solution of the examples (a local start with
+    the true indicators alone can miss it: an outlier within beta of a nearby pose)."""
     p, y = _check(meas, lifter.n_points)
     v = y / np.linalg.norm(y, axis=1, keepdims=True)
     th = np.asarray(init, float).reshape(-1)
     if len(th) != 12 + lifter.n_points:
         raise ValueError(f"init needs {12 + lifter.n_points} entries, got {len(th)}")
-    C, t = project_so3(th[3:12].reshape(3, 3, order="F")), th[:3].copy()
-    inl = th[12:] > 0
-    for _ in range(10):
-        if inl.sum() < 3:
-            raise InvalidMeasurement("TLS point-line registration needs at least 3 inliers")
-        C, t = _point_line_fit(p[inl], v[inl], C, t)
-        new = lifter.residuals_sq(meas, C, t) <= lifter.beta**2
-        if np.array_equal(new, inl):
-            break
-        inl = new
-    w = np.where(lifter.residuals_sq(meas, C, t) <= lifter.beta**2, 1.0, -1.0)
-    return np.concatenate([t, C.reshape(-1, order="F"), w])
+    C0, t0 = project_so3(th[3:12].reshape(3, 3, order="F")), th[:3].copy()
+    n, best, best_cost = lifter.n_points, None, np.inf
+    for k in range(n, 2, -1):
+        for subset in itertools.combinations(range(n), k):
+            inl = np.zeros(n, bool)
+            inl[list(subset)] = True
+            C, t = C0, t0
+            for _ in range(10):
+                C, t = _point_line_fit(p[inl], v[inl], C, t)
+                new = lifter.residuals_sq(meas, C, t) <= lifter.beta**2
+                if np.array_equal(new, inl) or new.sum() < 3:
+                    break
+                inl = new
+            w = np.where(lifter.residuals_sq(meas, C, t) <= lifter.beta**2, 1.0, -1.0)
+            cand = np.concatenate([t, C.reshape(-1, order="F"), w])
+            c = lifter.cost(meas, cand)
+            if c < best_cost:
+                best, best_cost = cand, c
+    assert best is not None  # n >= 3: the full set is always tried
+    return best
