@@ -3,7 +3,8 @@
     autotight-learn PROBLEM [--lifting z|y] [--n-positions N] [--n-landmarks N] [--seed S] --out DIR
 
 PROBLEM is ``wahba`` (point-point registration), ``point-line`` (weights I - v v^T),
-``range-only`` (lifting z or y), or the AutoTight study ``stereo-2d`` (lifting u or ut; reported,
+``range-only`` (lifting z or y), ``range-tls``, the robust ``rppr`` / ``rplr`` (TLS, paper 000
+VI-D), or the AutoTight study ``stereo-2d`` (lifting u or ut; reported,
 no templates file). Writes ``DIR/<name>.json`` (templates, see
 :mod:`autotight_ros.constraints.templates`), ``DIR/<name>.report.json`` (counts, tightness,
 timings t_n/t_a/t_s/t_r as in table III) and ``DIR/<name>.tightness.png`` (fig. 6/14) and

@@ -16,6 +16,8 @@
 - ``rppr``: robust (TLS) point-point registration (VI-D, eq 42-43) with the lifting
   ``z_i = w_i theta`` (:mod:`autotight_ros.problems.registration_tls`), N = 4, one outlier,
   noise 1e-2 (outliers 1e0), the six groups of table II, target cost-tightness.
+- ``rplr``: robust point-line registration (eq 41), the same lifter with the point-line residual,
+  N = 6, one outlier, direction noise 1e-3 (outliers 1e-1), the same groups.
 """
 
 from __future__ import annotations
