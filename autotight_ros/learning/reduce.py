@@ -26,6 +26,10 @@ L1_GAP_REL = 1e-1
 #: Feasibility tolerance of eq 25; the equality H x_hat = 0 is relaxed to |.|_inf <= this when the
 #: exact version is reported infeasible (x_hat comes from a local solver, so it is not exact).
 L1_EQ_SLACK = 1e-6
+#: Last resort of eq 25 when no certificate with H x_hat = 0 exists (a relaxation that is only
+#: cost-tight to within the RDG threshold, e.g. rPPR at RDG 6e-4): drop H x_hat = 0 and ask for
+#: a bound -rho within this relative gap of q_hat (the cost-tightness threshold, 0.1 %).
+L1_BOUND_GAP = 1e-3
 
 
 @dataclass
@@ -56,8 +60,15 @@ def l1_order(setup: ToySetup, constraints: Sequence[sp.spmatrix]) -> L1Result:
     base = [cp.vec(S, order="F") == Qn.reshape(-1, order="F") + V @ y]
     objective = cp.Minimize(cp.norm1(y[1:]))
     status = "unsolved"
-    for eq in ("exact", "relaxed"):
-        lin = (B @ y + Qn @ x == 0) if eq == "exact" else (cp.abs(B @ y + Qn @ x) <= L1_EQ_SLACK)
+    method = setup.settings.direct_solve_method if setup.settings is not None else "qdldl"
+    q_hat = float(x @ Qn @ x)
+    for eq in ("exact", "relaxed", "bound"):
+        if eq == "exact":
+            lin = B @ y + Qn @ x == 0
+        elif eq == "relaxed":
+            lin = cp.abs(B @ y + Qn @ x) <= L1_EQ_SLACK
+        else:
+            lin = -y[0] >= q_hat - L1_BOUND_GAP * abs(q_hat)
         prob = cp.Problem(objective, base + [lin])
         try:
             with (
@@ -65,7 +76,11 @@ def l1_order(setup: ToySetup, constraints: Sequence[sp.spmatrix]) -> L1Result:
             ):  # "inaccurate" is expected at this gap; only the order is used
                 warnings.simplefilter("ignore", UserWarning)
                 prob.solve(
-                    solver=cp.CLARABEL, tol_gap_rel=L1_GAP_REL, tol_gap_abs=1e-6, tol_feas=1e-7
+                    solver=cp.CLARABEL,
+                    tol_gap_rel=L1_GAP_REL,
+                    tol_gap_abs=1e-6,
+                    tol_feas=1e-7,
+                    direct_solve_method=method,
                 )
         except cp.error.SolverError as exc:
             status = f"exception: {exc}"
