@@ -5,6 +5,7 @@ is not certified through the node; with the certifier and the mirror test broken
 injection the same messages give certificates that the judge counts as false."""
 
 import pytest
+from judge_faults import break_the_judge
 
 from autotight_ros.bags import node_soundness
 from autotight_ros.validation.soundness import add_node_results, markdown_table, summarize
@@ -41,20 +42,9 @@ def test_node_pass_detects_a_broken_certifier(monkeypatch):
     """Fault injection in the node's estimator: gap and radius forced to 0 and the mirror test
     off; the node then certifies one of the two mirror positions and the judge counts it false."""
     import autotight_ros.estimators.ambiguity as ambiguity
-    import autotight_ros.sdp.judge as judge
-
-    real = judge.judgement
-
-    def zero_gap(cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr):
-        lower, _, inconsistent, _, cost_up, allowance = real(
-            cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr
-        )
-        certified = bool(eps <= thr.eps_max and not inconsistent)
-        return lower, 0.0, inconsistent, certified, cost_up, allowance
 
     # the one judge (sdp/judge.py) reports a zero gap and a zero radius
-    monkeypatch.setattr(judge, "judgement", zero_gap)
-    monkeypatch.setattr(judge.Judge, "lifted_radius", lambda *args, **kwargs: 0.0)
+    break_the_judge(monkeypatch)
     monkeypatch.setattr(ambiguity, "range_mirror", lambda *args, **kwargs: None)
     out = node_soundness.run_nodes([1, 3], seed=0)
     fallback = [r["outcomes"]["fallback"] for r in out]

@@ -5,6 +5,7 @@ tolerance, and no oracle minimum at least as good may lie outside the published 
 also checks the radius empirically. Every family and strategy of the tool runs."""
 
 import pytest
+from judge_faults import break_the_judge
 
 from autotight_ros.validation import soundness
 
@@ -43,27 +44,10 @@ def test_the_run_exercises_both_outcomes(summary):
     assert c["range/general/fallback"].get("certified", 0) > 0
 
 
-def _break_the_judge(monkeypatch):
-    """The one judge (sdp/judge.py) reports a zero gap and a zero radius."""
-    import autotight_ros.sdp.judge as judge
-
-    real = judge.judgement
-
-    def zero_gap(cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr):
-        lower, _, inconsistent, _, cost_up, allowance = real(
-            cost_n, min_eig, rho, eps, roundoff, B, Hn, scale_h, cr, q_scale, thr
-        )
-        certified = bool(eps <= thr.eps_max and not inconsistent)
-        return lower, 0.0, inconsistent, certified, cost_up, allowance
-
-    monkeypatch.setattr(judge, "judgement", zero_gap)
-    monkeypatch.setattr(judge.Judge, "lifted_radius", lambda *args, **kwargs: 0.0)
-
-
 def test_checker_detects_a_broken_certifier(tool, monkeypatch):
     """Fault injection: a certifier reporting a zero gap and a zero radius certifies local
     minima; the checker must count those as false (so a zero above is not vacuous)."""
-    _break_the_judge(monkeypatch)
+    break_the_judge(monkeypatch)
     checker = tool.Checker()
     false = 0
     for index in range(10, 60, 12):  # Wahba planted local minima (family 5)
