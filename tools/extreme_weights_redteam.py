@@ -1,25 +1,7 @@
 #!/usr/bin/env python3
-"""Red team of the certified lower bound under extreme weights, with an oracle of its own.
-
-Families (seeded): range-only with per-range sigmas log-uniform over a span of 8, 10 or 12
-orders of magnitude in the weights (w ~ 1/sigma^2), anchors in general position or coplanar
-(a ceiling), and matrix-weighted Wahba with isotropic or anisotropic weights spanning 8 to 19
-orders, landmarks in general position or coplanar. Every problem goes through every strategy
-(range: z and y lifting x local_certify / sdp / local_certify without SDP fallback, primary
-and template constraints; Wahba: local_certify / sdp / no fallback / eps-SDP first).
-
-Oracle and families: ``autotight_ros.validation.extreme_weights`` (plain numpy + scipy; the
-package is imported there only to run the estimators under test); this file is its command
-line. Its own cost (weighted eq 26 of paper 000 with w = 1 / (4 sigma^2 (d^2 + sigma^2)); paper
-001 eq 18 e^T W e), a grid (range: positions; Wahba: rotations with the weighted least-squares
-translation) and multi-start Levenberg-Marquardt (scipy.optimize.least_squares, method "lm"),
-the published estimate being one more start, so the oracle's optimum f* is never above the cost
-of the published pose.
-
-Checked for every certified answer (stated precision REL_TOL, ABS_TOL):
-- ``bound``: dual_cost <= f* (1 + REL_TOL) + ABS_TOL (the lower bound holds);
-- ``cost``: |cost - f(published pose)| <= REL_TOL f + ABS_TOL (published cost = cost of the pose);
-- ``radius``: the oracle's minimiser lies within radius_pos_m (+1e-6 m) of the estimate.
+"""Red team of the certified lower bound under extreme weights, with an oracle of its own: the
+command line of ``autotight_ros.validation.extreme_weights``, whose docstring gives the families,
+the oracle (no code shared with the estimators) and the checks (bound, cost, radius).
 Writes JSON (``--out``, default tools/results/extreme_weights_redteam.json).
 
 Usage: ``tools/extreme_weights_redteam.py [--n 12] [--seed 0] [--out PATH]``: n problems per
