@@ -214,72 +214,275 @@ def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_
 
 
 @njit
+def _apply_into(ptr, ri, ci, vv, Z, out):
+    """out_i = <A_i, Z> (:func:`_apply` without its allocation)."""
+    for i in range(ptr.shape[0] - 1):
+        s = 0.0
+        for k in range(ptr[i], ptr[i + 1]):
+            s += vv[k] * Z[ri[k], ci[k]]
+        out[i] = s
+
+
+@njit
+def _adjoint_into(ptr, ri, ci, vv, y, out):
+    """out = A*(y) (:func:`_adjoint` without its allocation)."""
+    out[:, :] = 0.0
+    for i in range(ptr.shape[0] - 1):
+        for k in range(ptr[i], ptr[i + 1]):
+            out[ri[k], ci[k]] += y[i] * vv[k]
+
+
+@njit
+def _inverse_into(L, Li, out):
+    """out = (L L^T)^-1 from the lower factor L (:func:`_inverse_from_chol`; Li: scratch)."""
+    n = L.shape[0]
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Li[k, j]
+            Li[i, j] = s / L[i, i]
+    for i in range(n):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(i, n):
+                s += Li[k, i] * Li[k, j]
+            out[i, j] = s
+            out[j, i] = s
+
+
+@njit
+def _schur_into(ptr, ri, ci, vv, X, Sinv, Z, P, M):
+    """:func:`_schur` into the scratch ``Z``, ``P`` ((m n, n)) and the result ``M``."""
+    m, n = ptr.shape[0] - 1, X.shape[0]
+    Z[:, :] = 0.0
+    for j in range(m):
+        for bb in range(ptr[j], ptr[j + 1]):
+            rb, cb, vb = ri[bb], ci[bb], vv[bb]
+            for p in range(n):
+                Z[j * n + p, cb] += vb * X[p, rb]
+    np.dot(Z, Sinv, P)
+    for j in range(m):
+        base = j * n
+        for i in range(j, m):
+            s = 0.0
+            for a in range(ptr[i], ptr[i + 1]):
+                s += vv[a] * P[base + ri[a], ci[a]]
+            M[i, j] = s
+    for j in range(m):
+        for i in range(j + 1, m):
+            M[j, i] = M[i, j]
+
+
+@njit
+def _regularised_chol_into(M, T, L):
+    """:func:`_regularised_chol` into the scratch ``T`` and the factor ``L``; ok flag."""
+    m = M.shape[0]
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(M[i, i]))
+    T[:, :] = M
+    for delta in (0.0, 1e-14, 1e-12):
+        for i in range(m):
+            T[i, i] = M[i, i] + delta * scale
+        if _chol(T, L):
+            return True
+    return False
+
+
+@njit
+def _solve_into(L, b, x):
+    """x with L L^T x = b (``kernels.small.cholesky_solve`` without its allocation)."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@njit
+def _step_into(X, dX, gamma, bisections, W, L):
+    """:func:`_step_length` with the scratch ``W``, ``L``."""
+    if _pd_at(X, dX, 1.0 / gamma, W, L):
+        return 1.0
+    t = 1.0 / gamma
+    while True:
+        t *= 0.5
+        if t < 1e-14:
+            return 0.0
+        if _pd_at(X, dX, t, W, L):
+            break
+    lo, hi = t, 2.0 * t
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        if _pd_at(X, dX, mid, W, L):
+            lo = mid
+        else:
+            hi = mid
+    return gamma * lo
+
+
+@njit
+def _max_abs(Z):
+    out = 0.0
+    for v in Z.ravel():
+        out = max(out, abs(v))
+    return out
+
+
+@njit
+def _sym_direction(D, F, c, corrector, X, T):
+    """D = sym(c F - X - T), or sym(-X - T) for the predictor (``corrector`` False)."""
+    n = X.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            if not corrector:
+                u = -X[i, j] - T[i, j]
+                v = -X[j, i] - T[j, i]
+            else:
+                u = c * F[i, j] - X[i, j] - T[i, j]
+                v = c * F[j, i] - X[j, i] - T[j, i]
+            w = 0.5 * (u + v)
+            D[i, j] = w
+            D[j, i] = w
+
+
+@njit
+def _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj):
+    """dX += A*(G^-1 (rp - A(dX))), G = L_g L_g^T: the primal equation A(dX) = rp exact."""
+    n = dX.shape[0]
+    _apply_into(ptr, ri, ci, vv, dX, ra)
+    for i in range(rp.shape[0]):
+        rr[i] = rp[i] - ra[i]
+    _solve_into(Lg, rr, u)
+    _adjoint_into(ptr, ri, ci, vv, u, adj)
+    for i in range(n):
+        for j in range(n):
+            dX[i, j] += adj[i, j]
+
+
+@njit
 def ipm_solve_from(
     C, ptr, ri, ci, vv, b, Lg, X0, y0, S0, tol_gap_abs, tol_gap_rel, tol_feas, max_iter
 ):
     """:func:`ipm_solve` from the start ``(X0, y0, S0)`` (``X0``, ``S0`` positive definite; the
     method is infeasible-start, so neither needs to satisfy the constraints): the cold start of
-    :func:`ipm_solve`, or a warm start (tools/sdp_warm_start.py measures what one saves)."""
-    n = C.shape[0]
+    :func:`ipm_solve`, or a warm start (tools/sdp_warm_start.py measures what one saves).
+    Every iterate and direction lives in buffers allocated once per call (the same arithmetic,
+    operation for operation, as the expressions of test/ipm_oracle.py)."""
+    n, m = C.shape[0], b.shape[0]
     X = X0.copy()
     S = S0.copy()
     y = y0.copy()
     nb = 1.0 + math.sqrt(np.sum(b * b))
     nc = 1.0 + math.sqrt(np.sum(C * C))
-    Ls = np.zeros((n, n))
+    Ls, Li, Sinv = np.zeros((n, n)), np.empty((n, n)), np.empty((n, n))
+    Rd, adj, XRd = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    T1, T2, K = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    dX, dS = np.empty((n, n)), np.empty((n, n))
+    W, Lw = np.zeros((n, n)), np.zeros((n, n))
+    Z, P = np.empty((m * n, n)), np.empty((m * n, n))
+    M, T, Lm = np.empty((m, m)), np.empty((m, m)), np.zeros((m, m))
+    rp, ra, ra2, rr, rhs = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    u, dy = np.empty(m), np.empty(m)
     for it in range(max_iter + 1):
         if not (_all_finite(X) and _all_finite(S) and _all_finite(y)):
             return X, y, S, NOT_FINITE, it
-        rp = b - _apply(ptr, ri, ci, vv, X)
-        Rd = C - _adjoint(ptr, ri, ci, vv, y, n) - S
+        _apply_into(ptr, ri, ci, vv, X, ra)
+        for i in range(m):
+            rp[i] = b[i] - ra[i]
+        _adjoint_into(ptr, ri, ci, vv, y, adj)
+        for i in range(n):
+            for j in range(n):
+                Rd[i, j] = C[i, j] - adj[i, j] - S[i, j]
         pobj, dobj = _frob_dot(C, X), np.sum(b * y)
         gap = max(abs(pobj - dobj), _frob_dot(X, S))
         if (
             math.sqrt(np.sum(rp * rp)) / nb <= tol_feas
-            and math.sqrt(np.sum(Rd * Rd)) / nc <= tol_feas
+            and math.sqrt(_frob_dot(Rd, Rd)) / nc <= tol_feas
             and (gap <= tol_gap_abs or gap <= tol_gap_rel * min(abs(pobj), abs(dobj)))
         ):
             return X, y, S, SOLVED, it
         if it == max_iter:
             return X, y, S, MAX_ITER, it
-        if np.max(np.abs(X)) > DIVERGE_AT or np.max(np.abs(y)) > DIVERGE_AT:
+        if _max_abs(X) > DIVERGE_AT or _max_abs(y) > DIVERGE_AT:
             return X, y, S, DIVERGED, it
         if not _chol(S, Ls):
             return X, y, S, NUMERICAL, it
-        Sinv = _inverse_from_chol(Ls)
-        Lm, ok = _regularised_chol(_schur(ptr, ri, ci, vv, X, Sinv))
-        if not ok:
+        _inverse_into(Ls, Li, Sinv)
+        _schur_into(ptr, ri, ci, vv, X, Sinv, Z, P, M)
+        if not _regularised_chol_into(M, T, Lm):
             return X, y, S, NUMERICAL, it
         mu = _frob_dot(X, S) / n
-        XRd = _matmul(X, Rd)
+        np.dot(X, Rd, XRd)
         # predictor (sigma = 0, K = 0)
-        dy = _chol_solve(Lm, b + _apply(ptr, ri, ci, vv, _matmul(XRd, Sinv)))
-        dS = Rd - _adjoint(ptr, ri, ci, vv, dy, n)
-        dX = _sym(-X - _matmul(_matmul(X, dS), Sinv))
-        dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
-        ap = _step_length(X, dX, 1.0, BISECTIONS_PREDICTOR)
-        bp = _step_length(S, dS, 1.0, BISECTIONS_PREDICTOR)
-        mu_aff = _frob_dot(X + ap * dX, S + bp * dS) / n
+        np.dot(XRd, Sinv, T1)
+        _apply_into(ptr, ri, ci, vv, T1, ra)
+        for i in range(m):
+            rhs[i] = b[i] + ra[i]
+        _solve_into(Lm, rhs, dy)
+        _adjoint_into(ptr, ri, ci, vv, dy, adj)
+        for i in range(n):
+            for j in range(n):
+                dS[i, j] = Rd[i, j] - adj[i, j]
+        np.dot(X, dS, T1)
+        np.dot(T1, Sinv, T2)
+        _sym_direction(dX, Sinv, 0.0, False, X, T2)
+        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj)
+        ap = _step_into(X, dX, 1.0, BISECTIONS_PREDICTOR, W, Lw)
+        bp = _step_into(S, dS, 1.0, BISECTIONS_PREDICTOR, W, Lw)
+        mu_aff = 0.0
+        for i in range(n):
+            for j in range(n):
+                mu_aff += (X[i, j] + ap * dX[i, j]) * (S[i, j] + bp * dS[i, j])
+        mu_aff /= n
         expon = max(1.0, 3.0 * min(ap, bp) ** 2) if mu > 1e-6 else 3.0
         sigma = min(1.0, max(0.0, mu_aff / mu) ** expon)
+        smu = sigma * mu
         # corrector: K = dX_p dS_p
-        K = _matmul(dX, dS)
-        dy = _chol_solve(
-            Lm,
-            b
-            - sigma * mu * _apply(ptr, ri, ci, vv, Sinv)
-            + _apply(ptr, ri, ci, vv, _matmul(K + XRd, Sinv)),
-        )
-        dS = Rd - _adjoint(ptr, ri, ci, vv, dy, n)
-        dX = _sym(sigma * mu * Sinv - X - _matmul(K + _matmul(X, dS), Sinv))
-        dX += _adjoint(ptr, ri, ci, vv, _chol_solve(Lg, rp - _apply(ptr, ri, ci, vv, dX)), n)
+        np.dot(dX, dS, K)
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = K[i, j] + XRd[i, j]
+        np.dot(T1, Sinv, T2)
+        _apply_into(ptr, ri, ci, vv, Sinv, ra)
+        _apply_into(ptr, ri, ci, vv, T2, ra2)
+        for i in range(m):
+            rhs[i] = b[i] - smu * ra[i] + ra2[i]
+        _solve_into(Lm, rhs, dy)
+        _adjoint_into(ptr, ri, ci, vv, dy, adj)
+        for i in range(n):
+            for j in range(n):
+                dS[i, j] = Rd[i, j] - adj[i, j]
+        np.dot(X, dS, T1)
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = K[i, j] + T1[i, j]
+        np.dot(T1, Sinv, T2)
+        _sym_direction(dX, Sinv, smu, True, X, T2)
+        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj)
         gamma = 0.9 + 0.09 * min(ap, bp)
-        a, bb = _step_length(X, dX, gamma, BISECTIONS), _step_length(S, dS, gamma, BISECTIONS)
+        a = _step_into(X, dX, gamma, BISECTIONS, W, Lw)
+        bb = _step_into(S, dS, gamma, BISECTIONS, W, Lw)
         if a < 1e-10 and bb < 1e-10:
             return X, y, S, STALLED, it
-        X = _sym(X + a * dX)
-        y = y + bb * dy
-        S = _sym(S + bb * dS)
+        for i in range(n):
+            for j in range(i + 1):
+                v = 0.5 * ((X[i, j] + a * dX[i, j]) + (X[j, i] + a * dX[j, i]))
+                X[i, j] = v
+                X[j, i] = v
+                w = 0.5 * ((S[i, j] + bb * dS[i, j]) + (S[j, i] + bb * dS[j, i]))
+                S[i, j] = w
+                S[j, i] = w
+        for i in range(m):
+            y[i] = y[i] + bb * dy[i]
     return X, y, S, MAX_ITER, max_iter
 
 
