@@ -11,13 +11,27 @@ covariance and the published cost. Prints the p50 of each per pose, the rest of 
 compiled call with ``max_iter = 0`` (dispatch, conditioning, elimination, one residual) and the
 cost of one iteration.
 
-Usage: ``tools/sdp_stages.py [--rounds 20] [--landmarks 20]``.
+``--floor`` also times, each in a compiled loop (no Python between calls), the arithmetic one
+pose of this route cannot avoid: one IPM iteration's primitives on the bench problem (the Schur
+complement, its Cholesky factorisation, one factorisation of the 10x10 block), one 13x13
+``eigvalsh`` (the SVR and the judge's bound each need one) and a compiled no-op called with the
+compiled SDP call's 24 arguments (numba's dispatch floor).
+
+``--bench`` runs the ``make bench`` case ``wahba_latency_ms`` for ``ours_sdp`` and the two
+``cvxpy_rebuild`` forms only (same instances, plan and interleaved rounds,
+``benchmarks.solver_cases``) and prints the goal's ratio as ``benchmarks.report`` computes it.
+
+``--cpu`` times every stage with the process's CPU time instead of the wall clock (on a shared,
+loaded machine the wall clock also counts the time other processes held the core).
+
+Usage: ``tools/sdp_stages.py [--rounds 20] [--landmarks 20] [--floor] [--bench] [--cpu]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 import sys
 import time
@@ -36,6 +50,7 @@ from autotight_ros.types import Strategy
 from benchmarks.instances import stereo_instances
 
 TIMES: dict[str, list[float]] = {}
+CLOCK = time.perf_counter  # ``--cpu``: time.process_time (this process's CPU time)
 
 
 def _timed(owner: Any, name: str, label: str, static: bool = False) -> None:
@@ -43,19 +58,122 @@ def _timed(owner: Any, name: str, label: str, static: bool = False) -> None:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out = fn(*args, **kwargs)
-        TIMES.setdefault(label, []).append((time.perf_counter() - t0) * 1e3)
+        TIMES.setdefault(label, []).append((CLOCK() - t0) * 1e3)
         return out
 
     setattr(owner, name, staticmethod(wrapper) if static else wrapper)
+
+
+def _loop_ms(fn: Any, *args: Any, reps: int = 2000) -> float:
+    """Best of 5 of ``fn(reps, *args)`` (a compiled loop) per repetition, in ms."""
+    fn(1, *args)
+    best = math.inf
+    for _ in range(5):
+        t0 = CLOCK()
+        fn(reps, *args)
+        best = min(best, CLOCK() - t0)
+    return best / reps * 1e3
+
+
+def floor_report(Qs: list[np.ndarray], fused: tuple) -> list[str]:
+    """The route's unavoidable arithmetic, each primitive in a compiled loop (``--floor``)."""
+    from numba import njit
+
+    from autotight_ros.kernels import sdp_ipm
+    from autotight_ros.kernels.small import cholesky_into
+
+    ptr, ri, ci, vv = fused[3], fused[4], fused[5], fused[6]
+    out = fast.sdp_post.solve_and_assemble(Qs[0], *fused)
+    X = np.ascontiguousarray(out[4][np.ix_(fused[1], fused[1])])
+    n, m = X.shape[0], ptr.shape[0] - 1
+    S = X + 1e-3 * np.eye(n)  # a positive definite S of the scale of the iterates
+    Sinv = np.linalg.inv(S)
+
+    @njit
+    def schur(reps, X, Sinv):  # type: ignore[no-untyped-def]
+        Z, P, M = np.empty((m * n, n)), np.empty((m * n, n)), np.empty((m, m))
+        for _ in range(reps):
+            sdp_ipm._schur_into(ptr, ri, ci, vv, X, Sinv, Z, P, M)
+        return M
+
+    @njit
+    def chol(reps, A):  # type: ignore[no-untyped-def]
+        L = np.zeros_like(A)
+        for _ in range(reps):
+            cholesky_into(A, L)
+        return L
+
+    @njit
+    def eig(reps, A):  # type: ignore[no-untyped-def]
+        s = 0.0
+        for _ in range(reps):
+            s += np.linalg.eigvalsh(A)[0]
+        return s
+
+    @njit
+    def noop(*args):  # type: ignore[no-untyped-def]
+        return 0
+
+    M = schur(1, X, Sinv)
+    noop(Qs[0], *fused)
+    H = out[5] / np.linalg.norm(out[5])
+    t0 = CLOCK()
+    for _ in range(2000):
+        noop(Qs[0], *fused)
+    dispatch = (CLOCK() - t0) / 2000 * 1e3
+    return [
+        f"floor (compiled loops, m = {m} constraints, block n = {n}):",
+        f"  Schur complement (m x m)                 {_loop_ms(schur, X, Sinv) * 1e3:.2f} us",
+        f"  Cholesky of the Schur complement         {_loop_ms(chol, M) * 1e3:.2f} us",
+        f"  Cholesky of one {n}x{n} block (x per step) {_loop_ms(chol, S) * 1e3:.2f} us",
+        f"  eigvalsh {H.shape[0]}x{H.shape[0]} (SVR; the judge's bound)   "
+        f"{_loop_ms(eig, H) * 1e3:.2f} us",
+        f"  numba dispatch, 25 arguments            {dispatch * 1e3:.2f} us",
+    ]
+
+
+def bench_ratio() -> str:
+    """``make bench``'s ``wahba_latency_ms`` case for ``ours_sdp`` and ``cvxpy_rebuild`` only."""
+    from benchmarks import peers_wahba
+    from benchmarks.cases import measure_all, pose_error
+    from benchmarks.config import WAHBA_LANDMARKS, SuiteConfig
+    from benchmarks.ours import make_ours_wahba
+    from benchmarks.solver_cases import with_fastest_forms
+
+    cfg = SuiteConfig()
+    insts = stereo_instances(cfg.seed, cfg.wahba_instances, WAHBA_LANDMARKS)
+    factories = {
+        "ours_sdp": lambda: make_ours_wahba("sdp"),
+        "cvxpy_rebuild_primal": lambda: peers_wahba.make_cvxpy_rebuild("primal"),
+        "cvxpy_rebuild_dual": lambda: peers_wahba.make_cvxpy_rebuild("dual"),
+    }
+    res = with_fastest_forms(
+        measure_all(factories, insts, cfg.wahba_plan, pose_error, lambda _: None),
+        {"cvxpy_rebuild": ("cvxpy_rebuild_primal", "cvxpy_rebuild_dual")},
+    )
+    ours, cvx = res["ours_sdp"]["p50"], res["cvxpy_rebuild"]["p50"]
+    return (
+        f"make bench case wahba_latency_ms ({WAHBA_LANDMARKS} landmarks): ours_sdp p50 "
+        f"{ours:.3f} ms, cvxpy_rebuild ({res['cvxpy_rebuild']['form']}) p50 {cvx:.3f} ms: "
+        f"ratio {cvx / ours:.2f}x (goal 30x: ours_sdp <= {cvx / 30:.3f} ms)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--landmarks", type=int, default=20)
+    ap.add_argument("--floor", action="store_true", help="also time the arithmetic floor")
+    ap.add_argument("--bench", action="store_true", help="also the make-bench cvxpy ratio")
+    ap.add_argument(
+        "--cpu", action="store_true", help="time with process CPU time (a loaded machine)"
+    )
     args = ap.parse_args(argv)
+    global CLOCK
+    if args.cpu:
+        CLOCK = time.process_time
     est = WahbaEstimator(EstimatorConfig(strategy=Strategy.SDP))
     insts = stereo_instances(1, 20, args.landmarks)
     for inst in insts:
@@ -90,19 +208,19 @@ def main(argv: list[str] | None = None) -> int:
     est._core.sdp.solve = record  # type: ignore[method-assign]
     for _ in range(args.rounds):
         for inst in insts:
-            t0 = time.perf_counter()
+            t0 = CLOCK()
             e = est.estimate(inst.meas)
-            total.append((time.perf_counter() - t0) * 1e3)
+            total.append((CLOCK() - t0) * 1e3)
             assert e.certified
     zero = fused[:-1] + (0,)
     k_full, k_zero = [], []
     for Q in Qs[:200]:
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out = kernel(Q, *fused)
-        t1 = time.perf_counter()
+        t1 = CLOCK()
         kernel(Q, *zero)
         k_full.append((t1 - t0) * 1e3)
-        k_zero.append((time.perf_counter() - t1) * 1e3)
+        k_zero.append((CLOCK() - t1) * 1e3)
         iterations.append(int(out[1]))
     n_poses = len(total)
     p50 = {k: float(np.median(v)) * len(v) / n_poses for k, v in TIMES.items()}
@@ -121,6 +239,10 @@ def main(argv: list[str] | None = None) -> int:
         f"compiled call {kf:.4f} ms, with max_iter = 0 {kz:.4f} ms, "
         f"so {(kf - kz) / it * 1e3:.1f} us per iteration"
     )
+    if args.floor:
+        print("\n".join(floor_report(Qs, fused)))
+    if args.bench:
+        print(bench_ratio())
     print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
