@@ -56,14 +56,15 @@ class ConstraintSet:
     def multipliers(self, y, q_scale: float) -> tuple[float, np.ndarray]:
         """(rho, lam) in the caller's units from solver multipliers y of the conditioned problem."""
         y = np.asarray(y, dtype=float) * q_scale / self.norms
-        if self._keeps_all:  # every constraint kept, in order: lam is y[1:] as it stands
+        if self.keeps_all:  # every constraint kept, in order: lam is y[1:] as it stands
             return float(y[0]), y[1:]
         lam = np.zeros(self.n_input)
         lam[self.kept] = y[1:]
         return float(y[0]), lam
 
     @cached_property
-    def _keeps_all(self) -> bool:
+    def keeps_all(self) -> bool:
+        """Every constraint kept, in order (lam is y[1:] as it stands)."""
         k = np.asarray(self.kept)
         return bool(len(k) == self.n_input and np.array_equal(k, np.arange(self.n_input)))
 

@@ -187,8 +187,10 @@ class FastSdpSolver:
             if code == sdp_post.Q_NOT_FINITE:
                 raise ValueError("Q has non-finite entries")
             if code == 0:
-                lam = np.zeros(self.constraints.n_input)
-                lam[self.constraints.kept] = lam_kept
+                lam = lam_kept
+                if not self.constraints.keeps_all:  # dropped constraints get multiplier 0
+                    lam = np.zeros(self.constraints.n_input)
+                    lam[self.constraints.kept] = lam_kept
                 res = SdpResult(
                     X=X,
                     cost=float(cost),
