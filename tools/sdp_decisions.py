@@ -7,7 +7,8 @@ landmarks at noise 1; Wahba with 4 landmarks at 3x the noise, where some are not
 range-only with 4, 6 and 10 anchors), for this tree and for
 ``--commit`` (its ``autotight_ros`` extracted by ``benchmarks.profile_ours``'s ``--ab`` helper,
 own kernel cache) in the same process, and compares per pose: status, certified flag, method,
-published cost (1e-6 relative) and the radii (1e-6 relative, both infinite counts as equal).
+published cost (1e-6 relative) and the radii (1e-6 relative, both infinite counts as equal),
+and prints the largest relative difference of each (0: bitwise the same numbers).
 Also times both trees pose by pose, alternating which goes first (p50 per kind).
 Prints the counts; ``--out`` writes them as JSON; exit 1 on any differing decision.
 
@@ -72,6 +73,15 @@ def _close(a: float, b: float) -> bool:
     return abs(a - b) <= REL * max(abs(a), abs(b), 1e-12)
 
 
+def _rel(a: float, b: float) -> float:
+    """|a - b| / max(|a|, |b|) (0 when equal, both NaN or the same infinity)."""
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return abs(a - b) / max(abs(a), abs(b))
+
+
 def _estimators(module: Any) -> dict:
     cfg = module.EstimatorConfig(strategy="sdp")
     return {"wahba": module.WahbaEstimator(cfg), "range": module.RangeOnlyEstimator(cfg)}
@@ -91,6 +101,7 @@ def compare(commit: str, n: int, where: str) -> dict:
         "certified_cur": 0,
     }
     examples: list[dict] = []
+    max_rel = {"cost": 0.0, "radius_pos_m": 0.0, "radius_rot_deg": 0.0}
     ms: dict[str, dict[str, list[float]]] = {k: {"cur": [], "ref": []} for k in cur}
     for i, (kind, meas) in enumerate(_poses(n)):
         got = {}
@@ -100,6 +111,8 @@ def compare(commit: str, n: int, where: str) -> dict:
             ms[kind][tree].append((time.perf_counter() - t0) * 1e3)
         a, b = _row(got["cur"]), _row(got["ref"])
         counts["poses"] += 1
+        for key in max_rel:
+            max_rel[key] = max(max_rel[key], _rel(a[key], b[key]))
         counts["certified_cur"] += a["certified"]
         diff = []
         if (a["status"], a["certified"], a["method"]) != (b["status"], b["certified"], b["method"]):
@@ -119,7 +132,13 @@ def compare(commit: str, n: int, where: str) -> dict:
     p50 = {
         kind: {tree: float(np.median(v)) for tree, v in trees.items()} for kind, trees in ms.items()
     }
-    return {"commit": commit, "counts": counts, "p50_ms": p50, "examples": examples}
+    return {
+        "commit": commit,
+        "counts": counts,
+        "max_rel_diff": max_rel,
+        "p50_ms": p50,
+        "examples": examples,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -135,6 +154,10 @@ def main(argv: list[str] | None = None) -> int:
         f"strategy sdp, {c['poses']} poses, this tree vs {args.commit}: "
         f"{c['status_or_certified_or_method']} differing decisions, {c['cost']} costs and "
         f"{c['radius']} radii beyond {REL:g} relative; certified {c['certified_cur']}"
+    )
+    print(
+        "  max relative difference: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in result["max_rel_diff"].items())
     )
     for kind, p in result["p50_ms"].items():
         print(
