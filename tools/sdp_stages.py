@@ -21,10 +21,15 @@ compiled SDP call's 24 arguments (numba's dispatch floor).
 ``cvxpy_rebuild`` forms only (same instances, plan and interleaved rounds,
 ``benchmarks.solver_cases``) and prints the goal's ratio as ``benchmarks.report`` computes it.
 
+``--ab COMMIT`` times this tree's compiled SDP call and whole ``sdp`` pose against COMMIT's
+(``benchmarks.profile_ours``'s reference package, own kernel cache), interleaved call by call in
+this process on the same costs, and checks that both calls return the same numbers bitwise.
+
 ``--cpu`` times every stage with the process's CPU time instead of the wall clock (on a shared,
 loaded machine the wall clock also counts the time other processes held the core).
 
-Usage: ``tools/sdp_stages.py [--rounds 20] [--landmarks 20] [--floor] [--bench] [--cpu]``.
+Usage: ``tools/sdp_stages.py [--rounds 20] [--landmarks 20] [--floor] [--bench] [--cpu]
+[--ab COMMIT [--ab-dir DIR]]``.
 """
 
 from __future__ import annotations
@@ -53,8 +58,12 @@ TIMES: dict[str, list[float]] = {}
 CLOCK = time.perf_counter  # ``--cpu``: time.process_time (this process's CPU time)
 
 
+ORIGINALS: list[tuple[Any, str, Any]] = []
+
+
 def _timed(owner: Any, name: str, label: str, static: bool = False) -> None:
     fn = getattr(owner, name)
+    ORIGINALS.append((owner, name, owner.__dict__[name]))
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -134,6 +143,52 @@ def floor_report(Qs: list[np.ndarray], fused: tuple) -> list[str]:
     ]
 
 
+def ab_report(commit: str, where: str, Qs: list[np.ndarray], fused: tuple, meas: list) -> str:
+    """This tree's compiled SDP call and ``sdp`` pose against ``commit``'s, interleaved."""
+    import importlib
+
+    from benchmarks.profile_ours import _reference_package
+
+    for owner, name, original in reversed(ORIGINALS):  # no stage timers in the A/B
+        setattr(owner, name, original)
+
+    sys.path.insert(0, _reference_package(commit, where))
+    ref_post = importlib.import_module("autotight_ros_ref.kernels.sdp_post")
+    ref_est = importlib.import_module("autotight_ros_ref.estimators")
+    cur_kernel = fast.sdp_post.solve_and_assemble
+    same = 0
+    for Q in Qs:
+        a, b = cur_kernel(Q, *fused), ref_post.solve_and_assemble(Q, *fused)
+        same += all(np.array_equal(u, v) for u, v in zip(a, b))
+    calls: dict[str, list[float]] = {"cur": [], "ref": []}
+    poses: dict[str, list[float]] = {"cur": [], "ref": []}
+    ests = {
+        "cur": WahbaEstimator(EstimatorConfig(strategy=Strategy.SDP)),
+        "ref": ref_est.WahbaEstimator(ref_est.EstimatorConfig(strategy="sdp")),
+    }
+    kernels = {"cur": cur_kernel, "ref": ref_post.solve_and_assemble}
+    for m in meas:
+        ests["ref"].estimate(m)
+    for k in range(3):
+        for i, Q in enumerate(Qs):
+            for tree in ("cur", "ref") if (i + k) % 2 else ("ref", "cur"):
+                t0 = CLOCK()
+                kernels[tree](Q, *fused)
+                calls[tree].append((CLOCK() - t0) * 1e3)
+        for i, m in enumerate(meas):
+            for tree in ("cur", "ref") if (i + k) % 2 else ("ref", "cur"):
+                t0 = CLOCK()
+                ests[tree].estimate(m)
+                poses[tree].append((CLOCK() - t0) * 1e3)
+    c1, r1 = float(np.median(calls["cur"])), float(np.median(calls["ref"]))
+    c2, r2 = float(np.median(poses["cur"])), float(np.median(poses["ref"]))
+    return (
+        f"A/B against {commit}, interleaved: compiled SDP call p50 {c1:.4f} ms now, {r1:.4f} ms "
+        f"at {commit} ({c1 / r1:.3f}x; {same} of {len(Qs)} outputs bitwise the same); "
+        f"sdp pose p50 {c2:.4f} / {r2:.4f} ms ({c2 / r2:.3f}x)"
+    )
+
+
 def bench_ratio() -> str:
     """``make bench``'s ``wahba_latency_ms`` case for ``ours_sdp`` and ``cvxpy_rebuild`` only."""
     from benchmarks import peers_wahba
@@ -170,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--cpu", action="store_true", help="time with process CPU time (a loaded machine)"
     )
+    ap.add_argument("--ab", metavar="COMMIT", default=None, help="also A/B against COMMIT")
+    ap.add_argument("--ab-dir", default="/tmp/autotight_ab", help="where COMMIT's package lives")
     args = ap.parse_args(argv)
     global CLOCK
     if args.cpu:
@@ -241,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.floor:
         print("\n".join(floor_report(Qs, fused)))
+    if args.ab:
+        print(ab_report(args.ab, args.ab_dir, Qs[:200], fused, [i.meas for i in insts]))
     if args.bench:
         print(bench_ratio())
     print(f"load average {os.getloadavg()[0]:.2f}")
