@@ -124,3 +124,28 @@ def test_planted_wrong_dual_is_refused(monkeypatch):
     else:
         assert est.status in ("not_certified", "solver_error")
     assert not (est.dual_cost > honest.cost * (1 + 1e-6) + 1e-12)
+
+
+def test_template_data_is_built_once_per_problem(monkeypatch):
+    """The conditioned constraint set, the IPM's non-zeros and Gram factor and the compiled
+    call's arguments depend only on the template: built once per estimator, not per pose."""
+    from autotight_ros.sdp import conditioning, ipm
+
+    calls = {"build": 0, "ipm": 0}
+    build, ipm_init = conditioning.ConstraintSet.build.__func__, ipm.IpmSdp.__init__
+
+    def counted_build(cls, *args, **kwargs):
+        calls["build"] += 1
+        return build(cls, *args, **kwargs)
+
+    def counted_ipm(self, *args, **kwargs):
+        calls["ipm"] += 1
+        ipm_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(conditioning.ConstraintSet, "build", classmethod(counted_build))
+    monkeypatch.setattr(ipm.IpmSdp, "__init__", counted_ipm)
+    est = WahbaEstimator(EstimatorConfig(strategy="sdp"))
+    rng = np.random.default_rng(9)
+    for _ in range(4):
+        assert est.estimate(simulate_stereo(rng, noise=1.0, n_landmarks=10)[1]).ok
+    assert calls == {"build": 1, "ipm": 1}
