@@ -5,9 +5,9 @@ docstring there: HKM direction, Mehrotra predictor-corrector, SDPT3's start and 
 primal equation of each direction made exact with the constraints' Gram matrix), written as
 scalar loops for n ~ 5..13 and m ~ 2..21 so one solve is one compiled call. The constraint
 matrices enter as their non-zeros (both triangles): ``A_i = sum_k vv[k] e_ri[k] e_ci[k]^T`` for
-``k`` in ``ptr[i]:ptr[i+1]``, so the Schur complement ``M_ij = <A_i, X A_j S^-1>`` costs
-``nnz_i * nnz_j`` per entry. Arrays in, arrays out; the solve / fallback decision stays in
-``sdp.ipm``.
+``k`` in ``ptr[i]:ptr[i+1]``, and the Schur complement ``M_ij = <A_i, X A_j S^-1>`` is one
+GEMM of the stacked sparse products ``X A_j`` and a gather at the non-zeros (``_schur_into``).
+Arrays in, arrays out; the solve / fallback decision stays in ``sdp.ipm``.
 """
 
 from __future__ import annotations
@@ -28,35 +28,6 @@ START_X, START_S = 1.0, 0.5
 
 
 @njit
-def _inverse_from_chol(L):
-    """(L L^T)^-1 from the lower factor L."""
-    n = L.shape[0]
-    Li = np.zeros((n, n))
-    for j in range(n):
-        Li[j, j] = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            s = 0.0
-            for k in range(j, i):
-                s -= L[i, k] * Li[k, j]
-            Li[i, j] = s / L[i, i]
-    out = np.empty((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = 0.0
-            for k in range(i, n):
-                s += Li[k, i] * Li[k, j]
-            out[i, j] = s
-            out[j, i] = s
-    return out
-
-
-@njit
-def _matmul(A, B):
-    """A B (BLAS dgemm through numba: ~4x faster than loops at n = 10..13)."""
-    return np.dot(A, B)
-
-
-@njit
 def _sym(Z):
     n = Z.shape[0]
     out = np.empty((n, n))
@@ -69,107 +40,12 @@ def _sym(Z):
 
 
 @njit
-def _apply(ptr, ri, ci, vv, Z):
-    """A(Z)_i = <A_i, Z>."""
-    m = ptr.shape[0] - 1
-    out = np.zeros(m)
-    for i in range(m):
-        s = 0.0
-        for k in range(ptr[i], ptr[i + 1]):
-            s += vv[k] * Z[ri[k], ci[k]]
-        out[i] = s
-    return out
-
-
-@njit
-def _adjoint(ptr, ri, ci, vv, y, n):
-    """A*(y) = sum_i y_i A_i."""
-    m = ptr.shape[0] - 1
-    out = np.zeros((n, n))
-    for i in range(m):
-        for k in range(ptr[i], ptr[i + 1]):
-            out[ri[k], ci[k]] += y[i] * vv[k]
-    return out
-
-
-@njit
-def _schur(ptr, ri, ci, vv, X, Sinv):
-    """M_ij = <A_i, P_j>, P_j = (X A_j) S^-1: the m blocks X A_j (sparse columns
-    v_b X[:, r_b] at column c_b) stacked into one (m n, n) matrix times S^-1 (one GEMM), then
-    gathered at the non-zeros of each A_i for i >= j (M is symmetric: <A_i, X A_j S^-1> =
-    <A_j, X A_i S^-1> for symmetric A, X, S), the upper triangle copied."""
-    m, n = ptr.shape[0] - 1, X.shape[0]
-    Z = np.zeros((m * n, n))
-    for j in range(m):
-        for bb in range(ptr[j], ptr[j + 1]):
-            rb, cb, vb = ri[bb], ci[bb], vv[bb]
-            for p in range(n):
-                Z[j * n + p, cb] += vb * X[p, rb]
-    P = np.dot(Z, Sinv)
-    M = np.empty((m, m))
-    for j in range(m):
-        base = j * n
-        for i in range(j, m):
-            s = 0.0
-            for a in range(ptr[i], ptr[i + 1]):
-                s += vv[a] * P[base + ri[a], ci[a]]
-            M[i, j] = s
-    for j in range(m):
-        for i in range(j + 1, m):
-            M[j, i] = M[i, j]
-    return M
-
-
-@njit
-def _regularised_chol(M):
-    """Cholesky of M, else of M + delta max(diag M) I for delta = 1e-14, 1e-12; ok flag."""
-    m = M.shape[0]
-    scale = 0.0
-    for i in range(m):
-        scale = max(scale, abs(M[i, i]))
-    L = np.zeros((m, m))
-    T = M.copy()
-    for delta in (0.0, 1e-14, 1e-12):
-        for i in range(m):
-            T[i, i] = M[i, i] + delta * scale
-        if _chol(T, L):
-            return L, True
-    return L, False
-
-
-@njit
 def _pd_at(X, dX, t, W, L):
     n = X.shape[0]
     for i in range(n):
         for j in range(i + 1):
             W[i, j] = X[i, j] + t * dX[i, j]
     return _chol(W, L)
-
-
-@njit
-def _step_length(X, dX, gamma, bisections):
-    """min(1, gamma * a_max), a_max: largest a with X + a dX Cholesky-factorable (halving, then
-    ``bisections`` bisections); 0 when even a tiny step fails."""
-    n = X.shape[0]
-    W = np.zeros((n, n))
-    L = np.zeros((n, n))
-    if _pd_at(X, dX, 1.0 / gamma, W, L):
-        return 1.0
-    t = 1.0 / gamma
-    while True:
-        t *= 0.5
-        if t < 1e-14:
-            return 0.0
-        if _pd_at(X, dX, t, W, L):
-            break
-    lo, hi = t, 2.0 * t
-    for _ in range(bisections):
-        mid = 0.5 * (lo + hi)
-        if _pd_at(X, dX, mid, W, L):
-            lo = mid
-        else:
-            hi = mid
-    return gamma * lo
 
 
 @njit
@@ -215,7 +91,7 @@ def ipm_solve(C, ptr, ri, ci, vv, b, Lg, xi, eta, tol_gap_abs, tol_gap_rel, tol_
 
 @njit
 def _apply_into(ptr, ri, ci, vv, Z, out):
-    """out_i = <A_i, Z> (:func:`_apply` without its allocation)."""
+    """out_i = <A_i, Z>."""
     for i in range(ptr.shape[0] - 1):
         s = 0.0
         for k in range(ptr[i], ptr[i + 1]):
@@ -225,7 +101,7 @@ def _apply_into(ptr, ri, ci, vv, Z, out):
 
 @njit
 def _adjoint_into(ptr, ri, ci, vv, y, out):
-    """out = A*(y) (:func:`_adjoint` without its allocation)."""
+    """out = A*(y) = sum_i y_i A_i."""
     out[:, :] = 0.0
     for i in range(ptr.shape[0] - 1):
         for k in range(ptr[i], ptr[i + 1]):
@@ -234,7 +110,7 @@ def _adjoint_into(ptr, ri, ci, vv, y, out):
 
 @njit
 def _inverse_into(L, Li, out):
-    """out = (L L^T)^-1 from the lower factor L (:func:`_inverse_from_chol`; Li: scratch)."""
+    """out = (L L^T)^-1 from the lower factor L (Li: scratch for L^-1)."""
     n = L.shape[0]
     for j in range(n):
         Li[j, j] = 1.0 / L[j, j]
@@ -254,7 +130,10 @@ def _inverse_into(L, Li, out):
 
 @njit
 def _schur_into(ptr, ri, ci, vv, X, Sinv, Z, P, M):
-    """:func:`_schur` into the scratch ``Z``, ``P`` ((m n, n)) and the result ``M``."""
+    """M_ij = <A_i, P_j>, P_j = (X A_j) S^-1: the m blocks X A_j (sparse columns
+    v_b X[:, r_b] at column c_b) stacked into one (m n, n) matrix ``Z`` times S^-1 (one GEMM into
+    ``P``), then gathered at the non-zeros of each A_i for i >= j (M is symmetric:
+    <A_i, X A_j S^-1> = <A_j, X A_i S^-1> for symmetric A, X, S), the upper triangle copied."""
     m, n = ptr.shape[0] - 1, X.shape[0]
     Z[:, :] = 0.0
     for j in range(m):
@@ -277,7 +156,8 @@ def _schur_into(ptr, ri, ci, vv, X, Sinv, Z, P, M):
 
 @njit
 def _regularised_chol_into(M, T, L):
-    """:func:`_regularised_chol` into the scratch ``T`` and the factor ``L``; ok flag."""
+    """Cholesky factor ``L`` of M, else of M + delta max(diag M) I for delta = 1e-14, 1e-12
+    (``T``: scratch); ok flag."""
     m = M.shape[0]
     scale = 0.0
     for i in range(m):
@@ -292,24 +172,9 @@ def _regularised_chol_into(M, T, L):
 
 
 @njit
-def _solve_into(L, b, x):
-    """x with L L^T x = b (``kernels.small.cholesky_solve`` without its allocation)."""
-    n = L.shape[0]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-
-
-@njit
 def _step_into(X, dX, gamma, bisections, W, L):
-    """:func:`_step_length` with the scratch ``W``, ``L``."""
+    """min(1, gamma * a_max), a_max: largest a with X + a dX Cholesky-factorable (halving, then
+    ``bisections`` bisections); 0 when even a tiny step fails (``W``, ``L``: scratch)."""
     if _pd_at(X, dX, 1.0 / gamma, W, L):
         return 1.0
     t = 1.0 / gamma
@@ -355,13 +220,35 @@ def _sym_direction(D, F, c, corrector, X, T):
 
 
 @njit
-def _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj):
+def _dual_direction(ptr, ri, ci, vv, Lm, rhs, Rd, adj, dS):
+    """dy = M^-1 rhs (M = Lm Lm^T, the Schur complement) and dS = Rd - A*(dy); returns dy."""
+    dy = _chol_solve(Lm, rhs)
+    _adjoint_into(ptr, ri, ci, vv, dy, adj)
+    n = Rd.shape[0]
+    for i in range(n):
+        for j in range(n):
+            dS[i, j] = Rd[i, j] - adj[i, j]
+    return dy
+
+
+@njit
+def _sum_times(K, A, Sinv, T, out):
+    """out = (K + A) S^-1 (``T``: scratch for K + A; may be ``A`` itself)."""
+    n = K.shape[0]
+    for i in range(n):
+        for j in range(n):
+            T[i, j] = K[i, j] + A[i, j]
+    np.dot(T, Sinv, out)
+
+
+@njit
+def _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, adj):
     """dX += A*(G^-1 (rp - A(dX))), G = L_g L_g^T: the primal equation A(dX) = rp exact."""
     n = dX.shape[0]
     _apply_into(ptr, ri, ci, vv, dX, ra)
     for i in range(rp.shape[0]):
         rr[i] = rp[i] - ra[i]
-    _solve_into(Lg, rr, u)
+    u = _chol_solve(Lg, rr)
     _adjoint_into(ptr, ri, ci, vv, u, adj)
     for i in range(n):
         for j in range(n):
@@ -375,8 +262,8 @@ def ipm_solve_from(
     """:func:`ipm_solve` from the start ``(X0, y0, S0)`` (``X0``, ``S0`` positive definite; the
     method is infeasible-start, so neither needs to satisfy the constraints): the cold start of
     :func:`ipm_solve`, or a warm start (tools/sdp_warm_start.py measures what one saves).
-    Every iterate and direction lives in buffers allocated once per call (the same arithmetic,
-    operation for operation, as the expressions of test/ipm_oracle.py)."""
+    Every iterate, direction and scratch matrix lives in buffers allocated once per call (only
+    the four triangular solves of an iteration return new m-vectors)."""
     n, m = C.shape[0], b.shape[0]
     X = X0.copy()
     S = S0.copy()
@@ -391,7 +278,7 @@ def ipm_solve_from(
     Z, P = np.empty((m * n, n)), np.empty((m * n, n))
     M, T, Lm = np.empty((m, m)), np.empty((m, m)), np.zeros((m, m))
     rp, ra, ra2, rr, rhs = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    u, dy = np.empty(m), np.empty(m)
+    dy = np.empty(m)
     for it in range(max_iter + 1):
         if not (_all_finite(X) and _all_finite(S) and _all_finite(y)):
             return X, y, S, NOT_FINITE, it
@@ -427,15 +314,11 @@ def ipm_solve_from(
         _apply_into(ptr, ri, ci, vv, T1, ra)
         for i in range(m):
             rhs[i] = b[i] + ra[i]
-        _solve_into(Lm, rhs, dy)
-        _adjoint_into(ptr, ri, ci, vv, dy, adj)
-        for i in range(n):
-            for j in range(n):
-                dS[i, j] = Rd[i, j] - adj[i, j]
+        dy = _dual_direction(ptr, ri, ci, vv, Lm, rhs, Rd, adj, dS)
         np.dot(X, dS, T1)
         np.dot(T1, Sinv, T2)
         _sym_direction(dX, Sinv, 0.0, False, X, T2)
-        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj)
+        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, adj)
         ap = _step_into(X, dX, 1.0, BISECTIONS_PREDICTOR, W, Lw)
         bp = _step_into(S, dS, 1.0, BISECTIONS_PREDICTOR, W, Lw)
         mu_aff = 0.0
@@ -448,26 +331,16 @@ def ipm_solve_from(
         smu = sigma * mu
         # corrector: K = dX_p dS_p
         np.dot(dX, dS, K)
-        for i in range(n):
-            for j in range(n):
-                T1[i, j] = K[i, j] + XRd[i, j]
-        np.dot(T1, Sinv, T2)
+        _sum_times(K, XRd, Sinv, T1, T2)
         _apply_into(ptr, ri, ci, vv, Sinv, ra)
         _apply_into(ptr, ri, ci, vv, T2, ra2)
         for i in range(m):
             rhs[i] = b[i] - smu * ra[i] + ra2[i]
-        _solve_into(Lm, rhs, dy)
-        _adjoint_into(ptr, ri, ci, vv, dy, adj)
-        for i in range(n):
-            for j in range(n):
-                dS[i, j] = Rd[i, j] - adj[i, j]
+        dy = _dual_direction(ptr, ri, ci, vv, Lm, rhs, Rd, adj, dS)
         np.dot(X, dS, T1)
-        for i in range(n):
-            for j in range(n):
-                T1[i, j] = K[i, j] + T1[i, j]
-        np.dot(T1, Sinv, T2)
+        _sum_times(K, T1, Sinv, T1, T2)
         _sym_direction(dX, Sinv, smu, True, X, T2)
-        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, u, adj)
+        _make_primal_exact(ptr, ri, ci, vv, Lg, rp, dX, ra, rr, adj)
         gamma = 0.9 + 0.09 * min(ap, bp)
         a = _step_into(X, dX, gamma, BISECTIONS, W, Lw)
         bb = _step_into(S, dS, gamma, BISECTIONS, W, Lw)
