@@ -41,6 +41,8 @@
     max_outlier_fraction: 0.4    # robust: at most this fraction of a window's ranges rejected
     max_error_m: 1.0             # trusted only if the 99 % ellipse is within this [m] (no calibration_file: common range offset unknown)
     influence_gate: auto         # auto | always | never: max_error_m also bounds semi-axis + leave-one-out shift of an NLOS-like range (auto: always with calibration_file)
+    subset_check: rejected       # rejected | always | never: a trusted fix that rejected ranges is tested against every other subset within cbar^2 of its cost (swapped / moved anchors)
+    swap_check: false            # test a trusted fix against the window with two anchors' ranges exchanged (refuses fixes on symmetric anchor layouts)
     tag_height_m: 0.0            # declared tag height [m, map frame], used when tag_height_sigma_m > 0 (d = 2 certified fix)
     tag_height_sigma_m: 0.0      # its std [m]; 0: none declared (calibration_file's tag_height_m/_sigma_m apply, if any)
     # Frames (REP-103/105): the position published is tag_frame's (base_frame when set).

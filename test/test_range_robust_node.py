@@ -156,3 +156,22 @@ def test_influence_gate_auto_is_on_with_a_calibration_file(tmp_path):
             assert ("leave none out" in str(v["reason"])) is not trusted
         finally:
             rig.h.close()
+
+
+def test_subset_check_parameter_reaches_the_fix(tmp_path):
+    """A room with two anchor ids swapped (test_range_swap): the consensus rejects two ranges
+    and keeps a wrong subset 3.15 m off; ``subset_check`` never trusts it, the default
+    (rejected) refuses it and says which subset explains the window elsewhere."""
+    from test_range_swap import _swapped_room
+
+    A, x, r = _swapped_room(0, 9)
+    scene = RangeScene(x, PointMap(ids=np.arange(len(A)), points=A), r)
+    for mode, trusted in (("never", True), ("rejected", False)):
+        rig = RangeRig(scene, tmp_path, range_sigma=0.05, swap_check=False, subset_check=mode)
+        try:
+            cert, _ = rig.wait(rig.send_window(50.0))
+            v = _values(cert)
+            assert v["trusted"] is trusted, v["reason"]
+            assert ("another subset" in str(v["reason"])) is (not trusted)
+        finally:
+            rig.h.close()

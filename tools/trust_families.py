@@ -18,7 +18,7 @@ than 0.5 m from the truth or more than 5 published position sigmas
 trusted, wrong trusted (with the worst cases).
 
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
-[--max-position-error M] [--range-subset-check] [--max-distance D] [--conf-radius]
+[--max-position-error M] [--range-subset-check] [--range-only] [--max-distance D] [--conf-radius]
 [--conf-max-pos M] [--conf-max-rot D] [--focal-error F] [--calib-sigma-focal PX]
 [--out tools/results/trust_families.json]``.
 """
@@ -95,6 +95,7 @@ REASONS = (
     ("mirror", "mirror twin"),
     ("position uncertainty above the error limit", "position uncertainty above the error limit"),
     ("ambiguous: another subset", "another subset of the ranges consistent elsewhere"),
+    ("ids swapped in the map", "two anchors' ranges exchanged: consistent elsewhere"),
     ("> max_error_m", "99 % ellipse above max_error_m"),
 )
 
@@ -114,8 +115,11 @@ def run_stereo(
     overrides: dict | None = None,
     bins=STEREO_BINS,
     focal_error: float = 0.0,
+    draw_only: bool = False,
 ) -> dict:
-    """Tag-wall families per distance bin; ``overrides``: EstimatorConfig fields replaced in the
+    """Tag-wall families per distance bin (``draw_only``: the scenes are drawn, not solved, so
+    that the UWB rooms after them are those of the full run); ``overrides``: EstimatorConfig
+    fields replaced in the
     node's configuration (e.g. ``max_position_error_m``, the calibration sigmas);
     ``focal_error``: the pixels come from a camera whose focal length is ``1 + focal_error``
     times the nominal one (the localizer keeps the nominal camera)."""
@@ -130,6 +134,8 @@ def run_stereo(
                 swapped = []
                 if family == "swapped":
                     pts, swapped = swap_two(rng, pts)
+                if draw_only:
+                    continue
                 ids = np.arange(len(pts))
                 loc = make_stereo_localizer(params, CAM, PointMap(ids, pts), estimator=est)
                 if overrides:
@@ -153,6 +159,8 @@ def run_stereo(
                         "conf_radius_rot_deg": float(e.conf_radius_rot_deg),
                     },
                 )
+            if draw_only:
+                continue
             out[f"{family} {z0:g}-{z1:g} m"] = _finish(row)
             print("stereo", family, f"{z0:g}-{z1:g} m", json.dumps(row), flush=True)
     return out
@@ -270,6 +278,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-range", action="store_true")
     ap.add_argument("--skip-stereo", action="store_true")
+    ap.add_argument(
+        "--range-only",
+        action="store_true",
+        help="solve only the UWB families, in the rooms of the full run (stereo scenes drawn, "
+        "not solved)",
+    )
     ap.add_argument("--width", type=float, nargs=2, default=(0.6, 1.5), help="wall width range [m]")
     ap.add_argument(
         "--max-position-error",
@@ -327,9 +341,11 @@ def main(argv=None) -> int:
             over["calib_sigma_focal_px"] = args.calib_sigma_focal
         bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
         doc["stereo"] = run_stereo(
-            args.scenes, rng, tuple(args.width), over, bins, args.focal_error
+            args.scenes, rng, tuple(args.width), over, bins, args.focal_error, args.range_only
         )
-        if args.conf_radius:
+        if args.range_only:
+            del doc["stereo"]
+        if args.conf_radius and not args.range_only:
             doc["conf_gate"] = _conf_table(doc["stereo"])
     if not args.skip_range:
         doc["range"] = run_range(args.scenes, rng, args.range_subset_check)

@@ -262,6 +262,11 @@ def evaluate_run(
         # node defaults with a declared tag height: influence_gate auto (on with calibration)
         "package_robust+height": lambda: _package(rec.anchors, True, None, False, height),
         "package_robust+calib+height": lambda: _package(rec.anchors, True, cal, True, height),
+        # the peers without calibration: the fair comparison of the node without a file
+        "scipy_linear": lambda: _scipy(rec.anchors, "linear", None),
+        "scipy_soft_l1": lambda: _scipy(rec.anchors, "soft_l1", None),
+        "scipy_cauchy": lambda: _scipy(rec.anchors, "cauchy", None),
+        "ransac_anchors": lambda: _ransac(rec.anchors, None),
         "scipy_linear+calib": lambda: _scipy(rec.anchors, "linear", cal),
         "scipy_soft_l1+calib": lambda: _scipy(rec.anchors, "soft_l1", cal),
         "scipy_cauchy+calib": lambda: _scipy(rec.anchors, "cauchy", cal),

@@ -61,6 +61,7 @@ ROBUST_TLS = "tls-certified"
 ROBUST_CONSENSUS = "consensus"
 ROBUST_NONE = "none"
 CHI2_3_99 = 11.344866730144373  # chi2(3) 0.99 quantile: the published 99 % ellipse
+SUBSET_CHECKS = ("rejected", "always", "never")
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,16 @@ class RobustRangeConfig:
     # range the gates let through moves the fix; the ellipse does not model it); off by
     # default: on STAR-loc it cost 20-77 % of the trusted fixes (docs/range-robust.md)
     influence_gate: bool = False
+    # a trusted fix is tested against the window with two anchors' ranges exchanged (a map with
+    # two ids swapped, :func:`swap_alternative`; off by default: a symmetric anchor layout admits
+    # that swap, on STAR-loc it refused 15 % more fixes) and, when the consensus rejected ranges,
+    # against every other subset explanation within cbar^2 of its cost
+    # (``trust.assess_range_subsets``); a consistent alternative elsewhere widens the
+    # covariance, and ``max_error_m`` then decides
+    swap_check: bool = False
+    # the subset test on: "rejected" fixes that rejected ranges, "always" every trusted fix (as
+    # EstimatorConfig.range_subset_check), "never"
+    subset_check: str = "rejected"
     # a declared tag height [m] and its std (NaN: none): the d = 2 certified fix of
     # ``estimators.range_height`` replaces the 3-D one (no consensus search then)
     tag_height_m: float = math.nan
@@ -98,6 +109,8 @@ class RobustRangeConfig:
             TagHeight(self.tag_height_m, self.tag_height_sigma_m)  # its checks
         if not 0.0 <= self.max_outlier_fraction < 0.5:
             raise ValueError("max_outlier_fraction must lie in [0, 0.5)")
+        if self.subset_check not in SUBSET_CHECKS:
+            raise ValueError(f"subset_check must be one of {SUBSET_CHECKS}")
         if self.min_inliers < 4:
             raise ValueError("min_inliers must be >= 4 (a unique 3-D fix)")
         if not 0.0 < self.range_gate_level < 1.0:
@@ -202,10 +215,52 @@ class RobustRangeLocalizer:
         add_position_floor(est, self.config.position_sigma_m)
         if self.config.max_error_m > 0.0 and est.trusted:
             self._error_gate(est, anchor_ids, ranges, sigmas)
-        if self.config.enabled and self.base.config.range_subset_check:
+        if self.config.enabled and est.trusted and self.config.swap_check:
+            self._swap_gate(est, anchor_ids, ranges, sigmas)
+        sub = self.config.subset_check
+        if self.config.enabled and (self.base.config.range_subset_check or sub == "always"):
             # another subset consistent elsewhere: not trusted (trust.py)
             trust.assess_range_subsets(est, self, anchor_ids, ranges, sigmas)
+        elif self.config.enabled and sub == "rejected" and est.outlier_ids:
+            # the fix rejected ranges: another subset whose eq 36 cost is within cbar^2 of the
+            # fix's explains the window about as well
+            trust.assess_range_subsets(est, self, anchor_ids, ranges, sigmas, self.gate1)
         return est
+
+    def _swap_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
+        """A consistent fit of the window with two anchors' ranges exchanged, distinct from the
+        fix (:func:`swap_alternative`): the covariance is widened to hold it (``+ d d^T``) and
+        the fix stays trusted only when the widened 99 % ellipse lies within ``max_error_m``
+        (without that gate: not trusted); the reason names the pair."""
+        data = self._clean(anchor_ids, ranges, sigmas)
+        if data is None or est.position is None or self.height is not None:
+            return
+        ids, A, r, s = data
+        x = np.asarray(est.position, float).reshape(3)
+        cost = tls_cost(A, r, s, x, self.gate1) + self.gate1  # the fix's eq 36 cost + cbar^2
+        other = swap_alternative(A, r, s, x, est.covariance, self.level, self.config.unique_m, cost)
+        if other is None:
+            return
+        i, j, x2 = other
+        d = x2 - x
+        what = (
+            f"ambiguous: with the ranges of anchors {int(ids[i])} and {int(ids[j])} exchanged "
+            f"(two ids swapped in the map) the window is consistent at "
+            f"{np.round(x2, 3).tolist()}, {np.linalg.norm(d):.2f} m away"
+        )
+        limit = self.config.max_error_m
+        if est.covariance is not None and limit > 0.0:
+            est.covariance = np.asarray(est.covariance, float) + np.outer(d, d)
+            semi = ellipse_semi_axis(est.covariance)
+            if semi <= limit:
+                _note(est, f"{what}: covariance widened to hold it")
+                return
+            what = (
+                f"{what}: the 99 % ellipse of the covariance widened to hold it reaches "
+                f"{semi:.2f} m > max_error_m {limit:g} m"
+            )
+        est.confident = False
+        _note(est, f"{what}; not trusted")
 
     def _error_gate(self, est: Estimate, anchor_ids, ranges, sigmas) -> None:
         """Not trusted (``confident = False``, reason) when the fix's 99 % ellipse (published
@@ -517,6 +572,71 @@ class RobustRangeLocalizer:
             f"{abs(c_twin - c_fix):.3g} (fix {c_fix:.3g}, twin {c_twin:.3g} at "
             f"{np.round(twin, 3).tolist()})",
         )
+
+
+@functools.lru_cache(maxsize=64)
+def _swap_masks(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(pairs (M, 2), masks (M, n * n)) over the n x n virtual measurements (anchor k, range l)
+    at column k n + l: for each pair (i, j), range k at anchor k for k not in {i, j}, range j at
+    anchor i and range i at anchor j."""
+    pairs = np.array(list(itertools.combinations(range(n), 2)), dtype=np.intp).reshape(-1, 2)
+    masks = np.zeros((len(pairs), n * n), dtype=bool)
+    diag = np.arange(n) * (n + 1)
+    for m, (i, j) in enumerate(pairs):
+        masks[m, diag] = True
+        masks[m, [i * (n + 1), j * (n + 1)]] = False
+        masks[m, [i * n + j, j * n + i]] = True
+    pairs.setflags(write=False)
+    masks.setflags(write=False)
+    return pairs, masks
+
+
+def swap_alternative(
+    anchors,
+    ranges,
+    sigmas,
+    position,
+    covariance,
+    level: float,
+    far_m: float,
+    max_chi2: float = math.inf,
+) -> tuple[int, int, np.ndarray] | None:
+    """(i, j, position) of the window explained with the ranges of anchors i and j exchanged (a
+    map with two ids swapped): the weighted eq 26 fit of every range with r_i and r_j swapped
+    passes the chi-square test at ``level`` (N - 3 dof), is at most ``max_chi2`` (about as
+    good as the fix: the caller passes the fix's eq 36 cost + cbar^2) and lies more than
+    ``far_m`` from
+    ``position`` or outside its ``chi2(3)`` ellipse at ``level`` (``covariance``); the lowest
+    chi-square of those, or None. All C(N, 2) fits in one compiled batched call
+    (``kernels.range_consensus.fit_masks`` over the N^2 virtual measurements of
+    :func:`_swap_masks`), started at each fit's trilateration and at ``position``."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    r = np.asarray(ranges, float).reshape(-1)
+    s = np.asarray(sigmas, float).reshape(-1)
+    n = len(r)
+    x = np.asarray(position, float).reshape(3)
+    if n < 5 or not np.all(np.isfinite(x)):
+        return None
+    pairs, masks = _swap_masks(n)
+    Av = np.ascontiguousarray(np.repeat(A, n, axis=0))
+    rv = np.ascontiguousarray(np.tile(r, n))
+    sv = np.ascontiguousarray(np.tile(s, n))
+    X, chi2, _ = _fit_masks(Av, rv, sv, masks, np.ascontiguousarray(x), True, 8)
+    d = X - x[None]
+    distinct = np.linalg.norm(d, axis=1) > far_m
+    if covariance is not None and np.all(np.isfinite(covariance)):
+        try:
+            m2 = np.einsum("ij,ji->i", d, np.linalg.solve(np.asarray(covariance, float), d.T))
+            distinct |= m2 > chi2_bound(3, level)
+        except np.linalg.LinAlgError:
+            pass
+    good = (chi2 <= chi2_bound(n - 3, level)) & (chi2 <= max_chi2)
+    ok = distinct & good & np.all(np.isfinite(X), axis=1)
+    hit = np.flatnonzero(ok)
+    if not len(hit):
+        return None
+    best = int(hit[np.argmin(chi2[hit])])
+    return int(pairs[best, 0]), int(pairs[best, 1]), X[best]
 
 
 def variance_factor(est: Estimate) -> float:

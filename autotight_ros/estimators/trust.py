@@ -479,6 +479,7 @@ def range_subset_alternative(
     level: float,
     far_m: float,
     max_subsets: int = 2000,
+    max_cost_excess: float = math.inf,
 ) -> tuple[list[int], np.ndarray] | None:
     """(rejected rows, position) of another explanation of the ranges, or None.
 
@@ -488,7 +489,8 @@ def range_subset_alternative(
     (``covariance``, the published one of the fix). One is an explanation *about as good* as the fix (which left out the rows
     ``rejected``, bool mask) when it leaves out no more ranges, or when its truncated
     least-squares cost (paper 000 eq 36: inlier chi-square + cbar^2 per left-out range, cbar^2 the
-    chi-square(1) quantile at 0.99) is at most the fix's.
+    chi-square(1) quantile at 0.99) is at most the fix's; and in any case a cost at most the
+    fix's + ``max_cost_excess`` (default inf: no such bound).
 
     Unlike the consensus search it does not ask that a left-out range be too long (non line of
     sight): a swapped or moved anchor gives one range too short and one too long, and the subset
@@ -528,6 +530,7 @@ def range_subset_alternative(
     cost_fix = float(np.sum(e[~out] ** 2)) + cb * int(out.sum())
     cost = chi2 + cb * (n - kept)
     good = (n - kept <= int(out.sum())) | (cost <= cost_fix)
+    good &= cost <= cost_fix + max_cost_excess
     hit = np.flatnonzero(distinct & good & (chi2 <= bound) & np.all(np.isfinite(X), axis=1))
     if not len(hit):
         return None
@@ -551,7 +554,9 @@ def _subset_masks(n: int, kmax: int) -> np.ndarray:
 TLS_GATE_LEVEL = 0.99
 
 
-def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -> Estimate:
+def assess_range_subsets(
+    est: Estimate, localizer, anchor_ids, ranges, sigmas, max_cost_excess: float = math.inf
+) -> Estimate:
     """Another explanation of the window about as good (:func:`range_subset_alternative`,
     leaving out up to one range more than the fix did, at least 2): the covariance of a
     trusted fix is widened to hold it (``+ d d^T``, d the difference of the two positions, as for
@@ -588,6 +593,7 @@ def assess_range_subsets(est: Estimate, localizer, anchor_ids, ranges, sigmas) -
         localizer.level,
         float(localizer.config.unique_m),
         int(localizer.config.max_subsets),
+        max_cost_excess,
     )
     if other is None:
         return est

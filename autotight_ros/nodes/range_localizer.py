@@ -46,6 +46,7 @@ NODE_NAME = "range_localizer"
 #: accepted range noise std [m] (range_sigma and sqrt(Range.variance)): the weights 1/sigma^2
 #: stay within the range the SDP is conditioned for
 RANGE_SIGMA_RANGE = (1e-4, 1e2)
+SWAP_CHECK_DEFAULT = RobustRangeConfig.swap_check
 RANGE_PARAMS = (
     common_params(map_topic="anchors", min_measurements=4, qos_depth=50)
     + [
@@ -112,6 +113,21 @@ RANGE_PARAMS = (
             "NLOS-like range, fewer than 5 inliers untrusted (docs/range-robust.md); auto: "
             "always with a calibration_file, else never",
             choices=("auto", "always", "never"),
+        ),
+        Param(
+            "subset_check",
+            "rejected",
+            "robust: test a trusted fix against every other subset of its ranges consistent "
+            "elsewhere (a swapped or moved anchor): rejected = fixes that rejected ranges, "
+            "always, never (docs/range-robust.md)",
+            choices=("rejected", "always", "never"),
+        ),
+        Param(
+            "swap_check",
+            SWAP_CHECK_DEFAULT,
+            "robust: test a trusted fix against the window with two anchors' ranges exchanged "
+            "(two ids swapped in the map); refuses fixes on symmetric anchor layouts "
+            "(docs/range-robust.md)",
         ),
         Param(
             "tag_height_m",
@@ -238,6 +254,8 @@ class RangeLocalizerNode(LocalizerNode):
                         getattr(self._calibration, "position_sigma", None) or 0.0
                     ),
                     max_error_m=float(self.params["max_error_m"]),
+                    subset_check=str(self.params["subset_check"]),
+                    swap_check=bool(self.params["swap_check"]),
                     uncalibrated=self._calibration is None,
                     influence_gate=self.params["influence_gate"] == "always"
                     or (self.params["influence_gate"] == "auto" and self._calibration is not None),
