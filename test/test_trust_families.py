@@ -78,7 +78,10 @@ def _rooms_trust(rooms, subset_check=True):
         ids = np.arange(len(A))
         base = RangeLocalizer(PointMap(ids, A), cfg, estimator=est)
         est = base.estimator
-        loc = RobustRangeLocalizer(base, RobustRangeConfig(max_error_m=1.0))
+        # without the rule: neither the opt-in test of every fix nor the consensus' default
+        # test of fixes that rejected ranges
+        sub = "rejected" if subset_check else "never"
+        loc = RobustRangeLocalizer(base, RobustRangeConfig(max_error_m=1.0, subset_check=sub))
         e = loc.localize(ids, r, sigmas=np.full(len(A), ts.RANGE_SIGMA))
         if e.trusted:
             trusted += 1
