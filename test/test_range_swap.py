@@ -118,3 +118,24 @@ def test_swap_alternative_none_when_no_swap_explains_the_window():
         rs[[i, j]] = rs[[j, i]]
         best = float(np.min(np.sum(((rs[None] - d) / s) ** 2, axis=1)))
         assert best > chi2_bound(len(A) - 3, 0.999)
+
+
+def test_geometry_study_mirror_and_information():
+    """tools/range_geometry_study.py: with coplanar anchors the mirror twin through their plane
+    has delta-chi2 0 (the ranges are identical), one anchor off the plane separates it; the
+    Fisher semi-axis shrinks with that anchor."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "tools" / "range_geometry_study.py"
+    spec = importlib.util.spec_from_file_location("range_geometry_study", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    A = np.array([[3, -3, 1.6], [-3, 3, 1.6], [3, 3, 1.6], [-3, -3, 1.6]], float)
+    x = np.array([0.5, 1.0, 2.3])
+    d0, dist = mod.mirror_dchi2(A, x, 0.1)
+    assert d0 < 1e-9 and dist == pytest.approx(1.4)
+    B = np.vstack([A, [0.0, 0.0, 3.6]])
+    assert mod.mirror_dchi2(B, x, 0.1)[0] > 9.0
+    assert mod.fisher_semi_axes(B, x, 0.1)[0] < mod.fisher_semi_axes(A, x, 0.1)[0]
