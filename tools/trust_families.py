@@ -20,6 +20,7 @@ trusted, wrong trusted (with the worst cases).
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
 [--max-position-error M] [--range-subset-check] [--max-distance D] [--conf-radius]
 [--conf-max-pos M] [--conf-max-rot D] [--focal-error F] [--calib-sigma-focal PX]
+[--tag-corners SIDE_M]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -114,6 +115,7 @@ def run_stereo(
     overrides: dict | None = None,
     bins=STEREO_BINS,
     focal_error: float = 0.0,
+    tag_size_m: float = 0.0,
 ) -> dict:
     """Tag-wall families per distance bin; ``overrides``: EstimatorConfig fields replaced in the
     node's configuration (e.g. ``max_position_error_m``, the calibration sigmas);
@@ -126,9 +128,12 @@ def run_stereo(
         for family in ("right", "swapped"):
             row = _row()
             for _ in range(scenes):
-                pose, pts, px = tag_wall(rng, z0, z1, width_m, pix_cam)
+                pose, pts, px = tag_wall(rng, z0, z1, width_m, pix_cam, tag_size_m)
                 swapped = []
-                if family == "swapped":
+                if family == "swapped" and tag_size_m > 0:  # two tags: all four corners
+                    tags, swapped = swap_two(rng, pts.reshape(-1, 4, 3))
+                    pts = tags.reshape(-1, 3)
+                elif family == "swapped":
                     pts, swapped = swap_two(rng, pts)
                 ids = np.arange(len(pts))
                 loc = make_stereo_localizer(params, CAM, PointMap(ids, pts), estimator=est)
@@ -301,6 +306,12 @@ def main(argv=None) -> int:
         "--calib-sigma-focal", type=float, default=None, help="calib_sigma_focal_px declared"
     )
     ap.add_argument(
+        "--tag-corners",
+        type=float,
+        default=0.0,
+        help="tag side [m]: map and pixels hold the 4 corners of every tag (0: centres only)",
+    )
+    ap.add_argument(
         "--out",
         type=Path,
         default=Path(__file__).resolve().parent / "results" / "trust_families.json",
@@ -312,6 +323,7 @@ def main(argv=None) -> int:
         "command": "tools/trust_families.py " + " ".join(argv or sys.argv[1:]),
         "wrong": f"> {WRONG_M} m or > {WRONG_SIGMAS} published position sigmas",
         "wall_width_m": list(args.width),
+        "tag_corners_m": args.tag_corners,
     }
     if not args.skip_stereo:
         over = {}
@@ -327,7 +339,7 @@ def main(argv=None) -> int:
             over["calib_sigma_focal_px"] = args.calib_sigma_focal
         bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
         doc["stereo"] = run_stereo(
-            args.scenes, rng, tuple(args.width), over, bins, args.focal_error
+            args.scenes, rng, tuple(args.width), over, bins, args.focal_error, args.tag_corners
         )
         if args.conf_radius:
             doc["conf_gate"] = _conf_table(doc["stereo"])

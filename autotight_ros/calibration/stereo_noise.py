@@ -316,3 +316,193 @@ def calibrated_recording_camera(
         sigma_v=noise.sigma_v,
         pixel_correlation=noise.pixel_correlation,
     ), info
+
+
+#: quantile of the split-difference statistic that the half-split scale fit matches
+HALF_SPLIT_QUANTILE = 0.95
+#: variance inflation of the half-split fit for unseen data: fitted on the first half of
+#: eight_s3, zigzag_s3 and loop-2d_s5, the second half's split coverage was 65-90 % at 1.0
+#: and 92-100 % at 2.0 (docs/trust.md, "An honest stereo noise model")
+HALF_SPLIT_MARGIN = 2.0
+#: node parameters of the stereo noise model and their admissible ranges (``read_noise_params``)
+NOISE_PARAMS = ("pixel_sigma_u", "pixel_sigma_v", "pixel_correlation")
+MAX_NOISE_FILE_BYTES = 1 << 20
+
+
+def split_statistics(
+    camera: StereoCamera,
+    landmarks: PointMap,
+    frames: Iterable,
+    config: EstimatorConfig | None = None,
+    min_half: int = 4,
+) -> np.ndarray:
+    """d2 = d^T (Sigma_1 + Sigma_2)^-1 d of every frame whose two landmark halves (alternating in
+    id order) are both certified: d the chart difference of the two half estimates (paper 001
+    eq 45 covariances; the halves share no pixel and no landmark, so d ~ N(0, Sigma_1 + Sigma_2)
+    and d2 ~ chi2(6) when the noise model is right)."""
+    from autotight_ros.estimators.pixel_consistency import chart_difference
+
+    loc = StereoLocalizer(camera, landmarks, config or EstimatorConfig())
+    out = []
+    for ids, pixels in frames:
+        ids, pixels = np.asarray(ids).reshape(-1), np.asarray(pixels, dtype=float)
+        order = np.argsort(ids, kind="stable")
+        if len(order) < 2 * min_half:
+            continue
+        ests = [loc.localize(ids[h], pixels[h]) for h in (order[0::2], order[1::2])]
+        if not all(e.certified and e.pose is not None and e.covariance is not None for e in ests):
+            continue
+        d = chart_difference(ests[0].pose, ests[1].pose)
+        try:
+            out.append(float(d @ np.linalg.solve(ests[0].covariance + ests[1].covariance, d)))
+        except np.linalg.LinAlgError:
+            continue
+    return np.asarray(out, dtype=float)
+
+
+@dataclass
+class HalfSplitNoise:
+    """Result of :func:`fit_half_split_noise`: the scaled noise model and its fit history."""
+
+    sigma_u: float
+    sigma_v: float
+    pixel_correlation: float
+    scale: float  # sigma / start sigma
+    n_split_frames: int
+    converged: bool
+    history: list = field(default_factory=list)
+
+    def params(self) -> dict:
+        """Node parameters (stereo_localizer) of this estimate."""
+        return {
+            "pixel_sigma_u": float(self.sigma_u),
+            "pixel_sigma_v": float(self.sigma_v),
+            "pixel_correlation": float(self.pixel_correlation),
+        }
+
+
+def fit_half_split_noise(
+    camera: StereoCamera,
+    landmarks: PointMap,
+    frames: Iterable,
+    *,
+    config: EstimatorConfig | None = None,
+    quantile: float = HALF_SPLIT_QUANTILE,
+    min_split_frames: int = 5,
+    max_iterations: int = 6,
+    tol: float = 0.05,
+    min_half: int = 4,
+    blocks: int = 4,
+    margin: float = HALF_SPLIT_MARGIN,
+) -> HalfSplitNoise:
+    """Scale of the pixel noise fitted to the split differences of ``frames`` ((ids, pixels)).
+
+    The whole noise budget a pose sees (pixel noise, landmark-map error, the tag detector's
+    left/right correlation) shows in the difference of two estimates from disjoint landmark
+    halves; its statistic d2 (:func:`split_statistics`) scales as 1 / s^2 with the pixel sigma
+    scale s (paper 001 eq 45: Sigma is linear in the pixel covariance). The fixed point
+    ``s <- s sqrt(q_k(d2) / chi2.ppf(k, 6))`` (k = ``quantile``: the upper part of the
+    distribution, so the tail that decides coverage is matched, robust against the few frames
+    whose map is wrong) is iterated until |factor - 1| < ``tol``, because the certified set
+    changes with s. The frames are cut into ``blocks`` runs in time order and the largest
+    block factor is used (the noise budget is not stationary along a run), and the variance is
+    finally multiplied by ``margin`` (``HALF_SPLIT_MARGIN``: measured out of sample). The shape
+    (sigma_v / sigma_u, rho) is the start camera's. Ground truth is never used."""
+    from scipy.stats import chi2
+
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must lie in (0, 1), got {quantile}")
+    frames = [(np.asarray(i), np.asarray(p, dtype=float)) for i, p in frames]
+    if blocks < 1:
+        raise ValueError(f"blocks must be >= 1, got {blocks}")
+    if not (margin >= 1.0 and math.isfinite(margin)):
+        raise ValueError(f"margin must be finite and >= 1, got {margin}")
+    target = float(chi2.ppf(quantile, 6))
+    edges = np.linspace(0, len(frames), blocks + 1).astype(int)
+    cam, scale, history, converged, n = camera, 1.0, [], False, 0
+    for _ in range(max_iterations):
+        parts = [
+            split_statistics(cam, landmarks, frames[a:b], config, min_half)
+            for a, b in zip(edges[:-1], edges[1:])
+        ]
+        d2 = np.concatenate(parts)
+        n = len(d2)
+        if n < min_split_frames:
+            raise ValueError(
+                f"half-split noise fit: {n} frames with two certified halves of >= {min_half} "
+                f"landmarks (need {min_split_frames})"
+            )
+        factors = [float(np.quantile(p, quantile)) / target for p in parts if len(p) >= 3]
+        f = max(factors) if factors else float(np.quantile(d2, quantile)) / target
+        history.append(
+            {
+                "scale": scale,
+                "factor": f,
+                "block_factors": factors,
+                "split_frames": n,
+                "mean_d2_over_6": float(d2.mean() / 6),
+            }
+        )
+        if not (math.isfinite(f) and f > 0):
+            break
+        scale *= math.sqrt(f)
+        cam = replace(camera, sigma_u=camera.sigma_u * scale, sigma_v=camera.sigma_v * scale)
+        if abs(f - 1.0) < tol:
+            converged = True
+            break
+    scale *= math.sqrt(margin)
+    history.append({"margin": margin, "scale": scale})
+    return HalfSplitNoise(
+        camera.sigma_u * scale,
+        camera.sigma_v * scale,
+        camera.pixel_correlation,
+        scale,
+        n,
+        converged,
+        history,
+    )
+
+
+def validate_noise_params(params: dict, source: str = "noise parameters") -> dict:
+    """The stereo noise model of a node-parameter mapping, checked: ``pixel_sigma_u`` and
+    ``pixel_sigma_v`` finite and > 0 [px], ``pixel_correlation`` finite in (-1, 1) (paper 001
+    eq 40 needs a positive-definite pixel covariance); raises ValueError naming ``source``."""
+    out = {}
+    for name in NOISE_PARAMS:
+        if name not in params:
+            if name == "pixel_correlation":
+                out[name] = 0.0
+                continue
+            raise ValueError(f"{source}: missing {name}")
+        v = params[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{source}: {name} must be a number, got {v!r}")
+        v = float(v)
+        ok = -1.0 < v < 1.0 if name == "pixel_correlation" else (v > 0 and math.isfinite(v))
+        if not ok:
+            rng = "in (-1, 1)" if name == "pixel_correlation" else "finite and > 0"
+            raise ValueError(f"{source}: {name} must be {rng}, got {v!r}")
+        out[name] = v
+    return out
+
+
+def read_noise_params(path, node: str = "stereo_localizer") -> dict:
+    """The stereo noise model of a ROS 2 params YAML (``autotight-calibrate --node stereo``:
+    ``<node>: ros__parameters: {pixel_sigma_u, pixel_sigma_v, pixel_correlation}``), read with
+    ``yaml.safe_load`` (at most ``MAX_NOISE_FILE_BYTES``) and validated (``validate_noise_params``); ValueError otherwise."""
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_NOISE_FILE_BYTES:
+            raise ValueError(f"{path}: larger than {MAX_NOISE_FILE_BYTES} bytes")
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ValueError(f"cannot read stereo noise file {path}: {err}") from None
+    section = data.get(node, data.get("/**")) if isinstance(data, dict) else None
+    params = section.get("ros__parameters") if isinstance(section, dict) else None
+    if not isinstance(params, dict):
+        raise ValueError(f"{path}: expected '{node}: ros__parameters: {{pixel_sigma_u, ...}}'")
+    return validate_noise_params(params, str(path))

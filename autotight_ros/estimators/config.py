@@ -60,12 +60,13 @@ class EstimatorConfig:
     min_trusted_measurements: int = 4  # stereo: fewer landmarks are never trusted (3 landmarks
     #                                       with one wrong-row keypoint: 23 % trusted and wrong,
     #                                       tools/small_frame_trust.py; docs/trust.md)
-    # stereo: trusted only when ``error_bound_sigmas`` published position sigmas (widest axis of
-    # the covariance) lie within ``max_position_error_m`` (default inf: no such gate; 0.5 removes
-    # every trusted wrong tag-wall pose but STAR-loc loop-3d_s1 keeps 10 % trusted, its
-    # covariance is pessimistic); with a limit a planar twin within delta-chi2 is covered by
-    # the covariance instead of refused (docs/trust.md)
-    max_position_error_m: float = float("inf")
+    # stereo precision gate: trusted only when ``error_bound_sigmas`` published position sigmas
+    # (widest axis of the covariance) lie within ``max_position_error_m`` (inf: no gate). On by
+    # default (0.5 m, 5 sigma): no trusted tag-wall pose of the families is more than 0.5 m or
+    # 5 sigma off; with a limit a planar twin within delta-chi2 is covered by the covariance
+    # instead of refused. It needs an honest noise model (calibration/stereo_noise.py
+    # fit_half_split_noise; docs/trust.md)
+    max_position_error_m: float = 0.5
     error_bound_sigmas: float = 5.0
     # range (RobustRangeLocalizer): test a trusted fix against every other subset explanation of
     # the window (trust.assess_range_subsets; swapped anchors). Off by default: it removes every

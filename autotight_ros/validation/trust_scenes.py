@@ -29,10 +29,13 @@ def tag_wall(
     z1: float,
     width_m: tuple[float, float] = (0.6, 1.5),
     camera: StereoCamera = CAM,
+    tag_size_m: float = 0.0,
 ) -> tuple[Pose, np.ndarray, np.ndarray]:
     """(camera pose, tag centres (N,3) world, pixels (N,4)): 5-9 tag centres on a wall patch
     ``width_m`` wide (out of plane +- 1 cm) ``z0``-``z1`` m in front of the camera, the camera
-    turned +-10 deg about each axis, looking at the patch centre, 1 px pixel noise."""
+    turned +-10 deg about each axis, looking at the patch centre, 1 px pixel noise. With
+    ``tag_size_m`` > 0 the map and the pixels hold the 4 corners of each tag (a square of that
+    side in the wall plane about the centre: (4N, 3) points, corner k of tag i at row 4 i + k)."""
     n = int(rng.integers(5, 10))
     width = rng.uniform(*width_m)
     dist = rng.uniform(z0, z1)
@@ -46,6 +49,11 @@ def tag_wall(
         )
         if np.linalg.matrix_rank(pts[:, :2] - pts[:, :2].mean(0), tol=0.05) == 2:
             break
+    if tag_size_m > 0:
+        h = tag_size_m / 2
+        corners = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
+        pts = (pts[:, None, :] + corners[None, :, :]).reshape(-1, 3)
+        n = len(pts)
     tilt = np.deg2rad(rng.uniform(-10, 10, 3))
     C = exp_so3(tilt)  # camera turned off the wall normal
     centre = np.array([0.0, 0.0, dist])
