@@ -122,3 +122,28 @@ def test_noise_file_round_trip_and_corrupt_files(tmp_path):
             read_noise_params(p)
     with pytest.raises(ValueError, match="cannot read"):
         read_noise_params(tmp_path / "absent.yaml")
+
+
+def test_calibrate_cli_half_split_writes_a_valid_noise_file(tmp_path):
+    """``autotight-calibrate --method half-split`` on a simulated bag (0.7 px) from a 3 px start:
+    the written file passes the validated reader and holds ~0.7 px x sqrt(margin 2)."""
+    from autotight_ros.bags.calibrate_cli import main
+    from autotight_ros.bags.mcap_io import write_recording
+    from autotight_ros.bags.simulate import SimulationConfig, simulate
+
+    rec = simulate(
+        SimulationConfig(
+            seed=2,
+            n_frames=40,
+            max_per_frame=25,
+            min_per_frame=20,
+            pixel_sigma_u=0.7,
+            pixel_sigma_v=0.7,
+        )
+    )
+    bag = write_recording(rec, tmp_path / "sim.mcap")
+    out = tmp_path / "s.yaml"
+    args = [str(bag), "--node", "stereo", "--method", "half-split", "--out", str(out)]
+    assert main([*args, "--start-sigma", "3.0"]) == 0
+    p = read_noise_params(out)
+    assert p["pixel_sigma_u"] == pytest.approx(0.7 * math.sqrt(2.0), rel=0.3)

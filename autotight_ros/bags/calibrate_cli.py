@@ -1,7 +1,10 @@
 """``autotight-calibrate BAG --node stereo --out params.yaml``: noise of a recording, from itself.
 
 stereo: pixel sigma_u, sigma_v and the left/right correlation by the fixed point of
-``calibration/stereo_noise.py`` (post-fit residuals of certified poses, RANSAC on); writes a ROS 2
+``calibration/stereo_noise.py`` (post-fit residuals of certified poses, RANSAC on; ``--method
+half-split``: the scale fitted to the difference of two estimates from disjoint landmark halves,
+``fit_half_split_noise``, which also sees map error: the model the precision gate needs, with
+the start sigma's shape); writes a ROS 2
 params YAML (``stereo_localizer: ros__parameters: {pixel_sigma_u, pixel_sigma_v,
 pixel_correlation, ransac}``) that the node (``--ros-args --params-file``) and ``autotight-replay
 --params`` load. range: the range sigma and one bias per anchor by the joint robust solve of
@@ -37,6 +40,12 @@ def main(argv: list[str] | None = None) -> int:
         "--start-sigma", type=float, default=None, help="stereo: start of the fixed point [px]"
     )
     p.add_argument("--max-frames", type=int, default=300)
+    p.add_argument(
+        "--method",
+        choices=("residuals", "half-split"),
+        default="residuals",
+        help="stereo: post-fit residual fixed point or half-split scale fit",
+    )
     p.add_argument("--max-iterations", type=int, default=8)
     p.add_argument(
         "--calibration-out",
@@ -73,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
 def _stereo(rec, args) -> tuple[dict, dict]:
     from dataclasses import replace
 
+    import numpy as np
+
     from autotight_ros.calibration.stereo_noise import calibrate_stereo
 
     if rec.camera is None or rec.landmarks is None or not rec.frames:
@@ -82,6 +93,18 @@ def _stereo(rec, args) -> tuple[dict, dict]:
         if args.start_sigma is None
         else replace(rec.camera, sigma_u=args.start_sigma, sigma_v=args.start_sigma)
     )
+    if getattr(args, "method", "residuals") == "half-split":
+        from autotight_ros.calibration.stereo_noise import fit_half_split_noise
+
+        frames = [(f.ids, f.pixels) for f in rec.frames]
+        if len(frames) > args.max_frames:
+            idx = np.linspace(0, len(frames) - 1, args.max_frames).astype(int)
+            frames = [frames[k] for k in idx]
+        hs = fit_half_split_noise(cam, rec.landmarks, frames)
+        params = dict(hs.params(), ransac=True)
+        report = {"node": "stereo", "method": "half-split", **params, "scale": hs.scale}
+        report |= {"converged": hs.converged, "split_frames": hs.n_split_frames}
+        return params, report | {"history": hs.history}
     noise = calibrate_stereo(
         cam,
         rec.landmarks,
