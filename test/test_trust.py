@@ -258,6 +258,7 @@ def test_confidence_radius_is_computed_only_where_it_is_used():
     lmap = PointMap(ids, world)
 
     def run(**cfg):
+        cfg = {"max_position_error_m": math.inf} | cfg  # table II noise: sigma above 0.1 m
         return StereoLocalizer(PAPER_TABLE_II_CAMERA, lmap, EstimatorConfig(**cfg)).localize(
             ids, px
         )

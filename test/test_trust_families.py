@@ -48,9 +48,9 @@ def stereo_estimator():
 
 def test_error_limit_removes_trusted_wrong_walls(stereo_estimator):
     """Narrow walls 5-10 m away: without the position-error limit some trusted poses are more
-    than 0.5 m off (within their covariance); with a 0.5 m limit none."""
-    off = EstimatorConfig()
-    assert not math.isfinite(off.max_position_error_m)  # default: no limit
+    than 0.5 m off (within their covariance); with the default 0.5 m limit none."""
+    assert EstimatorConfig().max_position_error_m == 0.5  # default: the 0.5 m gate
+    off = EstimatorConfig(max_position_error_m=math.inf)
     cfg = dataclasses.replace(off, max_position_error_m=0.5)
     t_off, w_off = _walls(12, 5.0, 10.0, 1, off, stereo_estimator)
     t_on, w_on = _walls(12, 5.0, 10.0, 1, cfg, stereo_estimator)
@@ -215,7 +215,8 @@ def test_camera_type_unchanged():
 
 
 def test_planar_twin_is_covered_by_the_covariance_under_a_limit(stereo_estimator):
-    """A wall with a planar twin within delta-chi2: without a limit the pose is refused (twin);
+    """A wall with a planar twin within delta-chi2: without a limit (max_position_error_m inf)
+    the pose is refused (twin);
     with a (loose) limit the covariance is widened to hold the twin's pixel-space minimum and
     the pose is trusted; the twin then lies within 1.01 published sigmas of the estimate."""
     rng = np.random.default_rng(0)
@@ -223,7 +224,8 @@ def test_planar_twin_is_covered_by_the_covariance_under_a_limit(stereo_estimator
     for _ in range(40):
         _, pts, px = ts.tag_wall(rng, 2.0, 5.0)
         ids = np.arange(len(pts))
-        plain = StereoLocalizer(ts.CAM, PointMap(ids, pts), EstimatorConfig(), stereo_estimator)
+        free = EstimatorConfig(max_position_error_m=math.inf)
+        plain = StereoLocalizer(ts.CAM, PointMap(ids, pts), free, stereo_estimator)
         e0 = plain.localize(ids, px)
         if e0.certified and e0.consistent and e0.pixel_twin_lr <= 22.46:
             break
