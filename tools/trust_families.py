@@ -20,7 +20,7 @@ trusted, wrong trusted (with the worst cases).
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
 [--max-position-error M] [--range-subset-check] [--max-distance D] [--conf-radius]
 [--conf-max-pos M] [--conf-max-rot D] [--focal-error F] [--calib-sigma-focal PX]
-[--tag-corners SIDE_M] [--error-bound-sigmas K]
+[--tag-corners SIDE_M] [--error-bound-sigmas K] [--bins EDGE ...]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -306,6 +306,13 @@ def main(argv=None) -> int:
         "--calib-sigma-focal", type=float, default=None, help="calib_sigma_focal_px declared"
     )
     ap.add_argument(
+        "--bins",
+        type=float,
+        nargs="+",
+        default=None,
+        help="stereo distance bin edges [m] (default 2 5 10 15)",
+    )
+    ap.add_argument(
         "--error-bound-sigmas", type=float, default=None, help="EstimatorConfig.error_bound_sigmas"
     )
     ap.add_argument(
@@ -342,7 +349,9 @@ def main(argv=None) -> int:
             over["calib_sigma_focal_px"] = args.calib_sigma_focal
         if args.error_bound_sigmas is not None:
             over["error_bound_sigmas"] = args.error_bound_sigmas
-        bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
+        edges = args.bins
+        all_bins = STEREO_BINS if not edges else tuple(zip(edges[:-1], edges[1:]))
+        bins = tuple(b for b in all_bins if b[0] < args.max_distance)
         doc["stereo"] = run_stereo(
             args.scenes, rng, tuple(args.width), over, bins, args.focal_error, args.tag_corners
         )
