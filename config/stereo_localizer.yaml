@@ -31,7 +31,7 @@
     conf_radius_max_rot_deg: 0.0
     rectification_max_sigma: 4.0  # stereo: refuse |v_l - v_r| > 4 sigma
     min_trusted_measurements: 4  # stereo: fewer landmarks are never trusted
-    max_position_error_m: 0.0    # stereo: 5 sigma (error_bound_sigmas) must fit within it (docs/trust.md; 0: no limit)
+    max_position_error_m: 0.5    # stereo: 5 sigma (error_bound_sigmas) must fit within it (docs/trust.md; 0: no limit)
     error_bound_sigmas: 5.0
     calib_sigma_focal_px: 0.0    # stereo: declared calibration uncertainty (1 sigma; 0: exact)
     calib_sigma_principal_px: 0.0
