@@ -42,8 +42,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--max-position-error",
         type=float,
-        default=0.0,
-        help="EstimatorConfig.max_position_error_m [m] (0: the default)",
+        default=None,
+        help="EstimatorConfig.max_position_error_m [m] (default: the node's, 0.5; 0: no limit)",
     )
     ap.add_argument("--skip-starrynight", action="store_true")
     ap.add_argument(
@@ -67,7 +67,9 @@ def main(argv=None) -> int:
     out = {"command": "tools/half_split_check.py " + " ".join(argv or sys.argv[1:]), "runs": {}}
     t0 = time.time()
     config = EstimatorConfig(
-        max_position_error_m=args.max_position_error or EstimatorConfig.max_position_error_m,
+        max_position_error_m=EstimatorConfig.max_position_error_m
+        if args.max_position_error is None
+        else args.max_position_error or math.inf,
         always_conf_radius=args.conf_radius,
         conf_radius_max_pos_m=args.conf_max_pos or math.inf,
         conf_radius_max_rot_deg=args.conf_max_rot or math.inf,
