@@ -244,7 +244,13 @@ def reference_paths():
         m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
         px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
         return pc._refine_stepwise(
-            camera, m, px, pose, max_iterations, kw["restart_above"], kw["delta"]
+            camera,
+            m,
+            px,
+            pose,
+            max_iterations,
+            kw.get("restart_above", float("inf")),  # pc.refine's defaults (the twin fit)
+            kw.get("delta", 0.0),
         )
 
     def fresh(_self, *args, **kwargs):
