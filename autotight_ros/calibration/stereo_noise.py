@@ -20,6 +20,11 @@ of 1; a step that drives |rho| to ``MAX_RHO`` is degenerate, e.g. a 5-frame run,
 shape is kept), and the overall scale finally fixed by the robust a-posteriori variance factor: ``f = median_k(J_k / median chi2(3 N_k - 6))`` over the
 certified frames (J_k the whitened cost, ``estimators/consistency.py``), sigma <- sigma sqrt(f),
 repeated until |f - 1| < ``tol``. Ground truth is never used.
+
+The residuals miss part of the error budget on real recordings (docs/trust.md, "An honest stereo
+noise model"); :func:`fit_half_split_noise` fits the sigma scale to the difference of two
+estimates from disjoint landmark halves instead, the model the precision gate relies on.
+:func:`read_noise_params` reads and validates such a model from a node params YAML.
 """
 
 from __future__ import annotations
