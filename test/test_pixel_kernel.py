@@ -9,7 +9,7 @@ import numpy_oracles as oracle
 import pytest
 from scipy.spatial.transform import Rotation
 
-from autotight_ros.estimators import StereoLocalizer
+from autotight_ros.estimators import EstimatorConfig, StereoLocalizer
 from autotight_ros.estimators import pixel_consistency as pc
 from autotight_ros.estimators.trust import decide
 from autotight_ros.geometry.so3 import exp_so3
@@ -121,13 +121,15 @@ def test_a_start_behind_the_camera_is_refitted_from_the_disparity_free_start():
 def test_far_certified_pose_the_pixels_reject_is_not_trusted():
     """20-30 m, paper table II camera: some certified Wahba poses are metres from the pixel-space
     optimum; those have a pixel likelihood ratio above chi2.ppf(0.999, 6) and are not trusted;
-    every trusted pose is within 5 published position sigmas of the truth."""
+    every trusted pose is within 5 published position sigmas of the truth (precision gate off:
+    at table II's noise it refuses every pose this far)."""
     rng = np.random.default_rng(5)
     estimator, refused, trusted = None, 0, 0
     for _ in range(40):
         truth, world, px = _frame(rng, 20.0, 30.0)
         ids = np.arange(len(world))
-        loc = StereoLocalizer(CAM, PointMap(ids, world), estimator=estimator)
+        free = EstimatorConfig(max_position_error_m=math.inf)  # the pixel test alone
+        loc = StereoLocalizer(CAM, PointMap(ids, world), free, estimator=estimator)
         estimator = loc.estimator
         e = loc.localize(ids, px)
         if not e.certified:
