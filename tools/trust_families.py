@@ -20,6 +20,7 @@ trusted, wrong trusted (with the worst cases).
 Usage: ``tools/trust_families.py [--scenes 100] [--seed 0] [--width 0.6 1.5] [--skip-range] [--skip-stereo]
 [--max-position-error M] [--range-subset-check] [--range-only] [--max-distance D] [--conf-radius]
 [--conf-max-pos M] [--conf-max-rot D] [--focal-error F] [--calib-sigma-focal PX]
+[--tag-corners SIDE_M] [--error-bound-sigmas K] [--bins EDGE ...]
 [--out tools/results/trust_families.json]``.
 """
 
@@ -116,6 +117,7 @@ def run_stereo(
     bins=STEREO_BINS,
     focal_error: float = 0.0,
     draw_only: bool = False,
+    tag_size_m: float = 0.0,
 ) -> dict:
     """Tag-wall families per distance bin (``draw_only``: the scenes are drawn, not solved, so
     that the UWB rooms after them are those of the full run); ``overrides``: EstimatorConfig
@@ -130,9 +132,12 @@ def run_stereo(
         for family in ("right", "swapped"):
             row = _row()
             for _ in range(scenes):
-                pose, pts, px = tag_wall(rng, z0, z1, width_m, pix_cam)
+                pose, pts, px = tag_wall(rng, z0, z1, width_m, pix_cam, tag_size_m)
                 swapped = []
-                if family == "swapped":
+                if family == "swapped" and tag_size_m > 0:  # two tags: all four corners
+                    tags, swapped = swap_two(rng, pts.reshape(-1, 4, 3))
+                    pts = tags.reshape(-1, 3)
+                elif family == "swapped":
                     pts, swapped = swap_two(rng, pts)
                 if draw_only:
                     continue
@@ -315,6 +320,22 @@ def main(argv=None) -> int:
         "--calib-sigma-focal", type=float, default=None, help="calib_sigma_focal_px declared"
     )
     ap.add_argument(
+        "--bins",
+        type=float,
+        nargs="+",
+        default=None,
+        help="stereo distance bin edges [m] (default 2 5 10 15)",
+    )
+    ap.add_argument(
+        "--error-bound-sigmas", type=float, default=None, help="EstimatorConfig.error_bound_sigmas"
+    )
+    ap.add_argument(
+        "--tag-corners",
+        type=float,
+        default=0.0,
+        help="tag side [m]: map and pixels hold the 4 corners of every tag (0: centres only)",
+    )
+    ap.add_argument(
         "--out",
         type=Path,
         default=Path(__file__).resolve().parent / "results" / "trust_families.json",
@@ -326,6 +347,7 @@ def main(argv=None) -> int:
         "command": "tools/trust_families.py " + " ".join(argv or sys.argv[1:]),
         "wrong": f"> {WRONG_M} m or > {WRONG_SIGMAS} published position sigmas",
         "wall_width_m": list(args.width),
+        "tag_corners_m": args.tag_corners,
     }
     if not args.skip_stereo:
         over = {}
@@ -339,9 +361,20 @@ def main(argv=None) -> int:
             over["conf_radius_max_rot_deg"] = args.conf_max_rot or math.inf
         if args.calib_sigma_focal is not None:
             over["calib_sigma_focal_px"] = args.calib_sigma_focal
-        bins = tuple(b for b in STEREO_BINS if b[0] < args.max_distance)
+        if args.error_bound_sigmas is not None:
+            over["error_bound_sigmas"] = args.error_bound_sigmas
+        edges = args.bins
+        all_bins = STEREO_BINS if not edges else tuple(zip(edges[:-1], edges[1:]))
+        bins = tuple(b for b in all_bins if b[0] < args.max_distance)
         doc["stereo"] = run_stereo(
-            args.scenes, rng, tuple(args.width), over, bins, args.focal_error, args.range_only
+            args.scenes,
+            rng,
+            tuple(args.width),
+            over,
+            bins,
+            args.focal_error,
+            draw_only=args.range_only,
+            tag_size_m=args.tag_corners,
         )
         if args.range_only:
             del doc["stereo"]
