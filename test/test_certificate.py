@@ -144,10 +144,11 @@ def test_constraint_set_is_built_once_per_solver_core(monkeypatch):
 
 
 def test_the_gap_rule_is_one_function_for_python_and_kernels():
-    """sdp.judge.trial_verdict and the fused kernel's stop hint are the same rule
-    (kernels.certificate.gap_verdict): on random inputs around the thresholds they agree, and
-    the verdict matches the rule written out here (independent arithmetic)."""
-    from autotight_ros.kernels import wahba_fused as kf
+    """sdp.judge.trial_verdict and the fused kernel's verdict (kernels.certificate.judge_trial,
+    here without any round-off allowance) are the same rule: on random inputs around the
+    thresholds they agree, and the verdict matches the rule written out here (independent
+    arithmetic)."""
+    from autotight_ros.kernels import certificate as kc
     from autotight_ros.sdp.judge import trial_verdict
     from autotight_ros.sdp.settings import TightnessThresholds
 
@@ -164,8 +165,23 @@ def test_the_gap_rule_is_one_function_for_python_and_kernels():
         lower, gap, inconsistent, ok = trial_verdict(
             cost, min_eig, rho, eps, rnd, lambda: B, None, thr
         )
-        row = np.array([0.0, min_eig, 1.0, eps, rho, rnd])
-        hint = kf._would_certify(cost, row, B, thr.rdg_max, thr.eps_max, thr.rdg_floor_rel)
+        hint = kc.judge_trial(
+            cost,
+            min_eig,
+            rho,
+            eps,
+            rnd,
+            B,
+            0.0,
+            1.0,
+            cost,
+            0.0,
+            0.0,
+            0.0,
+            thr.rdg_max,
+            thr.eps_max,
+            thr.rdg_floor_rel,
+        )[3]
         expect_lower = -rho - max(0.0, -min_eig) * B
         expect_gap = (cost - expect_lower) / max(abs(cost), thr.rdg_floor_rel)
         expect = expect_gap <= thr.rdg_max and eps <= thr.eps_max and not expect_lower > cost + rnd

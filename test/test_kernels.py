@@ -295,22 +295,19 @@ def _general(config=None):
 
 
 def _spy(monkeypatch):
-    """Counts of the compiled step's candidates: decided (a certified one judged) and handed to
-    the frame source (stop hint and verdict disagree)."""
-    from autotight_ros.sdp import candidates
+    """Counts of the compiled step's own certificates: decided (published from its packed
+    result) and handed back (the Python side refused it: the general route decided)."""
+    from autotight_ros.estimators.wahba import _WahbaAdapter
 
     counts = {"decided": 0, "handed_back": 0}
-    real = candidates.EvaluatedCandidates.search
+    real = _WahbaAdapter._step_certificate
 
-    def search(self, ctx):
-        tr = real(self, ctx)
-        counts["decided"] += bool(tr is not None and tr.certified and self.last is tr)
-        counts["handed_back"] += bool(
-            self.ev.stopped and len(self.ev.rows) and tr is not None and self.last is None
-        )
-        return tr
+    def spy(self, *args):
+        cert = real(self, *args)
+        counts["decided" if cert is not None else "handed_back"] += 1
+        return cert
 
-    monkeypatch.setattr(candidates.EvaluatedCandidates, "search", search)
+    monkeypatch.setattr(_WahbaAdapter, "_step_certificate", spy)
     return counts
 
 
@@ -354,8 +351,9 @@ def test_compiled_candidates_withdraw_like_the_frame_source():
 
 
 def test_the_judge_decides_what_the_kernel_stop_hint_accepts(monkeypatch):
-    """A stop hint that accepts too much (rdg_max 1 inside the kernel) must not certify: the
-    judge (sdp.judge.trial_verdict) rejects and the frame source computes the candidates."""
+    """A compiled verdict that accepts too much (rdg_max 1 inside the kernel) must not
+    certify: the judge's rule asked again on the packed row (with the estimator's thresholds)
+    refuses, and the general route decides from its start."""
     from autotight_ros.kernels import wahba_fused as kf
 
     counts = _spy(monkeypatch)

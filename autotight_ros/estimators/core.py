@@ -34,7 +34,7 @@ from autotight_ros.sdp.candidates import Evaluated
 from autotight_ros.sdp.certificate import Certifier
 from autotight_ros.sdp.conditioning import ConstraintSet
 from autotight_ros.sdp.fast import FastSdpSolver
-from autotight_ros.sdp.judge import radius_verdict, rank_one_svr
+from autotight_ros.sdp.judge import Certificate, radius_verdict, rank_one_svr
 from autotight_ros.types import Estimate, InvalidMeasurement, Method, Status, Strategy
 
 
@@ -69,11 +69,14 @@ def run_guarded(solve, config, n: int, stamp, t_start: float) -> Estimate:
 @dataclass
 class LocalStep:
     """A local solution ``theta``, its lift ``x`` and what the step's compiled call already
-    evaluated for its certificate (``sdp.candidates.Evaluated``; None: nothing)."""
+    evaluated for its certificate (``sdp.candidates.Evaluated``; None: nothing), or the
+    certificate itself when the call judged its own candidate by the judge's rule and certified
+    it (``certificate``, ``sdp.judge.Judge.publish``: the certifier is not asked again)."""
 
     theta: Any
     x: np.ndarray
     evaluated: Evaluated | None = None
+    certificate: Certificate | None = None
 
 
 @runtime_checkable
@@ -199,17 +202,19 @@ class SolverCore:
         out.timings["local"] = (time.perf_counter() - t0) * 1e3
         self._remaining_s(t_start)
         t0 = time.perf_counter()
-        x, Q = step.x, prob.Q
-        # B >= |x*|^2 (the round-off allowance, a negative eigenvalue): evaluated lazily
-        cert = self.certifier.certify(
-            Q,
-            x,
-            lambda: prob.x_norm_sq_bound(float(x @ Q @ x)),
-            use_sdp=self.config.certificate_sdp,
-            x_is_lift=True,
-            evaluated=step.evaluated,
-            cost_roundoff=cost_roundoff_of(prob),
-        )
+        x, cert = step.x, step.certificate
+        if cert is None:  # the general route: the candidate sources, each trial judged
+            Q = prob.Q
+            # B >= |x*|^2 (the round-off allowance, a negative eigenvalue): evaluated lazily
+            cert = self.certifier.certify(
+                Q,
+                x,
+                lambda: prob.x_norm_sq_bound(float(x @ Q @ x)),
+                use_sdp=self.config.certificate_sdp,
+                x_is_lift=True,
+                evaluated=step.evaluated,
+                cost_roundoff=cost_roundoff_of(prob),
+            )
         out.timings["certify"] = (time.perf_counter() - t0) * 1e3
         local_certify_verdict(out, prob, step.theta, x, cert, self.config.thresholds)
         if out.certified or out.status == Status.SOLVER_ERROR:

@@ -50,9 +50,10 @@ from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
-from autotight_ros.sdp.judge import weight_span_verdict
+from autotight_ros.sdp.judge import Certificate, h_margin, h_scale, judgement, weight_span_verdict
 from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import (
+    CertificateMethod,
     Estimate,
     InvalidMeasurement,
     Method,
@@ -86,11 +87,12 @@ def _near_collinear(ck: _Checked) -> bool:
     return ck.note == _COLLINEAR_NOTE
 
 
-def weight_span(W: np.ndarray, limit: float) -> float:
+def weight_span(W: np.ndarray, limit: float, bound: tuple[float, float] | None = None) -> float:
     """Largest / smallest eigenvalue over the symmetric definite W_k (N, 3, 3), or an upper
     bound of it when that is <= ``limit``: lambda_max <= tr, lambda_min >= det / (tr / 2)^2
-    (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it."""
-    tr_max, low = _kro.weight_span_bound(W)  # one call (``kernels.roundoff``)
+    (the other two eigenvalues have a product <= (tr / 2)^2); the eigenvalues only above it.
+    ``bound``: ``kernels.roundoff.weight_span_bound(W)`` when a kernel computed it already."""
+    tr_max, low = _kro.weight_span_bound(W) if bound is None else bound
     if low > 0 and tr_max / low * (1.0 + 1e-9) <= limit:
         return tr_max / low
     ev = np.linalg.eigvalsh(W)
@@ -150,6 +152,7 @@ class _Checked:
 
 _GAMMA_8 = gamma(8)
 _ONE_GAMMA_8 = 1.0 + _GAMMA_8
+_ONE_GAMMA_4, _GAMMA_16 = 1.0 + gamma(4), gamma(16)  # CostRoundoff.terms, the judge's scaling
 
 
 @functools.lru_cache(maxsize=256)
@@ -232,7 +235,8 @@ class _Conditioned:
         else:
             sigma = _kro.wahba_sigma(mc, p, self._W, self.scale, self.p_bar)  # wahba_cost_roundoff
         margin = 1.0 if self.Q1 is not None else _ONE_GAMMA_8
-        return CostRoundoff(sigma * self.scale**2 * margin, _GAMMA_8, _gamma_q(len(mc)))
+        s2 = self.scale * self.scale  # as the compiled step (``kernels.wahba_fused``)
+        return CostRoundoff(sigma * s2 * margin, _GAMMA_8, _gamma_q(len(mc)))
 
     @property
     def initial_pose(self) -> Pose:
@@ -312,7 +316,12 @@ class _LocalStepKernel:
         params[_kf.P_RDG_FLOOR] = thr.rdg_floor_rel
         params[_kf.P_ROUND] = radius.ROUNDOFF_TOL
         params[_kf.P_FEAS] = thr.feasibility_tol
+        # the judge's round-off terms (``sdp.judge.judgement`` with ``_Conditioned.cost_roundoff``)
+        params[_kf.P_GAMMA_DATA], params[_kf.P_SIGMA_MARGIN] = _GAMMA_8, _ONE_GAMMA_8
+        params[_kf.P_ONE_GAMMA_4], params[_kf.P_GAMMA_BACK] = _ONE_GAMMA_4, _GAMMA_16
+        params[_kf.P_H_MARGIN] = h_margin(mats_flat.shape[0])
         self.params = params
+        self.method = (CertificateMethod.LEAST_SQUARES, CertificateMethod.FAMILY_NEWTON)
 
 
 _CLOSED_FORM_ERRORS = {
@@ -362,13 +371,14 @@ class _WahbaAdapter:
         params = k.params.copy()
         params[_kf.P_SCALE], params[_kf.P_RANK] = ck.scale, ck.rank
         params[_kf.P_BOTH] = 1.0 if ck.n < BOTH_STARTS_BELOW else 0.0
+        params[_kf.P_GAMMA_Q] = _gamma_q(ck.n)
         C_i, t_i = _EYE3, _ZERO3
         if init is not None:  # _Conditioned.to_conditioned before the shift
             params[_kf.P_HAS_INIT] = 1.0
             C_i = np.ascontiguousarray(init.C, dtype=float)
             t_i = np.ascontiguousarray((init.t - init.C @ ck.mbar) / ck.scale, dtype=float)
         code, C, Q, nums, rows, ys, hs, Qn, Qnx, MX, cov = _kf.local_certify_wahba(
-            ck.mc, ck.p, ck.W, ck.mbar, params, C_i, t_i, *k.arrays
+            ck.mc, ck.p, ck.W, ck.mbar, params, C_i, t_i, *k.arrays, *ck.raw
         )
         if code == _kf.CLOSED_FORM:
             raise InvalidMeasurement(_CLOSED_FORM_ERRORS[int(nums[_kf.N_CLOSED])])
@@ -378,6 +388,17 @@ class _WahbaAdapter:
         x = np.zeros(13)  # self.lift(theta): (vec(C^T), t = 0, 1)
         x[:9] = C.T.ravel()
         x[12] = 1.0
+        if (
+            k.has_frame
+            and code == _kf.OK
+            and rows[-1, _kf.T_CERTIFIED] > 0.0
+            and not rows[:, _kf.T_INCONSISTENT].any()
+        ):  # the step judged its candidate by the judge's rule: published as it is
+            cert = self._step_certificate(nums, rows, ys, hs)
+            if cert is not None:
+                self.step_info = (nums, cov)
+                return LocalStep(theta, x, None, cert)
+            return LocalStep(theta, x)  # in doubt: the general route, from its start
         evaluated = None
         if k.has_frame and code in _kf.FRAME_COMPLETE:
             q_scale, cost_n, B, lifted, max_viol = nums[:5].tolist()
@@ -397,9 +418,65 @@ class _WahbaAdapter:
                 stopped=code == _kf.OK,
                 lifted=lifted if code == _kf.OK else None,
             )
-            if code == _kf.OK:
-                self.step_info = (nums, cov)
         return LocalStep(theta, x, evaluated)
+
+    def _step_certificate(self, nums, rows, ys, hs) -> Certificate | None:
+        """The :class:`Certificate` of the step's last candidate, which the judge's rule
+        certified in the compiled call, published from its packed row (``sdp.judge.Judge.
+        publish``). The rule is asked once more here on the row's numbers with this
+        estimator's thresholds and round-off terms (``sdp.judge.judgement``, one compiled
+        call): None (the general route decides, from the start) unless it certifies with the
+        same numbers and the row's multipliers give its rho and scale_h."""
+        k = self.kernel
+        if k is None:
+            raise RuntimeError("the step certificate needs the step kernel")
+        judge = k.core.certifier.judge
+        q_scale, cost_n, B, lifted = nums[:4].tolist()
+        row = rows[-1].tolist()
+        y = ys[-1]
+        scale_h, rho = h_scale(y), float(y[0] / judge.norm0)
+        if scale_h != row[_kf.T_SCALE_H] or rho != row[4]:
+            return None
+        verdict = judgement(
+            cost_n,
+            row[1],
+            rho,
+            row[3],
+            row[5],
+            B,
+            None,
+            scale_h,
+            self.cost_roundoff(),
+            q_scale,
+            judge.thresholds,
+        )
+        lower, gap, inconsistent, certified, cost_up, allow = verdict
+        if not certified or inconsistent:
+            return None
+        expect = (row[_kf.T_LOWER], row[_kf.T_RDG], row[_kf.T_COST_UP], row[_kf.T_ALLOW])
+        if (lower, gap, cost_up, allow) != expect:
+            return None
+        cert = judge.publish(
+            True,
+            False,
+            row[3],
+            row[1],
+            row[2],
+            y,
+            hs[-1],
+            lower,
+            gap,
+            k.method[row[0] > 0.5],
+            cost_up,
+            allow,
+            scale_h,
+            q_scale,
+            cost_n,
+            B,
+            lifted,
+        )
+        cert.from_step = True
+        return cert
 
     def cost_roundoff(self) -> CostRoundoff:
         """Forward error of building :attr:`Q` (the conditioned, shifted cost matrix) from the
@@ -483,26 +560,35 @@ class WahbaEstimator:
                 stamp=stamp,
                 method=Method(self.config.strategy),
             )
+        step: list = []  # (cost, span bound) when the local step computed them at est.pose
         est = run_guarded(
-            lambda: self._estimate(meas, checked, init, t_start), self.config, n, stamp, t_start
+            lambda: self._estimate(meas, checked, init, t_start, step),
+            self.config,
+            n,
+            stamp,
+            t_start,
         )
         if est.pose is not None:
             # evaluated directly at the published pose from the raw data, not as x^T Q x of
             # the conditioned Q (docs/certificate-radius.md, "Published cost"; one call,
-            # ``kernels.roundoff.wahba_cost``)
-            m, W = checked.raw
-            C, t = est.pose.C, est.pose.t
-            est.cost = float(
-                _kro.wahba_cost(
-                    m,
-                    checked.p,
-                    W,
-                    np.ascontiguousarray(C, dtype=float),
-                    np.ascontiguousarray(t, dtype=float),
+            # ``kernels.roundoff.wahba_cost``, in the local step's call when it gave the pose)
+            bound = None
+            if step:
+                est.cost, bound = step[0], step[1]
+            else:
+                m, W = checked.raw
+                C, t = est.pose.C, est.pose.t
+                est.cost = float(
+                    _kro.wahba_cost(
+                        m,
+                        checked.p,
+                        W,
+                        np.ascontiguousarray(C, dtype=float),
+                        np.ascontiguousarray(t, dtype=float),
+                    )
                 )
-            )
             if est.certified:
-                span = weight_span(checked.W, self.config.thresholds.max_weight_span)
+                span = weight_span(checked.W, self.config.thresholds.max_weight_span, bound)
                 weight_span_verdict(est, span, self.config.thresholds)
         if checked.note:
             est.reason = f"{checked.note}; {est.reason}" if est.reason else checked.note
@@ -524,8 +610,15 @@ class WahbaEstimator:
         return cov, "", observable
 
     def _estimate(
-        self, meas: WahbaMeasurements, checked: _Checked, init: Pose | None, t_start: float
+        self,
+        meas: WahbaMeasurements,
+        checked: _Checked,
+        init: Pose | None,
+        t_start: float,
+        published: list | None = None,
     ) -> Estimate:
+        """``published`` receives (cost, weight span bound) at the returned pose when the
+        compiled local step computed them (its certificate was published as it is)."""
         t0 = time.perf_counter()
         core, step = self._core, self._step
         if core is None:
@@ -545,7 +638,15 @@ class WahbaEstimator:
                 status=Status.SOLVER_ERROR, reason=res.reason, method=res.method, timings=timings
             )
         cond = prob.cond
-        pose = cond.to_original(res.theta)
+        step_info = prob.step_info if res.from_step else None
+        if step_info is not None:  # the step's own pose in original units (to_original)
+            nums = step_info[0]
+            pose = Pose(C=res.theta.C, t=nums[_kf.N_T : _kf.N_T + 3].copy())
+            if published is not None:
+                span = nums[_kf.N_SPAN : _kf.N_SPAN + 2].tolist()
+                published[:] = (float(nums[_kf.N_COST]), (span[0], span[1]))
+        else:
+            pose = cond.to_original(res.theta)
         est = Estimate(
             status=res.status,
             certified=res.certified,
@@ -563,8 +664,8 @@ class WahbaEstimator:
         )
         t0 = time.perf_counter()
         top_variance = None
-        if res.from_step and prob.step_info is not None:  # computed with this certificate's H
-            nums, cov = prob.step_info
+        if step_info is not None:  # computed with this certificate's H
+            nums, cov = step_info
             ev_c0, ev_c5, w0, w5, w_finite, top_variance = nums[5:11].tolist()
             why, observable = information_verdict(ev_c0, ev_c5, w_finite > 0.0, w0, w5)
         elif res.H is None:

@@ -119,6 +119,26 @@ def judge_trial(
 
 
 @njit
+def h_scale(y, margin):
+    """Upper bound of ``scale_h = 1 + sum_k |y_k|`` (the round-off scale of H, paper 000 eq 9;
+    docs/certificate-radius.md): the recursive sum ``s`` of the m + 1 non-negative terms has
+    ``|s - exact| <= gamma_m exact`` (Higham, "Accuracy and Stability of Numerical Algorithms",
+    eq 4.4 with Lemma 3.1, gamma_k = k u / (1 - k u)), so ``exact <= s / (1 - gamma_m)``; the
+    caller's ``margin = 1 + 4 gamma_(m+1)`` covers that, the rounding of the margin and of the
+    product ``s margin`` (:func:`h_margin`), for any summation order."""
+    s = 1.0
+    for k in range(y.shape[0]):
+        s += abs(y[k])
+    return s * margin
+
+
+def h_margin(gamma_m1: float) -> float:
+    """``margin`` of :func:`h_scale` for m multipliers from ``gamma_(m+1)``: ``1 + 4 gamma``
+    with ``(1 + 4 gamma)(1 - u)^2 >= 1 + 2 gamma >= 1 / (1 - gamma_m)`` (gamma >= 2u)."""
+    return 1.0 + 4.0 * gamma_m1
+
+
+@njit
 def certificate_matrix(Qn, y, mats_flat):
     """H = sym(Qn + sum_k y_k M_k) (conditioned units)."""
     n = Qn.shape[0]

@@ -89,6 +89,24 @@ def wahba_sigma(mc, p, W, s, p_bar):
 
 
 @njit
+def cost_terms(sigma, gamma_data, gamma_q, one_gamma_4, q_scale, cost_n, B):
+    """``problems.base.CostRoundoff.terms``: (cost_up_n, allowance_n) in conditioned units
+    (Q / q_scale) of the forward error of building Q (docs/certificate-radius.md, "Round-off of
+    building Q"): ``s = sigma / q_scale (1 + gamma_4)`` (``one_gamma_4``: the rounding of sigma
+    and of the division), ``a = gamma_data sqrt(s B)``, ``b = gamma_q s B``, ``f(x_hat) <=
+    (sqrt(cost_n + b) + a)^2`` and the allowance ``2 a sqrt(cost_up) + a^2 + b``; (inf, inf)
+    without a finite B >= 0 or a finite sigma."""
+    if not (math.isfinite(B) and B >= 0.0 and math.isfinite(sigma)):
+        return math.inf, math.inf
+    s = sigma / q_scale * one_gamma_4
+    a = gamma_data * math.sqrt(s * B)
+    b = gamma_q * s * B
+    r = math.sqrt(max(cost_n, 0.0) + b) + a
+    cost_up = r * r
+    return cost_up, 2.0 * a * math.sqrt(cost_up) + a * a + b
+
+
+@njit
 def weight_span_bound(W):
     """(max_k tr W_k, min_k det W_k / (tr W_k / 2)^2): lambda_max <= tr and lambda_min >= det /
     (tr / 2)^2 of each symmetric definite W_k (the other two eigenvalues have a product <=

@@ -8,23 +8,28 @@ Problem 18; docs/ARCHITECTURE.md "One route").
 (``wahba_newton.gauss_newton_wahba``), the re-centring, the certificate preamble
 (``certificate.preamble``), the rotation-frame candidates (``frame_setup``, ``family_start``,
 ``family_step``, ``to_original``, ``certificate_matrix``) with their round-off allowances
-(``radius.roundoff``), the bound B >= |x*|^2 (``norm_bound_constants``), and for the last
+(``radius.roundoff``) and verdicts, the bound B >= |x*|^2 (``norm_bound_constants``), and for the last
 candidate the radius (``radius.radius_of_eigh``), the covariance (``information``) and the
 rotation variance (``radius.max_rotation_variance``). Each candidate's H is decomposed once,
 with eigenvectors (``dsyevd``), for the test and the radius.
 
-Arrays in, numbers out: it certifies nothing. Every evaluated candidate (row of ``trials``, its
-multipliers ``ys`` and matrix ``hs``) is judged afterwards by the one judge (``sdp.judge``,
-through ``sdp.certificate.Certifier.certify`` as the frame source's candidates); the kernel
-only needs to know when to stop generating candidates, and for that calls the same rule
-(``kernels.certificate.gap_verdict``, a stop hint).
+The candidates are judged here by the one rule (``kernels.certificate.judge_trial`` with the
+round-off terms of ``problems.base.CostRoundoff.terms``, ``kernels.roundoff.cost_terms``, and
+``kernels.certificate.h_scale``: the same compiled functions ``sdp.judge`` calls), stopping at
+the first certified or inconsistent one. Code ``OK`` (the last candidate certified, none
+inconsistent) is a decision: the caller publishes it (``sdp.judge.Judge.publish``) without
+asking the candidate sources again; ``nums`` then also holds the published translation, the cost
+at the published pose and the weight span bound. Any other code hands back to the general
+route (``sdp.certificate.Certifier.certify``), which judges the returned candidates again and
+asks its other sources.
 
 Return ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)``: ``code`` (``OK``, ...) says how
 far it got; ``C`` the conditioned rotation of the local solution (t = 0 after the re-centring)
-and ``Q`` the re-centred cost matrix; ``nums`` the scalars of ``NUMS``; the candidates in the
-order the frame source evaluates them; the certificate preamble ``Qn, Qnx, MX``; ``cov`` the
-6x6 covariance of the last candidate (code ``OK`` only); ``nums[N_SIGMA]`` the sigma of the
-forward error of building ``Q`` (``kernels.roundoff.wahba_sigma``: no second pass over the data).
+and ``Q`` the re-centred cost matrix; ``nums`` the scalars of ``NUMS``; the candidates (rows of
+``TRIAL``, verdict included) in the order the frame source evaluates them; the certificate
+preamble ``Qn, Qnx, MX``; ``cov`` the 6x6 covariance of the last candidate (code ``OK`` only);
+``nums[N_SIGMA]`` the sigma of the forward error of building ``Q``
+(``kernels.roundoff.wahba_sigma``: no second pass over the data).
 """
 
 from __future__ import annotations
@@ -39,13 +44,13 @@ from autotight_ros.kernels.certificate import (
     family_start,
     family_step,
     frame_setup,
-    gap_verdict,
-    lower_bound,
+    h_scale,
+    judge_trial,
     preamble,
     to_original,
 )
 from autotight_ros.kernels.radius import all_finite, max_rotation_variance, radius_of_eigh, roundoff
-from autotight_ros.kernels.roundoff import wahba_sigma
+from autotight_ros.kernels.roundoff import cost_terms, wahba_cost, wahba_sigma, weight_span_bound
 from autotight_ros.kernels.wahba_newton import gauss_newton_wahba
 from autotight_ros.kernels.wahba_terms import (
     closed_form,
@@ -56,16 +61,17 @@ from autotight_ros.kernels.wahba_terms import (
     wahba_cost_matrix,
 )
 
-OK = 0  # frame candidates evaluated, the last one passes the stop hint
+OK = 0  # frame candidates judged, the last one certified by the judge's rule, none inconsistent
 CLOSED_FORM = 1  # closed form rejected the data (``nums[N_CLOSED]``: its status)
 NOT_FINITE = 3  # Q or a candidate's H not finite: the certifier computes (and reports) it
 INFEASIBLE = 4  # candidate infeasible (the certifier reports it)
 NO_FRAME = 5  # rotation frame not applicable (Q_uu not PD): the frame proposes nothing
 BOUND = 6  # sum of the weights not PD / B not finite: the certifier's own bound decides
-NO_CANDIDATE = 7  # every frame candidate evaluated, none passes the stop hint
+NO_CANDIDATE = 7  # every frame candidate judged, none certified
+INCONSISTENT = 8  # the last candidate's bound is above the feasible cost beyond round-off
 #: codes after which the returned frame candidates are complete (the certifier uses them as
 #: they are); after any other code past the local solve the certifier computes its own
-FRAME_COMPLETE = (OK, NO_FRAME, NO_CANDIDATE)
+FRAME_COMPLETE = (OK, NO_FRAME, NO_CANDIDATE, INCONSISTENT)
 
 #: layout of ``nums``
 NUMS = (
@@ -85,13 +91,40 @@ NUMS = (
     "p_bar2",
     "closed_status",
     "sigma",
+    "t0",
+    "t1",
+    "t2",
+    "cost",
+    "span_tr",
+    "span_low",
 )
 N_PBAR = 11
 N_CLOSED = 14
 N_SIGMA = 15  # ``kernels.roundoff.wahba_sigma`` of the final shift (``CostRoundoff.sigma``)
+#: code ``OK``: the published translation t (original units, ``_Conditioned.to_original``), the
+#: cost at (C, t) from the raw data (``kernels.roundoff.wahba_cost``) and the weight span bound
+#: (``kernels.roundoff.weight_span_bound`` of the symmetrised weights)
+N_T, N_COST, N_SPAN = 16, 19, 20
 #: columns of ``trials``: 0 least squares / 1 family Newton, lambda_min(H), second eigenvalue,
-#: |H x|_inf, rho = y_0 / |A0|, round-off allowance of the inconsistency test
-TRIAL = ("family", "min_eig", "second_eig", "eps", "rho", "roundoff")
+#: |H x|_inf, rho = y_0 / |A0|, round-off allowance of the inconsistency test; then the judge's
+#: verdict (``kernels.certificate.judge_trial``): lower bound, rdg, inconsistent, certified,
+#: cost_up_n, allowance_n, and ``scale_h`` (``kernels.certificate.h_scale``)
+TRIAL = (
+    "family",
+    "min_eig",
+    "second_eig",
+    "eps",
+    "rho",
+    "roundoff",
+    "lower",
+    "rdg",
+    "inconsistent",
+    "certified",
+    "cost_up",
+    "allowance",
+    "scale_h",
+)
+T_LOWER, T_RDG, T_INCONSISTENT, T_CERTIFIED, T_COST_UP, T_ALLOW, T_SCALE_H = range(6, 13)
 
 # indices into ``params`` (one float vector, so the call stays short)
 P_SCALE, P_RANK, P_BOTH, P_H_TARGET, P_NORM0, P_H_INDEX = 0, 1, 2, 3, 4, 5
@@ -106,22 +139,19 @@ P_FRAME_STEPS, P_Z_RADIUS, P_RDG_MAX, P_EPS_MAX, P_RDG_FLOOR, P_ROUND, P_FEAS = 
     17,
 )
 P_HAS_INIT = 18
-N_PARAMS = 19
+# the judge's round-off terms (``sdp.judge.judgement``, ``CostRoundoff`` of the estimator):
+# gamma_data, gamma_q (per landmark count), the sigma margin (1 + gamma_8), 1 + gamma_4,
+# gamma_16 (the scaling back) and the margin of ``h_scale``
+P_GAMMA_DATA, P_GAMMA_Q, P_SIGMA_MARGIN, P_ONE_GAMMA_4, P_GAMMA_BACK, P_H_MARGIN = range(19, 25)
+N_PARAMS = 25
 
 
 @njit
-def _would_certify(cost_n, row, B, rdg_max, eps_max, floor):
-    """Stop hint: the certifier's rule (``gap_verdict``) on a trial row (B is finite here);
-    Python re-judges every row through ``sdp.certificate.trial_verdict``."""
-    lower = lower_bound(row[1], row[4], B, 0.0)
-    return gap_verdict(cost_n, lower, row[3], row[5], rdg_max, eps_max, floor)[2]
-
-
-@njit
-def _candidate(Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol, family):
+def _candidate(Qn, x, y, cost_n, mats_rows, mats_flat, params, family, B, cu0, al0):
     """(finite, H, w, V, trial row) of multipliers y: H = sym(Qn + sum y_k M_k), its
     eigen-decomposition (one ``dsyevd`` with vectors, shared by the verdict and the radius),
-    |H x|_inf and the round-off allowance; finite False when H is not finite."""
+    |H x|_inf, the round-off allowance and the judge's verdict (``judge_trial``, the one rule,
+    with the forward error ``(cu0, al0)`` of building Q); finite False when H is not finite."""
     H = certificate_matrix(Qn, y, mats_flat)
     row = np.full(len(TRIAL), np.nan)
     if not all_finite(H):
@@ -129,8 +159,31 @@ def _candidate(Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol,
     w, V = np.linalg.eigh(H)
     row[0], row[1], row[2] = family, w[0], w[1]
     row[3] = np.max(np.abs(H @ x))
-    row[4] = y[0] / norm0
-    row[5] = roundoff(mats_rows, x, h_target, y, cost_n, rnd_tol)
+    row[4] = y[0] / params[P_NORM0]
+    rnd_tol = params[P_ROUND]
+    row[5] = roundoff(mats_rows, x, params[P_H_TARGET], y, cost_n, rnd_tol)
+    scale_h = h_scale(y, params[P_H_MARGIN])
+    lower, gap, inconsistent, certified, cost_up, allow = judge_trial(
+        cost_n,
+        row[1],
+        row[4],
+        row[3],
+        row[5],
+        B,
+        0.0,  # |H|_F: read only without a finite B (B is finite here)
+        scale_h,
+        cu0,
+        al0,
+        rnd_tol,
+        params[P_GAMMA_BACK],
+        params[P_RDG_MAX],
+        params[P_EPS_MAX],
+        params[P_RDG_FLOOR],
+    )
+    row[T_LOWER], row[T_RDG], row[T_COST_UP], row[T_ALLOW] = lower, gap, cost_up, allow
+    row[T_INCONSISTENT] = 1.0 if inconsistent else 0.0
+    row[T_CERTIFIED] = 1.0 if certified else 0.0
+    row[T_SCALE_H] = scale_h
     return True, H, w, V, row
 
 
@@ -152,6 +205,8 @@ def local_certify_wahba(
     N0,
     mats_rows,
     mats_flat,
+    m_raw,
+    W_raw,
 ):
     """See the module docstring. ``mc``: centred landmarks, ``p`` points, ``Ws`` symmetrised
     weights (``_Checked``); ``params`` the scalars named by ``P_*``; ``C_init``, ``t_init``: the
@@ -240,7 +295,11 @@ def local_certify_wahba(
     if not math.isfinite(B):
         return BOUND, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     norm0, rnd_tol = params[P_NORM0], params[P_ROUND]
-    rdg_max, eps_max, rdg_floor = params[P_RDG_MAX], params[P_EPS_MAX], params[P_RDG_FLOOR]
+    # the forward error of building Q (``CostRoundoff.terms`` of ``_Conditioned.cost_roundoff``)
+    sigma_c = nums[N_SIGMA] * (s * s) * params[P_SIGMA_MARGIN]
+    cu0, al0 = cost_terms(
+        sigma_c, params[P_GAMMA_DATA], params[P_GAMMA_Q], params[P_ONE_GAMMA_4], q_scale, cost_n, B
+    )
     if n_steps < 0:  # no certificate frame for this constraint set
         return NO_FRAME, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
     ok, S0, y0c, R, e, V = frame_setup(Qn, x, Ur, P0, Mc)
@@ -252,13 +311,15 @@ def local_certify_wahba(
     if e[0] > 0:  # canonical min-norm multipliers (frame_first)
         y = to_original(y0c, R, fmats_flat, span_pinv)
         ok, H, w, Vh, row = _candidate(
-            Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol, 0.0
+            Qn, x, y, cost_n, mats_rows, mats_flat, params, 0.0, B, cu0, al0
         )
         if not ok:
             return NOT_FINITE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
         trials[0], ys[0], hs[0] = row, y, H
         count = 1
-        done = _would_certify(cost_n, row, B, rdg_max, eps_max, rdg_floor)
+        done = row[T_CERTIFIED] > 0.0
+        if row[T_INCONSISTENT] > 0.0:
+            return INCONSISTENT, C, Q, nums, trials[:1], ys[:1], hs[:1], Qn, Qnx, MX, cov
     k = N0.shape[1]
     if not done and k > 0:
         tt, kappa, e = family_start(S0, e)
@@ -271,22 +332,23 @@ def local_certify_wahba(
                 break
             y = to_original(y0c + N0 @ z, R, fmats_flat, span_pinv)
             ok, H, w, Vh, row = _candidate(
-                Qn, x, y, cost_n, mats_rows, mats_flat, h_target, norm0, rnd_tol, 1.0
+                Qn, x, y, cost_n, mats_rows, mats_flat, params, 1.0, B, cu0, al0
             )
             if not ok:
                 return NOT_FINITE, C, Q, nums, trials[:0], ys[:0], hs[:0], Qn, Qnx, MX, cov
             trials[count], ys[count], hs[count] = row, y, H
             count += 1
-            done = _would_certify(cost_n, row, B, rdg_max, eps_max, rdg_floor)
+            if row[T_INCONSISTENT] > 0.0:
+                tr, yk, hk = trials[:count], ys[:count], hs[:count]
+                return INCONSISTENT, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov
+            done = row[T_CERTIFIED] > 0.0
             if done:
                 break
     tr, yk, hk = trials[:count], ys[:count], hs[:count]
     if not done:
         return NO_CANDIDATE, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov
-    # --- radius of the last candidate (Judge.lifted_radius)
-    scale_h = 1.0
-    for i in range(y.shape[0]):
-        scale_h += abs(y[i])
+    # --- radius of the last candidate (Judge.lifted_radius, the scale_h of its verdict)
+    scale_h = trials[count - 1, T_SCALE_H]
     nums[3] = radius_of_eigh(
         w, Vh, x, cost_n, y[0] / norm0, int(params[P_H_INDEX]), B, scale_h, rnd_tol
     )
@@ -300,4 +362,10 @@ def local_certify_wahba(
             finite = False
     nums[9] = 1.0 if finite else 0.0
     nums[10] = max_rotation_variance(cov)
+    # --- the published pose's cost from the raw data and the weight span bound
+    # (WahbaEstimator.estimate: ``kernels.roundoff.wahba_cost``, ``weight_span``)
+    for i in range(3):
+        nums[N_T + i] = t_out[i]
+    nums[N_COST] = wahba_cost(m_raw, p, W_raw, C, t_out)
+    nums[N_SPAN], nums[N_SPAN + 1] = weight_span_bound(Ws)
     return OK, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov

@@ -9,13 +9,13 @@ plus the homogenization ``<A0, x x^T> = 1``. Redundant constraints come from els
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
+from autotight_ros.kernels.roundoff import cost_terms
 from autotight_ros.linalg.svec import vech, vech_inv  # noqa: F401  (re-exported helpers)
 from autotight_ros.linalg.sym_sparse import sym_csr
 
@@ -144,10 +144,6 @@ class CostRoundoff:
         """(cost_up_n, allowance_n) in conditioned units (Q / q_scale), given the computed cost
         ``cost_n = x_hat^T Qn x_hat`` and ``B >= |x|^2`` of x_hat and of every global minimiser:
         f(x_hat) <= cost_up_n and f* >= (min over the feasible set of x^T Qn x) - allowance_n."""
-        if not (math.isfinite(B) and B >= 0.0 and math.isfinite(self.sigma)):
-            return math.inf, math.inf
-        s = self.sigma / q_scale * _ONE_GAMMA_4  # rounding of sigma and of the division
-        a = self.gamma_data * math.sqrt(s * B)
-        b = self.gamma_q * s * B
-        cost_up = (math.sqrt(max(cost_n, 0.0) + b) + a) ** 2
-        return cost_up, 2.0 * a * math.sqrt(cost_up) + a * a + b
+        return cost_terms(  # the formula's one home (kernels.roundoff)
+            self.sigma, self.gamma_data, self.gamma_q, _ONE_GAMMA_4, q_scale, cost_n, B
+        )

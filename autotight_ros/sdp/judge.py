@@ -19,6 +19,7 @@ range-only routes) calls these public functions and no other copy of the rules.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -81,13 +82,20 @@ class Trial:
 
 BoundSource = float | Callable[[], float | None] | None
 _GAMMA_16 = gamma(16)  # the scaling back to the caller's units (allowance_terms)
-_ABS, _ADD = np.abs, np.add.reduce  # ``(1 + |y|_1)`` without ndarray.sum's Python wrapper
+
+
+@functools.lru_cache(maxsize=64)
+def h_margin(m: int) -> float:
+    """The summation-error margin of :func:`h_scale` for m multipliers
+    (``kernels.certificate.h_margin`` of gamma_(m+1))."""
+    return _kc.h_margin(gamma(m + 1))
 
 
 def h_scale(y: np.ndarray) -> float:
-    """``scale_h = 1 + sum_k |y_k|`` of multipliers y (the round-off scale of H; the same
-    pairwise sum as ``np.abs(y).sum()``)."""
-    return 1.0 + float(_ADD(_ABS(y)))
+    """An upper bound of ``scale_h = 1 + sum_k |y_k|`` of multipliers y (the round-off scale of
+    H) whatever the summation order (``kernels.certificate.h_scale``: the sum times
+    ``1 + 4 gamma_(m+1)``, Higham eq 4.4)."""
+    return _kc.h_scale(y, h_margin(len(y)))
 
 
 class LazyBound:
@@ -212,11 +220,13 @@ def judgement(
     )
 
 
-def allowance_share(tr: Trial, cost_n: float, thr: TightnessThresholds) -> float:
-    """The part of the trial's rdg due to the round-off allowance alone (:func:`with_roundoff`)."""
-    if math.isnan(tr.cost_up_n):
+def allowance_share(
+    cost_up_n: float, allowance_n: float, cost_n: float, thr: TightnessThresholds
+) -> float:
+    """The part of a trial's rdg due to the round-off allowance alone (:func:`with_roundoff`)."""
+    if math.isnan(cost_up_n):
         return 0.0
-    return ((tr.cost_up_n - cost_n) + tr.allowance_n) / max(abs(cost_n), thr.rdg_floor_rel)
+    return ((cost_up_n - cost_n) + allowance_n) / max(abs(cost_n), thr.rdg_floor_rel)
 
 
 def with_roundoff(
@@ -466,51 +476,92 @@ class Judge:
     ) -> Certificate:
         """The published :class:`Certificate` of the chosen trial, in the caller's units, with
         its radius (``lifted``: the radius when a kernel computed it with the same formula)."""
-        thr = self.thresholds
-        rho, lam = self.constraints.multipliers(tr.y, q_scale)
-        reason = (
-            ""
-            if tr.certified
-            else (
-                f"not certified: rdg {tr.rdg:.2e} (max {thr.rdg_max:g}), eps {tr.eps:.2e}, "
-                f"lambda_min(H) {tr.min_eig:.2e}"
-            )
-        )
-        share = 0.0 if tr.certified else allowance_share(tr, cost_n, thr)
-        if share > thr.rdg_max:
-            reason += (
-                f"; the round-off allowance of building Q and of H alone is {share:.2e} of the "
-                "cost scale (badly scaled weights or data): no certificate is possible"
-            )
-        if tr.inconsistent:
-            reason = (
-                f"constraints are wrong: certified lower bound {tr.lower_n * q_scale:.6g} "
-                f"is above the feasible cost {cost_n * q_scale:.6g} beyond round-off"
-            )
-        cert = Certificate(
-            tr.certified,
-            tr.eps,
-            tr.min_eig,
-            rho,
-            lam,
-            tr.Hn * q_scale,
-            tr.lower_n * q_scale,
-            tr.rdg,
-            tr.method,
-            cost_n * q_scale,
-            reason,
-            second_eig=tr.second_eig,
-            inconsistent=tr.inconsistent,
-        )
         if lifted is None:
             lifted = self.lifted_radius(tr.Hn, x, cost_n, float(tr.y[0] / self.norm0), tr.y, bound)
         scale_h = tr.scale_h
         if not math.isfinite(scale_h):
             scale_h = h_scale(tr.y)
-        B = bound()
-        extra = radius_extra(cost_n, tr.cost_up_n, tr.allowance_n, scale_h, B)
-        cert.radius = float(raised_radius(lifted, extra, scale_h, B))
-        return cert
+        return self.publish(
+            tr.certified,
+            tr.inconsistent,
+            tr.eps,
+            tr.min_eig,
+            tr.second_eig,
+            tr.y,
+            tr.Hn,
+            tr.lower_n,
+            tr.rdg,
+            tr.method,
+            tr.cost_up_n,
+            tr.allowance_n,
+            scale_h,
+            q_scale,
+            cost_n,
+            bound(),
+            lifted,
+        )
+
+    def publish(
+        self,
+        certified: bool,
+        inconsistent: bool,
+        eps: float,
+        min_eig: float,
+        second_eig: float,
+        y: np.ndarray,
+        Hn: np.ndarray,
+        lower_n: float,
+        gap: float,
+        method: CertificateMethod,
+        cost_up_n: float,
+        allowance_n: float,
+        scale_h: float,
+        q_scale: float,
+        cost_n: float,
+        B: float | None,
+        lifted: float,
+    ) -> Certificate:
+        """The :class:`Certificate` of one judged multiplier vector (:func:`judgement`'s
+        numbers, conditioned units; ``lifted``: its radius before the round-off of building Q,
+        ``scale_h``: :func:`h_scale` of y), in the caller's units: the one assembly for the
+        trials of ``sdp.candidates`` (:meth:`certificate`) and for a compiled step that judged
+        its own candidate with the same rule (``kernels.wahba_fused``)."""
+        thr = self.thresholds
+        rho, lam = self.constraints.multipliers(y, q_scale)
+        reason = ""
+        if not certified:
+            reason = (
+                f"not certified: rdg {gap:.2e} (max {thr.rdg_max:g}), eps {eps:.2e}, "
+                f"lambda_min(H) {min_eig:.2e}"
+            )
+            share = allowance_share(cost_up_n, allowance_n, cost_n, thr)
+            if share > thr.rdg_max:
+                reason += (
+                    f"; the round-off allowance of building Q and of H alone is {share:.2e} of "
+                    "the cost scale (badly scaled weights or data): no certificate is possible"
+                )
+        if inconsistent:
+            reason = (
+                f"constraints are wrong: certified lower bound {lower_n * q_scale:.6g} "
+                f"is above the feasible cost {cost_n * q_scale:.6g} beyond round-off"
+            )
+        extra = radius_extra(cost_n, cost_up_n, allowance_n, scale_h, B)
+        return Certificate(
+            certified,
+            eps,
+            min_eig,
+            rho,
+            lam,
+            Hn * q_scale,
+            lower_n * q_scale,
+            gap,
+            method,
+            cost_n * q_scale,
+            reason,
+            second_eig=second_eig,
+            radius=float(raised_radius(lifted, extra, scale_h, B)),
+            inconsistent=inconsistent,
+        )
 
     def conditioned_multipliers(self, multipliers: tuple, q_scale: float) -> np.ndarray:
         """Multipliers (rho, lam) in the caller's units -> y of the conditioned constraints."""
