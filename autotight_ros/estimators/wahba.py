@@ -48,9 +48,10 @@ from autotight_ros.local.wahba_gn import weighted_closed_form
 from autotight_ros.problems.base import CostRoundoff, gamma
 from autotight_ros.problems.wahba import WahbaLifter, wahba_cost_matrix
 from autotight_ros.problems.wahba_frame import RotationFrame
+from autotight_ros.sdp import judge as _judge
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import FRAME_NEWTON_STEPS, Evaluated
-from autotight_ros.sdp.judge import Certificate, h_margin, h_scale, judgement, weight_span_verdict
+from autotight_ros.sdp.judge import Certificate, h_margin, h_scale, weight_span_verdict
 from autotight_ros.sdp.multiplier_search import Z_RADIUS
 from autotight_ros.types import (
     CertificateMethod,
@@ -437,7 +438,7 @@ class _WahbaAdapter:
         scale_h, rho = h_scale(y), float(y[0] / judge.norm0)
         if scale_h != row[_kf.T_SCALE_H] or rho != row[4]:
             return None
-        verdict = judgement(
+        verdict = _judge.judgement(  # the module's name: a test may patch the judge
             cost_n,
             row[1],
             rho,
