@@ -64,6 +64,7 @@ def compare(ref: list[dict], got: list[dict]) -> dict:
     """Counts of compared decisions and the differing ones (first 50)."""
     diffs: list[dict] = []
     compared, cost_diffs = 0, 0
+    worst = {"cost": 0.0, "radius_pos_m": 0.0, "radius_rot_deg": 0.0}
     got_by_index = {r["index"]: r for r in got}
     for r in ref:
         g = got_by_index.get(r["index"])
@@ -72,7 +73,12 @@ def compare(ref: list[dict], got: list[dict]) -> dict:
             compared += 1
             if q is None or (o["status"], o["certified"]) != (q["status"], q["certified"]):
                 diffs.append({"index": r["index"], "estimator": name, "reference": o, "current": q})
-            elif (
+                continue
+            for key in worst:  # published numbers of the same decision: relative difference
+                a, b = o.get(key, math.nan), q.get(key, math.nan)
+                if math.isfinite(a) and math.isfinite(b) and a != b:
+                    worst[key] = max(worst[key], abs(a - b) / max(abs(a), abs(b)))
+            if (
                 math.isfinite(o["cost"])
                 and math.isfinite(q["cost"])
                 and abs(o["cost"] - q["cost"]) > 1e-6 * max(1.0, abs(o["cost"]))
@@ -82,6 +88,7 @@ def compare(ref: list[dict], got: list[dict]) -> dict:
         "decisions_compared": compared,
         "differing_decisions": len(diffs),
         "differing_costs_over_1e-6_rel": cost_diffs,
+        "max_relative_difference": worst,
         "examples": diffs[:50],
     }
 
