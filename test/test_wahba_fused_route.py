@@ -142,10 +142,11 @@ def test_the_fused_route_refuses_a_planted_wrong_multiplier(monkeypatch):
     real = kf.local_certify_wahba
 
     def planted(*args):
-        out = real(*args)
-        if out[0] == kf.OK:
-            out[5][-1, 1] += 1e-3 * h_scale(out[5][-1])  # after the verdict: scale_h moves
-        return out
+        code, count, buf = real(*args)
+        if code == kf.OK:
+            ys = kf.unpack(buf, args[-3].shape[0], count)["ys"]  # views of buf
+            ys[-1, 1] += 1e-3 * h_scale(ys[-1])  # after the verdict: scale_h moves
+        return code, count, buf
 
     monkeypatch.setattr(kf, "local_certify_wahba", planted)
     counts["decided"] = counts["refused"] = 0

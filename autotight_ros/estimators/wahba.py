@@ -323,6 +323,15 @@ class _LocalStepKernel:
         params[_kf.P_H_MARGIN] = h_margin(mats_flat.shape[0])
         self.params = params
         self.method = (CertificateMethod.LEAST_SQUARES, CertificateMethod.FAMILY_NEWTON)
+        self._layouts: dict[int, dict] = {}
+        self._nc = int(mats_flat.shape[0])
+
+    def layout(self, count: int) -> dict:
+        """``kernels.wahba_fused.layout`` of this kernel's results with ``count`` rows."""
+        lay = self._layouts.get(count)
+        if lay is None:
+            lay = self._layouts[count] = _kf.layout(self._nc, count)
+        return lay
 
 
 _CLOSED_FORM_ERRORS = {
@@ -378,30 +387,41 @@ class _WahbaAdapter:
             params[_kf.P_HAS_INIT] = 1.0
             C_i = np.ascontiguousarray(init.C, dtype=float)
             t_i = np.ascontiguousarray((init.t - init.C @ ck.mbar) / ck.scale, dtype=float)
-        code, C, Q, nums, rows, ys, hs, Qn, Qnx, MX, cov = _kf.local_certify_wahba(
+        code, count, buf = _kf.local_certify_wahba(
             ck.mc, ck.p, ck.W, ck.mbar, params, C_i, t_i, *k.arrays, *ck.raw
         )
+        lay = k.layout(count)  # views of the packed results (``kernels.wahba_fused.layout``)
+        nums = buf[lay["nums"][0] : lay["nums"][1]]
         if code == _kf.CLOSED_FORM:
             raise InvalidMeasurement(_CLOSED_FORM_ERRORS[int(nums[_kf.N_CLOSED])])
+
+        def view(name: str) -> np.ndarray:
+            start, stop, shape = lay[name]
+            return buf[start:stop].reshape(shape)
+
+        C = view("C")
         p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
-        self._cond = _Conditioned.at_solution(ck, p_bar, Q, float(nums[_kf.N_SIGMA]))
+        self._cond = _Conditioned.at_solution(ck, p_bar, view("Q"), float(nums[_kf.N_SIGMA]))
         theta = Pose(C=C, t=np.zeros(3))
         x = np.zeros(13)  # self.lift(theta): (vec(C^T), t = 0, 1)
         x[:9] = C.T.ravel()
         x[12] = 1.0
+        if not k.has_frame or code not in _kf.FRAME_COMPLETE:
+            return LocalStep(theta, x)
+        rows, ys, hs = view("rows"), view("ys"), view("hs")
         if (
-            k.has_frame
-            and code == _kf.OK
+            code == _kf.OK
             and rows[-1, _kf.T_CERTIFIED] > 0.0
             and not rows[:, _kf.T_INCONSISTENT].any()
         ):  # the step judged its candidate by the judge's rule: published as it is
             cert = self._step_certificate(nums, rows, ys, hs)
             if cert is not None:
-                self.step_info = (nums, cov)
+                self.step_info = (nums, view("cov"))
                 return LocalStep(theta, x, None, cert)
             return LocalStep(theta, x)  # in doubt: the general route, from its start
         evaluated = None
-        if k.has_frame and code in _kf.FRAME_COMPLETE:
+        if code in _kf.FRAME_COMPLETE:
+            Qn, Qnx, MX = view("Qn"), view("Qnx"), view("MX")
             q_scale, cost_n, B, lifted, max_viol = nums[:5].tolist()
             evaluated = Evaluated(
                 k.core.certifier.judge,

@@ -2,9 +2,9 @@
 search (``sdp.multiplier_search``): arrays in, arrays out.
 
 The certificate rule itself is written once, here (:func:`lower_bound`, :func:`relative_gap`,
-:func:`gap_verdict`), so that a compiled route can stop generating candidates on it; every
-route reaches it through ``sdp.certificate.trial_verdict`` / ``sdp.result`` or, inside a fused
-kernel, directly. Which candidate is tried and what is published stays in ``sdp.certificate``.
+:func:`gap_verdict`, with the round-off allowance :func:`judge_trial` and :func:`h_scale`), so
+that a compiled route can judge its own candidates by it; every route reaches it through
+``sdp.judge`` or, inside a fused kernel, directly. Which candidate is tried and what is published stays in ``sdp.certificate``.
 """
 
 from __future__ import annotations

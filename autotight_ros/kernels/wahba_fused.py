@@ -188,7 +188,7 @@ def _candidate(Qn, x, y, cost_n, mats_rows, mats_flat, params, family, B, cu0, a
 
 
 @njit
-def local_certify_wahba(
+def _local_certify(
     mc,
     p,
     Ws,
@@ -212,7 +212,7 @@ def local_certify_wahba(
     weights (``_Checked``); ``params`` the scalars named by ``P_*``; ``C_init``, ``t_init``: the
     start when ``params[P_HAS_INIT]`` (t in centred, scaled units, before the shift); the frame
     arrays as ``RotationFrame.kernel_arrays``; ``mats_rows`` / ``mats_flat`` the certifier's
-    stacks. Returns ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)``."""
+    stacks. Returns ``(code, C, Q, nums, trials, ys, hs, Qn, Qnx, MX, cov)`` (unpacked)."""
     s = params[P_SCALE]
     rank = int(params[P_RANK])
     both = params[P_BOTH] > 0.0
@@ -369,3 +369,99 @@ def local_certify_wahba(
     nums[N_COST] = wahba_cost(m_raw, p, W_raw, C, t_out)
     nums[N_SPAN], nums[N_SPAN + 1] = weight_span_bound(Ws)
     return OK, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov
+
+
+@njit
+def local_certify_wahba(
+    mc,
+    p,
+    Ws,
+    mbar,
+    params,
+    C_init,
+    t_init,
+    Ur,
+    P0,
+    Mc,
+    fmats_flat,
+    span_pinv,
+    Sk_rows,
+    N0,
+    mats_rows,
+    mats_flat,
+    m_raw,
+    W_raw,
+):
+    """The step (module docstring) with its results packed into one vector: ``(code, count,
+    buf)``, ``count`` candidate rows, ``buf`` laid out as :func:`layout` says (one array to box
+    instead of ten: each returned array costs a few microseconds of boxing)."""
+    code, C, Q, nums, tr, yk, hk, Qn, Qnx, MX, cov = _local_certify(
+        mc,
+        p,
+        Ws,
+        mbar,
+        params,
+        C_init,
+        t_init,
+        Ur,
+        P0,
+        Mc,
+        fmats_flat,
+        span_pinv,
+        Sk_rows,
+        N0,
+        mats_rows,
+        mats_flat,
+        m_raw,
+        W_raw,
+    )
+    nc, count = mats_flat.shape[0], tr.shape[0]
+    size = 9 + len(NUMS) + 36 + 3 * 169 + 13 + (13 + count) * nc + count * (len(TRIAL) + 169)
+    buf = np.empty(size)
+    at = _put(buf, 0, C.ravel())
+    at = _put(buf, at, nums)
+    at = _put(buf, at, cov.ravel())
+    at = _put(buf, at, Q.ravel())
+    at = _put(buf, at, Qn.ravel())
+    at = _put(buf, at, Qnx.ravel())
+    at = _put(buf, at, MX.ravel())
+    at = _put(buf, at, tr.ravel())
+    at = _put(buf, at, yk.ravel())
+    _put(buf, at, hk.ravel())
+    return code, count, buf
+
+
+@njit
+def _put(buf, at, part):
+    """Copy the 1-D ``part`` into ``buf`` from ``at``; the index after it."""
+    for i in range(part.shape[0]):
+        buf[at + i] = part[i]
+    return at + part.shape[0]
+
+
+def layout(nc: int, count: int) -> dict[str, tuple[int, int, tuple[int, ...]]]:
+    """(start, stop, shape) in the packed ``buf`` of :func:`local_certify_wahba` of each result
+    of the step, for ``nc`` multipliers and ``count`` candidate rows (the order of the buffer)."""
+    shapes = (
+        ("C", (3, 3)),
+        ("nums", (len(NUMS),)),
+        ("cov", (6, 6)),
+        ("Q", (13, 13)),
+        ("Qn", (13, 13)),
+        ("Qnx", (13,)),
+        ("MX", (nc, 13)),
+        ("rows", (count, len(TRIAL))),
+        ("ys", (count, nc)),
+        ("hs", (count, 13, 13)),
+    )
+    out, at = {}, 0
+    for name, shape in shapes:
+        size = int(np.prod(shape))
+        out[name] = (at, at + size, shape)
+        at += size
+    return out
+
+
+def unpack(buf: np.ndarray, nc: int, count: int) -> dict[str, np.ndarray]:
+    """The step's results as views of ``buf`` (:func:`layout`)."""
+    return {k: buf[a:b].reshape(shape) for k, (a, b, shape) in layout(nc, count).items()}

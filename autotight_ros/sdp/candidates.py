@@ -205,7 +205,7 @@ class Evaluated:
     one source's candidates, each a row ``(family, lambda_min, second eigenvalue, |H x|_inf,
     rho, round-off)`` with its multipliers ``ys[i]`` and matrix ``hs[i]``. ``frame``: every
     candidate :class:`FrameMultipliers` evaluates (``stopped``: the list ends at the one the
-    kernel's stop hint accepted); ``local``: the min-norm candidate of :class:`LocalMultipliers`
+    kernel's verdict certified); ``local``: the min-norm candidate of :class:`LocalMultipliers`
     (full-rank branch, no redundancy). ``lifted``: the radius of the last row, computed with it.
     ``judge``: the judge whose constraint stacks the kernel used (a certifier with another
     constraint set ignores these numbers)."""
@@ -229,7 +229,7 @@ class Evaluated:
 class EvaluatedCandidates:
     """The candidates of an :class:`Evaluated` judged by the one judge in the order the source
     (``fallback``) would evaluate them: first certified, else the last; ``fallback`` computes
-    them itself when the list ended at a candidate the judge does not certify (stop hint and
+    them itself when the list ended at a candidate the judge does not certify (kernel and
     verdict disagree) while more would follow."""
 
     def __init__(self, ev: Evaluated, fallback: Any, keeps_uncertified: bool):

@@ -130,8 +130,8 @@ def trial_verdict(
     ``||Qn||_F = 1``): ``f* >= -rho - max(0, -lambda_min) B`` (``bound()`` = B, asked only when
     lambda_min < 0; ``Hn`` only for the round-off scale without B), certified iff
     ``rdg <= rdg_max``, ``|H x|_inf <= eps_max`` and the bound is not above the feasible cost
-    beyond ``roundoff``. The rule is ``kernels.certificate.gap_verdict``, which the fused Wahba
-    kernel also calls as its stop hint."""
+    beyond ``roundoff``. The rule is ``kernels.certificate.gap_verdict`` (inside
+    ``judge_trial``, which the fused Wahba kernel calls for its candidates)."""
     if min_eig >= 0.0:
         lower_n = -rho
     else:
