@@ -78,6 +78,10 @@ def _never_certify_locally(monkeypatch):
         return cert
 
     monkeypatch.setattr(Certifier, "certify", refuse)  # every route certifies through it
+    # the fused Wahba step's own certificate is handed back, so the certifier decides
+    from autotight_ros.estimators.wahba import _WahbaAdapter
+
+    monkeypatch.setattr(_WahbaAdapter, "_step_certificate", lambda self, *args: None)
 
 
 def _one_certificate(rec, stamp):
