@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 import pytest
+from test_kernels import _spy  # counts of the fused decisions and hand-backs
 
 from autotight_ros.estimators import EstimatorConfig, WahbaEstimator
-from autotight_ros.estimators.wahba import _WahbaAdapter
 from autotight_ros.kernels import wahba_fused as kf
 from autotight_ros.problems.wahba import simulate_stereo
 from autotight_ros.sdp.judge import h_scale
@@ -48,19 +48,6 @@ def _rel(a: float, b: float) -> float:
     return abs(a - b) / max(abs(a), abs(b), 1e-300)
 
 
-def _count(monkeypatch) -> dict:
-    counts = {"decided": 0, "refused": 0}
-    real = _WahbaAdapter._step_certificate
-
-    def spy(self, *args):
-        cert = real(self, *args)
-        counts["decided" if cert is not None else "refused"] += 1
-        return cert
-
-    monkeypatch.setattr(_WahbaAdapter, "_step_certificate", spy)
-    return counts
-
-
 def _compare(a, b, worst: dict) -> None:
     assert (a.status, a.certified, a.method, a.reason) == (
         b.status,
@@ -91,7 +78,7 @@ def test_the_fused_certificate_is_the_general_routes_on_random_problems(monkeypa
     numbers (cost, lower bound, radius, covariance relative to its largest entry) within 1e-8;
     the fused step decides most certified poses itself (the rest: the local multipliers of
     the general route, e.g. few landmarks)."""
-    counts = _count(monkeypatch)
+    counts = _spy(monkeypatch)
     fused, general = WahbaEstimator(EstimatorConfig()), _general()
     worst: dict = {}
     certified = 0
@@ -100,7 +87,7 @@ def test_the_fused_certificate_is_the_general_routes_on_random_problems(monkeypa
         _compare(a, b, worst)
         certified += a.certified
     assert certified > 150 and counts["decided"] > 0.6 * certified, (certified, counts)
-    assert counts["refused"] == 0, counts
+    assert counts["handed_back"] == 0, counts
     print("worst relative differences:", worst)
 
 
@@ -109,21 +96,21 @@ def test_the_fused_route_refuses_a_verdict_with_the_round_off_allowance_zeroed(m
     scaling back): its verdict's numbers no longer match the judge's, so the fused route
     refuses every pose and the general route decides (the same estimates as without the
     fault)."""
-    counts = _count(monkeypatch)
+    counts = _spy(monkeypatch)
     fused, general = WahbaEstimator(EstimatorConfig()), _general()
     fused._step.params[kf.P_SIGMA_MARGIN] = 0.0
     fused._step.params[kf.P_GAMMA_BACK] = 0.0
     worst: dict = {}
     for meas in _problems(40, seed=5):
         _compare(fused.estimate(meas), general.estimate(meas), worst)
-    assert counts["decided"] == 0 and counts["refused"] > 10, counts
+    assert counts["decided"] == 0 and counts["handed_back"] > 10, counts
 
 
 def test_the_fused_route_refuses_a_planted_wrong_multiplier(monkeypatch):
     """A wrong multiplier in the packed result (the bound's rho = y_0 / |A0| taken from a wrong
     |A0| inside the kernel, or a multiplier changed after the verdict): refused, the general
     route decides."""
-    counts = _count(monkeypatch)
+    counts = _spy(monkeypatch)
     general = _general()
     fused = WahbaEstimator(EstimatorConfig())
     fused._step.params[kf.P_NORM0] *= 0.5  # rho doubled: an unsound bound if it were used
@@ -149,11 +136,11 @@ def test_the_fused_route_refuses_a_planted_wrong_multiplier(monkeypatch):
         return code, count, buf
 
     monkeypatch.setattr(kf, "local_certify_wahba", planted)
-    counts["decided"] = counts["refused"] = 0
+    counts["decided"] = counts["handed_back"] = 0
     fused = WahbaEstimator(EstimatorConfig())
     for meas in problems:
         _compare(fused.estimate(meas), general.estimate(meas), worst)
-    assert counts["decided"] == 0 and counts["refused"] > 5, counts
+    assert counts["decided"] == 0 and counts["handed_back"] > 5, counts
 
 
 def test_the_summation_margin_bounds_the_exact_scale():
