@@ -2,9 +2,9 @@
 search (``sdp.multiplier_search``): arrays in, arrays out.
 
 The certificate rule itself is written once, here (:func:`lower_bound`, :func:`relative_gap`,
-:func:`gap_verdict`), so that a compiled route can stop generating candidates on it; every
-route reaches it through ``sdp.certificate.trial_verdict`` / ``sdp.result`` or, inside a fused
-kernel, directly. Which candidate is tried and what is published stays in ``sdp.certificate``.
+:func:`gap_verdict`, with the round-off allowance :func:`judge_trial` and :func:`h_scale`), so
+that a compiled route can judge its own candidates by it; every route reaches it through
+``sdp.judge`` or, inside a fused kernel, directly. Which candidate is tried and what is published stays in ``sdp.certificate``.
 """
 
 from __future__ import annotations
@@ -116,6 +116,26 @@ def judge_trial(
         lower, gap, certified, cost_n, cost_up, allow, rdg_max, floor
     )
     return lower2, gap2, inconsistent, certified2, cost_up, allow
+
+
+@njit
+def h_scale(y, margin):
+    """Upper bound of ``scale_h = 1 + sum_k |y_k|`` (the round-off scale of H, paper 000 eq 9;
+    docs/certificate-radius.md): the recursive sum ``s`` of the m + 1 non-negative terms has
+    ``|s - exact| <= gamma_m exact`` (Higham, "Accuracy and Stability of Numerical Algorithms",
+    eq 4.4 with Lemma 3.1, gamma_k = k u / (1 - k u)), so ``exact <= s / (1 - gamma_m)``; the
+    caller's ``margin = 1 + 4 gamma_(m+1)`` covers that, the rounding of the margin and of the
+    product ``s margin`` (:func:`h_margin`), for any summation order."""
+    s = 1.0
+    for k in range(y.shape[0]):
+        s += abs(y[k])
+    return s * margin
+
+
+def h_margin(gamma_m1: float) -> float:
+    """``margin`` of :func:`h_scale` for m multipliers from ``gamma_(m+1)``: ``1 + 4 gamma``
+    with ``(1 + 4 gamma)(1 - u)^2 >= 1 + 2 gamma >= 1 / (1 - gamma_m)`` (gamma >= 2u)."""
+    return 1.0 + 4.0 * gamma_m1
 
 
 @njit
