@@ -459,6 +459,194 @@ def callback_ab(poses: int, block: int = 20) -> str:
     return "\n".join(lines)
 
 
+#: certificate keys that carry wall-clock timings (excluded from :func:`digest`)
+_TIMING_SUFFIX = "_ms"
+
+
+def _digest_scenes(seed: int, frames: int):
+    """(camera, ids per frame, pixels per frame, joint map points) of the digest: the benchmark
+    scene, random stereo scenes (4-60 landmarks, 0.5-3 px noise, outliers, bad rows) and tag
+    walls (``validation.trust_scenes``: right and swapped maps, 2-15 m, planar twins)."""
+    import numpy as np
+
+    from autotight_ros.validation.trust_scenes import CAM, swap_two, tag_wall
+
+    from .config import WAHBA_LANDMARKS
+    from .instances import stereo_instances
+
+    rng = np.random.default_rng(seed)
+    scenes = []
+    bench = stereo_instances(SuiteConfig().seed + 7, 20, WAHBA_LANDMARKS)
+    cubes = [
+        inst
+        for n in (4, 6, 10, 30, 60)
+        for inst in stereo_instances(seed + n, max(frames // 25, 2), n)
+    ]
+    for k, inst in enumerate(bench + cubes):
+        px = inst.pixels + rng.normal(scale=rng.uniform(0.0, 2.0), size=inst.pixels.shape)
+        if k % 7 == 3:
+            px[0, :2] += 40.0  # an outlier
+        if k % 11 == 5:
+            px[1, 0] = np.nan  # a non-finite pixel
+        if k % 13 == 6:
+            px[2, 2] = px[2, 0] + 1.0  # negative disparity
+        scenes.append(("cube", inst.camera, inst.meas.landmarks, px))
+    for k in range(frames - len(scenes)):
+        _, pts, px = tag_wall(rng, *((2.0, 5.0), (5.0, 10.0), (10.0, 15.0))[k % 3])
+        if k % 2:
+            pts, _ = swap_two(rng, pts)
+        scenes.append(("wall", CAM, pts, px))
+    return scenes
+
+
+def digest(out: str, frames: int = 400, seed: int = 0) -> str:
+    """Every message the stereo node publishes over :func:`_digest_scenes` (two node set-ups per
+    camera: defaults, and the opt-in trust limits ``max_position_error_m`` and confidence
+    radius), as JSON: per input the certificate's key/values (timings ``*_ms`` left out) and the
+    SHA-256 of the serialised pose, estimate, odometry, path and marker messages. Two checkouts
+    publish the same numbers iff their files are equal (``--digest-compare``)."""
+    import hashlib
+    import json
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from autotight_ros.nodes.harness import NodeRig
+    from autotight_ros.nodes.stereo_localizer import StereoLocalizerNode
+    from autotight_ros.types import PointMap
+    from msg_adapters.keypoints import cloud_from_keypoints
+    from msg_adapters.maps import save_point_map_yaml
+    from msg_adapters.stamps import sec_to_stamp
+
+    from .node_cases import _ros_environment
+
+    _ros_environment()
+    scenes = _digest_scenes(seed, frames)
+    setups = {
+        "defaults": {},
+        "limits": {
+            "max_position_error_m": 0.5,
+            "conf_radius_max_pos_m": 1.0,
+            "conf_radius_max_rot_deg": 10.0,
+            "publish_untrusted": True,
+            "publish_estimate": True,
+            "visualization_period_s": 0.0,
+            "path_length": 20,
+        },
+    }
+    records: dict[str, list] = {}
+    for kind in ("cube", "wall"):
+        rows = [s for s in scenes if s[0] == kind]
+        cam = rows[0][1]
+        ids = [k * 100 + np.arange(len(s[2])) for k, s in enumerate(rows)]
+        for setup, overrides in setups.items():
+            got: list = []
+            with tempfile.TemporaryDirectory() as tmp, NodeRig("waitset", namespace="") as rig:
+                map_path = Path(tmp) / "map.yaml"
+                save_point_map_yaml(
+                    PointMap(ids=np.concatenate(ids), points=np.concatenate([s[2] for s in rows])),
+                    map_path,
+                )
+                node = rig.add(
+                    StereoLocalizerNode,
+                    parameters={
+                        "map_file": str(map_path),
+                        **{k: getattr(cam, k) for k in ("fu", "fv", "cu", "cv", "baseline")},
+                        "pixel_sigma_u": cam.sigma_u,
+                        "pixel_sigma_v": cam.sigma_v,
+                        **overrides,
+                    },
+                )
+                for kind_msg, topic in (
+                    (Odometry, "odometry"),
+                    (PathMsg, "path"),
+                    (MarkerArray, "map_markers"),
+                ):
+                    rig.probe.create_subscription(kind_msg, topic, lambda _m: None, 5)
+                rig.executor.spin_once(timeout_sec=0.2)
+                record: dict = {}
+
+                def capture(pub, name, record=record):
+                    publish = pub.publish
+
+                    def wrapped(msg):
+                        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+                        if name == "certificate":
+                            status = deserialize_message(data, DiagnosticArray).status[0]
+                            record[name] = {
+                                kv.key: kv.value
+                                for kv in status.values
+                                if not kv.key.endswith(_TIMING_SUFFIX)
+                            }
+                            lv = status.level
+                            record["level"] = lv.hex() if isinstance(lv, bytes) else int(lv)
+                            record["message"] = status.message
+                        else:
+                            record[name] = hashlib.sha256(data).hexdigest()
+                        publish(msg)
+
+                    pub.publish = wrapped
+
+                f = node.frames
+                for pub, name in (
+                    (node.certificate_pub, "certificate"),
+                    (node.pose_pub, "pose"),
+                    (f.odometry_pub, "odometry"),
+                    (f.path_pub, "path"),
+                    (f.markers_pub, "markers"),
+                ):
+                    capture(pub, name)
+                if f.estimate_pub is not None:
+                    capture(f.estimate_pub, "estimate")
+                for k, (s, i) in enumerate(zip(rows, ids, strict=True)):
+                    cloud = cloud_from_keypoints(i, s[3], float_type=np.float64)
+                    cloud.header.stamp = sec_to_stamp(1.0 + 1e-3 * k)
+                    record.clear()
+                    node._solve_now(serialize_message(cloud))
+                    got.append(dict(record))
+            records[f"{kind}/{setup}"] = got
+    Path(out).write_text(json.dumps(records, indent=1, sort_keys=True) + "\n")
+    n = sum(len(v) for v in records.values())
+    trusted = sum(
+        r.get("certificate", {}).get("trusted") == "true" for v in records.values() for r in v
+    )
+    return f"wrote {out}: {n} inputs ({trusted} trusted) over {list(records)}"
+
+
+def digest_compare(a: str, b: str) -> str:
+    """Key-for-key comparison of two :func:`digest` files; the differences, or that none."""
+    import json
+
+    A, B = json.loads(open(a).read()), json.loads(open(b).read())
+    diffs = []
+    for group in sorted(set(A) | set(B)):
+        ra, rb = A.get(group, []), B.get(group, [])
+        if len(ra) != len(rb):
+            diffs.append(f"{group}: {len(ra)} vs {len(rb)} inputs")
+        for k, (x, y) in enumerate(zip(ra, rb)):
+            for key in sorted(set(x) | set(y)):
+                if x.get(key) != y.get(key):
+                    if isinstance(x.get(key), dict) and isinstance(y.get(key), dict):
+                        for kk in sorted(set(x[key]) | set(y[key])):
+                            if x[key].get(kk) != y[key].get(kk):
+                                diffs.append(
+                                    f"{group}[{k}].{key}.{kk}: {x[key].get(kk)!r} vs "
+                                    f"{y[key].get(kk)!r}"
+                                )
+                    else:
+                        diffs.append(f"{group}[{k}].{key}: {x.get(key)!r} vs {y.get(key)!r}")
+    n = sum(len(v) for v in A.values())
+    if not diffs:
+        return f"identical: {n} inputs, every published key and message"
+    return f"{len(diffs)} differences:\n" + "\n".join(diffs[:50])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.profile_node", description=__doc__.split("\n")[0]
@@ -496,7 +684,21 @@ def main(argv: list[str] | None = None) -> int:
         help="instead: CPU time of each per-pose path the node replaced (pixel check with a "
         "twin near pi, certificate serialisation, map lookups, path pose), old against shipped",
     )
+    ap.add_argument(
+        "--digest",
+        metavar="OUT",
+        help="instead: what the node publishes over a scene set (certificate key/values, message "
+        "hashes) written to OUT (JSON), to compare two checkouts with --digest-compare",
+    )
+    ap.add_argument("--digest-frames", type=int, default=400)
+    ap.add_argument("--digest-compare", nargs=2, metavar=("A", "B"))
     args = ap.parse_args(argv)
+    if args.digest:
+        print(digest(args.digest, args.digest_frames))
+        return 0
+    if args.digest_compare:
+        print(digest_compare(*args.digest_compare))
+        return 0
     if args.paths_ab:
         print(paths_ab())
         return 0

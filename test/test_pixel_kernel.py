@@ -299,3 +299,88 @@ def test_the_fused_check_is_bit_identical_to_the_step_wise_one():
         seen["twin found"] += math.isfinite(step.second_chi2)
         seen["twin swapped"] += code == kr.FUSED_DONE and step.restarted
     assert all(seen.values()), seen
+
+
+def test_the_one_camera_transform_is_the_numpy_one():
+    """``kernels.pixel_refine._camera_point`` (the world-to-camera transform every pixel kernel
+    uses) against numpy's ``C (m - p)``, including a landmark behind the camera."""
+    rng = np.random.default_rng(11)
+    C = Rotation.random(random_state=3).as_matrix()
+    p = rng.normal(size=3) * 5.0
+    lm = rng.normal(size=(9, 3)) * 20.0
+    for k in range(len(lm)):
+        r0, r1, r2, x, y, z = kr._camera_point(np.ascontiguousarray(lm), k, C, p)
+        np.testing.assert_allclose([r0, r1, r2], lm[k] - p, rtol=0, atol=0)
+        np.testing.assert_allclose([x, y, z], C @ (lm[k] - p), rtol=1e-14, atol=1e-12)
+
+
+def test_projection_and_jacobian_kernels_are_the_oracle_ones():
+    """Pixels (``_project``) and their Jacobian (``_jacobian``, formed separately, only for a
+    step that is taken) against the numpy oracle; a landmark behind the camera stops
+    ``_project`` (and ``cost_at`` is inf there)."""
+    rng = np.random.default_rng(12)
+    info_p = pc.pixel_information(CAM)
+    truth, world, px = _frame(rng, 2.0, 10.0)
+    m = np.ascontiguousarray(world)
+    want_px, want_J, z = oracle.pixel_project_with_jacobian(CAM, m, truth.C, truth.position)
+    assert np.all(z > 0)
+    pred, J = np.zeros((len(m), 4)), np.zeros((len(m), 4, 6))
+    args = pc._camera_args(CAM)
+    assert kr._project(m, truth.C, truth.position, *args, pred)
+    kr._jacobian(m, truth.C, truth.position, args[0], args[1], args[4], J)
+    np.testing.assert_allclose(pred, want_px, rtol=1e-13)
+    np.testing.assert_allclose(J, want_J, rtol=1e-10, atol=1e-9 * np.abs(want_J).max())
+    behind = m.copy()
+    behind[3] = truth.position - 2.0 * truth.C[2]  # 2 m behind the camera
+    assert not kr._project(behind, truth.C, truth.position, *args, pred)
+    assert kr.cost_at(behind, px, truth.C, truth.position, *args, info_p) == math.inf
+
+
+def _dense_normal_equations(px, pred, J, info_p):
+    """Every entry of ``Sigma_p^-1 J`` summed in full (zeros included), the upper triangle of A
+    mirrored: plain Python floats in the kernel's order (no fused multiply-add)."""
+    A, g = np.zeros((6, 6)), np.zeros(6)
+    for k in range(len(px)):
+        WJ = [[sum_in_order(float(info_p[a, c]) * float(J[k, c, j]) for c in range(4))
+               for j in range(6)] for a in range(4)]  # fmt: skip
+        for i in range(6):
+            for a in range(4):
+                g[i] = float(g[i]) + WJ[a][i] * float(px[k, a] - pred[k, a])
+            for j in range(i, 6):
+                A[i, j] = float(A[i, j]) + sum_in_order(
+                    float(J[k, a, i]) * WJ[a][j] for a in range(4)
+                )
+    return np.triu(A) + np.triu(A, 1).T, g
+
+
+def sum_in_order(terms) -> float:
+    s = 0.0
+    for t in terms:
+        s += t
+    return s
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.3])
+def test_normal_equations_are_bitwise_the_dense_sum_also_with_an_infinite_jacobian(rho):
+    """The normal equations skip the zero entries of Sigma_p^-1: bitwise the dense sum in the
+    same order (a partial sum that starts at +0 is never -0, so adding a signed zero leaves it
+    as it is), and with a non-finite Jacobian entry (0 * inf = NaN) every entry is summed."""
+    import dataclasses
+
+    info_p = pc.pixel_information(dataclasses.replace(CAM, pixel_correlation=rho))
+    rng = np.random.default_rng(13)
+    n = 7
+    J = rng.normal(size=(n, 4, 6))
+    J[:, 3] = J[:, 1]
+    J[0, 2, 1] = -0.0
+    px, pred = rng.normal(size=(n, 4)), rng.normal(size=(n, 4))
+    A, g = np.zeros((6, 6)), np.zeros(6)
+    for value in (None, np.inf):
+        if value is not None:
+            J[2, 1, 4] = value
+        kr._normal_equations(px, pred, J, info_p, A, g)
+        with np.errstate(invalid="ignore"):
+            want_A, want_g = _dense_normal_equations(px, pred, J, info_p)
+        assert np.array_equal(A, want_A, equal_nan=True)
+        assert np.array_equal(g, want_g, equal_nan=True)
+        assert np.isnan(A).any() == (value is not None)

@@ -26,15 +26,32 @@ FITTED, BEHIND_CAMERA, NON_FINITE = 0, 1, 2
 
 
 @njit
-def _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
-    """Pixels ``pred`` (N,4) and Jacobian ``J`` (N,4,6) of eq 38 at (C, p); False (and the rest
-    unwritten) at the first landmark whose camera-frame depth is not positive."""
+def _rotate(C, a0, a1, a2):
+    """``C a`` for a 3-vector ``a`` given by its components."""
+    return (
+        C[0, 0] * a0 + C[0, 1] * a1 + C[0, 2] * a2,
+        C[1, 0] * a0 + C[1, 1] * a1 + C[1, 2] * a2,
+        C[2, 0] * a0 + C[2, 1] * a1 + C[2, 2] * a2,
+    )
+
+
+@njit
+def _camera_point(lm, k, C, p):
+    """``(r, C r)`` with ``r = m_k - p``: landmark k relative to the camera position (world axes)
+    and in the camera frame (the world-to-camera transform of eq 38, ``C (m - p)``), each as
+    three components; the one place the pixel kernels transform a landmark."""
+    r0, r1, r2 = lm[k, 0] - p[0], lm[k, 1] - p[1], lm[k, 2] - p[2]
+    x, y, z = _rotate(C, r0, r1, r2)
+    return r0, r1, r2, x, y, z
+
+
+@njit
+def _project(lm, C, p, fu, fv, cu, cv, b, pred):
+    """Pixels ``pred`` (N,4) of eq 38 at (C, p); False (and the rest unwritten) at the first
+    landmark whose camera-frame depth is not positive."""
     n = lm.shape[0]
     for k in range(n):
-        r0, r1, r2 = lm[k, 0] - p[0], lm[k, 1] - p[1], lm[k, 2] - p[2]
-        x = C[0, 0] * r0 + C[0, 1] * r1 + C[0, 2] * r2
-        y = C[1, 0] * r0 + C[1, 1] * r1 + C[1, 2] * r2
-        z = C[2, 0] * r0 + C[2, 1] * r1 + C[2, 2] * r2
+        _, _, _, x, y, z = _camera_point(lm, k, C, p)
         if not z > 0.0:
             return False
         iz = 1.0 / z
@@ -42,6 +59,17 @@ def _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
         pred[k, 1] = fv * y * iz + cv
         pred[k, 2] = fu * (x - b) * iz + cu
         pred[k, 3] = pred[k, 1]
+    return True
+
+
+@njit
+def _jacobian(lm, C, p, fu, fv, b, J):
+    """Jacobian ``J`` (N,4,6) of the eq 38 pixels at (C, p) over ``[delta p, psi]`` (every
+    depth positive: :func:`_project` returned True at (C, p))."""
+    n = lm.shape[0]
+    for k in range(n):
+        r0, r1, r2, x, y, z = _camera_point(lm, k, C, p)
+        iz = 1.0 / z
         # d pixels / d camera point (rows u_l, v_l, u_r; v_r = v_l)
         a00, a02 = fu * iz, -fu * x * iz * iz
         a11, a12 = fv * iz, -fv * y * iz * iz
@@ -55,9 +83,7 @@ def _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
                 h0, h1, h2 = -r2, 0.0, r0
             else:
                 h0, h1, h2 = r1, -r0, 0.0
-            f0 = C[0, 0] * h0 + C[0, 1] * h1 + C[0, 2] * h2
-            f1 = C[1, 0] * h0 + C[1, 1] * h1 + C[1, 2] * h2
-            f2 = C[2, 0] * h0 + C[2, 1] * h1 + C[2, 2] * h2
+            f0, f1, f2 = _rotate(C, h0, h1, h2)
             J[k, 0, j] = a00 * e0 + a02 * e2
             J[k, 1, j] = a11 * e1 + a12 * e2
             J[k, 2, j] = a00 * e0 + a22 * e2
@@ -66,7 +92,6 @@ def _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
             J[k, 1, 3 + j] = a11 * f1 + a12 * f2
             J[k, 2, 3 + j] = a00 * f0 + a22 * f2
             J[k, 3, 3 + j] = J[k, 1, 3 + j]
-    return True
 
 
 @njit
@@ -82,17 +107,42 @@ def _cost(px, pred, info_p):
 
 
 @njit
+def _all_finite(J):
+    n = J.shape[0]
+    for k in range(n):
+        for a in range(4):
+            for j in range(6):
+                if not math.isfinite(J[k, a, j]):
+                    return False
+    return True
+
+
+@njit
 def _normal_equations(px, pred, J, info_p, A, g):
-    """A = sum J^T Sigma_p^-1 J (6x6), g = sum J^T Sigma_p^-1 r."""
+    """A = sum J^T Sigma_p^-1 J (6x6), g = sum J^T Sigma_p^-1 r.
+
+    ``Sigma_p^-1 J`` sums only the nonzero entries of ``Sigma_p^-1`` (4 or 6 of 16), in the
+    order of the full sum: a zero entry adds a signed zero to a partial sum that starts at +0
+    and so is never -0, which leaves it unchanged, as long as J is finite (else 0 * inf is
+    NaN: then every entry is summed)."""
     A[:, :] = 0.0
     g[:] = 0.0
     n = px.shape[0]
     WJ = np.empty((4, 6))
+    cols = np.empty((4, 4), dtype=np.int64)
+    count = np.zeros(4, dtype=np.int64)
+    finite = _all_finite(J)
+    for a in range(4):
+        for c in range(4):
+            if not (finite and info_p[a, c] == 0.0):
+                cols[a, count[a]] = c
+                count[a] += 1
     for k in range(n):
         for a in range(4):
             for j in range(6):
                 s = 0.0
-                for c in range(4):
+                for q in range(count[a]):
+                    c = cols[a, q]
                     s += info_p[a, c] * J[k, c, j]
                 WJ[a, j] = s
         for i in range(6):
@@ -169,20 +219,22 @@ def refine(lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, 
     g = np.zeros(6)
     info0 = np.full((6, 6), np.nan)
     C, p = C0.copy(), p0.copy()
-    if not _project(lm, C, p, fu, fv, cu, cv, b, pred, J):
+    if not _project(lm, C, p, fu, fv, cu, cv, b, pred):
         return C, p, math.inf, math.inf, info0, info0.copy(), BEHIND_CAMERA, 0, math.inf
     for k in range(n):
         for a in range(4):
             if not math.isfinite(px[k, a]):
                 return C, p, math.inf, math.inf, info0, info0.copy(), NON_FINITE, 0, math.inf
+    _jacobian(lm, C, p, fu, fv, b, J)
     f = _cost(px, pred, info_p)
     f0 = f
     _normal_equations(px, pred, J, info_p, A, g)
     info0 = A.copy()
     predc = np.zeros((n, 4))
-    Jc = np.zeros((n, 4, 6))
     prev = math.inf
     it = 0
+    # invariant: (A, g) are the normal equations at (C, p) (a trial step's Jacobian is formed
+    # only once the step is taken)
     for it in range(1, max_iterations + 1):
         step, ok = spd_solve(A, g)
         if not ok:
@@ -199,15 +251,15 @@ def refine(lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, 
             E = exp_so3(-alpha * step[3], -alpha * step[4], -alpha * step[5])
             Cc = C @ E
             pc = p + alpha * step[:3]
-            if _project(lm, Cc, pc, fu, fv, cu, cv, b, predc, Jc):
+            if _project(lm, Cc, pc, fu, fv, cu, cv, b, predc):
                 fc = _cost(px, predc, info_p)
                 if fc <= f:
                     C, p, f, moved = Cc, pc, fc, True
                     pred, predc = predc, pred
-                    J, Jc = Jc, J
                     break
             alpha *= 0.5
         if moved:
+            _jacobian(lm, C, p, fu, fv, b, J)
             _normal_equations(px, pred, J, info_p, A, g)
         big = 0.0
         for i in range(6):
@@ -215,7 +267,6 @@ def refine(lm, px, C0, p0, fu, fv, cu, cv, b, info_p, max_iterations, step_tol, 
         if not moved or big < step_tol or prev - f <= cost_rtol * max(f, 1.0):
             break
         prev = f
-    _normal_equations(px, pred, J, info_p, A, g)
     return C, p, f, f0, info0, A.copy(), FITTED, it, chart_distance2(C0, p0, C, p, info0)
 
 
@@ -225,10 +276,7 @@ def cost_at(lm, px, C, p, fu, fv, cu, cv, b, info_p):
     n = lm.shape[0]
     f = 0.0
     for k in range(n):
-        r0, r1, r2 = lm[k, 0] - p[0], lm[k, 1] - p[1], lm[k, 2] - p[2]
-        x = C[0, 0] * r0 + C[0, 1] * r1 + C[0, 2] * r2
-        y = C[1, 0] * r0 + C[1, 1] * r1 + C[1, 2] * r2
-        z = C[2, 0] * r0 + C[2, 1] * r1 + C[2, 2] * r2
+        _, _, _, x, y, z = _camera_point(lm, k, C, p)
         if not z > 0.0:
             return math.inf
         e0 = px[k, 0] - (fu * x / z + cu)
