@@ -24,6 +24,7 @@ Perturbation chart as ``Estimate.covariance``: ``[delta p (world, m), psi (world
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -90,9 +91,17 @@ def pixel_covariance(camera: StereoCamera) -> np.ndarray:
 
 
 def pixel_information(camera: StereoCamera) -> np.ndarray:
-    """Sigma_p^-1 of :func:`pixel_covariance` in closed form (the u block is 2x2, v diagonal)."""
-    su2, sv2 = camera.sigma_u**2, camera.sigma_v**2
+    """Sigma_p^-1 of :func:`pixel_covariance` in closed form (the u block is 2x2, v diagonal);
+    a fresh copy of :func:`_pixel_information` (kept per noise model)."""
     rho = float(getattr(camera, "pixel_correlation", 0.0))
+    return _pixel_information(float(camera.sigma_u), float(camera.sigma_v), rho).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _pixel_information(sigma_u: float, sigma_v: float, rho: float) -> np.ndarray:
+    """:func:`pixel_information` of one noise model, built once (read by the kernels only: the
+    callers in this module never write to it)."""
+    su2, sv2 = sigma_u**2, sigma_v**2
     a = 1.0 / (su2 * (1.0 - rho * rho))
     return np.array(
         [
@@ -102,6 +111,12 @@ def pixel_information(camera: StereoCamera) -> np.ndarray:
             [0.0, 0.0, 0.0, 1.0 / sv2],
         ]
     )
+
+
+def _information_of(camera: StereoCamera) -> np.ndarray:
+    """The shared Sigma_p^-1 of ``camera``'s noise model (not to be written to)."""
+    rho = float(getattr(camera, "pixel_correlation", 0.0))
+    return _pixel_information(float(camera.sigma_u), float(camera.sigma_v), rho)
 
 
 def _camera_args(camera: StereoCamera) -> tuple[float, float, float, float, float]:
@@ -176,7 +191,7 @@ def refine(
     step-wise path (:func:`_refine_stepwise`), which gives the same fit."""
     m = np.ascontiguousarray(np.asarray(landmarks, dtype=float).reshape(-1, 3))
     px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 4))
-    info_p = pixel_information(camera)
+    info_p = _information_of(camera)
     C0 = np.ascontiguousarray(pose.C, dtype=float)
     p0 = np.ascontiguousarray(pose.position, dtype=float)
     code, C, p, f, f0, d2, info0, info_fit, restarted, second, cov, has_cov, Ctw, ptw = (

@@ -398,12 +398,21 @@ def assess_stereo(
     use = known & np.all(np.isfinite(px), axis=1)
     if len(outlier_ids):
         use &= ~np.isin(ids, np.asarray(outlier_ids))
-    bound = chi2_bound(max(4 * int(np.sum(use)) - 6, 0), config.consistency_level)
+    if use.all():  # the usual frame: no copies
+        lm_use, px_use = landmarks, px
+    else:
+        lm_use, px_use = landmarks[use], px[use]
+    bound = chi2_bound(max(4 * len(lm_use) - 6, 0), config.consistency_level)
     lr_bound = confidence_delta(config.consistency_level, POSE_PARAMETERS)
     fit = pixel_consistency.refine(
-        camera, landmarks[use], px[use], est.pose, restart_above=bound, delta=lr_bound
+        camera, lm_use, px_use, est.pose, restart_above=bound, delta=lr_bound
     )
     calib = None
+    calib_sigmas = (
+        config.calib_sigma_focal_px,
+        config.calib_sigma_principal_px,
+        config.calib_sigma_baseline_m,
+    )
     if fit.pose is None:
         est.chi2_dof = fit.dof
         est.chi2, est.consistent = math.inf, False
@@ -411,17 +420,8 @@ def assess_stereo(
         note = f"inconsistent with the noise model ({fit.reason})"
         est.reason = f"{est.reason}; {note}" if est.reason else note
     else:
-        calib = calibration_terms(
-            camera,
-            landmarks[use],
-            px[use],
-            fit.pose,
-            (
-                config.calib_sigma_focal_px,
-                config.calib_sigma_principal_px,
-                config.calib_sigma_baseline_m,
-            ),
-        )
+        if any(float(v) > 0 for v in calib_sigmas):  # else calibration_terms is None
+            calib = calibration_terms(camera, lm_use, px_use, fit.pose, calib_sigmas)
         apply_test(est, fit.chi2 - (calib[1] if calib else 0.0), fit.dof, config.consistency_level)
         est.pixel_lr = float(max(fit.likelihood_ratio, 0.0))
         est.pixel_twin_lr = float(fit.twin_lr)
@@ -433,7 +433,7 @@ def assess_stereo(
                 est.covariance = est.covariance + calib[0]
             if est.pixel_twin_lr <= lr_bound and math.isfinite(config.max_position_error_m):
                 # a second pose explains the pixels about as well: the covariance must hold it
-                Dt = twin_difference(camera, landmarks[use], px[use], fit.pose, est.pose)
+                Dt = twin_difference(camera, lm_use, px_use, fit.pose, est.pose)
                 if Dt is not None:
                     est.covariance = est.covariance + np.outer(Dt, Dt)
                     twin_covered = True
