@@ -503,8 +503,8 @@ def digest(out: str, frames: int = 400, seed: int = 0) -> str:
     """Every message the stereo node publishes over :func:`_digest_scenes` (two node set-ups per
     camera: defaults, and the opt-in trust limits ``max_position_error_m`` and confidence
     radius), as JSON: per input the certificate's key/values (timings ``*_ms`` left out) and the
-    SHA-256 of the serialised pose, estimate, odometry, path and marker messages. Two checkouts
-    publish the same numbers iff their files are equal (``--digest-compare``)."""
+    SHA-256 of the serialised pose, estimate and odometry messages. Two checkouts publish the
+    same numbers iff their files are equal (``--digest-compare``)."""
     import hashlib
     import json
     import tempfile
@@ -536,7 +536,6 @@ def digest(out: str, frames: int = 400, seed: int = 0) -> str:
             "conf_radius_max_rot_deg": 10.0,
             "publish_untrusted": True,
             "publish_estimate": True,
-            "visualization_period_s": 0.0,
             "path_length": 20,
         },
     }
@@ -594,12 +593,12 @@ def digest(out: str, frames: int = 400, seed: int = 0) -> str:
                     pub.publish = wrapped
 
                 f = node.frames
+                # path and markers are left out: published on a wall-clock schedule (and only
+                # once discovery matched their subscriber), so they differ run to run
                 for pub, name in (
                     (node.certificate_pub, "certificate"),
                     (node.pose_pub, "pose"),
                     (f.odometry_pub, "odometry"),
-                    (f.path_pub, "path"),
-                    (f.markers_pub, "markers"),
                 ):
                     capture(pub, name)
                 if f.estimate_pub is not None:
@@ -630,7 +629,7 @@ def digest_compare(a: str, b: str) -> str:
         if len(ra) != len(rb):
             diffs.append(f"{group}: {len(ra)} vs {len(rb)} inputs")
         for k, (x, y) in enumerate(zip(ra, rb)):
-            for key in sorted(set(x) | set(y)):
+            for key in sorted((set(x) | set(y)) - {"path", "markers"}):  # see digest()
                 if x.get(key) != y.get(key):
                     if isinstance(x.get(key), dict) and isinstance(y.get(key), dict):
                         for kk in sorted(set(x[key]) | set(y[key])):
