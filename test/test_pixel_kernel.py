@@ -384,3 +384,18 @@ def test_normal_equations_are_bitwise_the_dense_sum_also_with_an_infinite_jacobi
         assert np.array_equal(A, want_A, equal_nan=True)
         assert np.array_equal(g, want_g, equal_nan=True)
         assert np.isnan(A).any() == (value is not None)
+
+
+def test_pixel_information_is_a_fresh_copy_of_the_kept_one():
+    """``pixel_information`` hands out a copy: writing to it leaves the kept matrix (read by the
+    kernels) and the next answer as they were; another noise model gets its own."""
+    import dataclasses
+
+    first = pc.pixel_information(CAM)
+    first[0, 0] = -1.0
+    again = pc.pixel_information(CAM)
+    np.testing.assert_allclose(again @ pc.pixel_covariance(CAM), np.eye(4), atol=1e-12)
+    other = dataclasses.replace(CAM, sigma_u=2.0 * CAM.sigma_u, pixel_correlation=0.2)
+    np.testing.assert_allclose(
+        pc.pixel_information(other) @ pc.pixel_covariance(other), np.eye(4), atol=1e-12
+    )
