@@ -4,6 +4,11 @@
         --out tools/results/range_tls_study.json
     python tools/range_tls_study.py --sizes 4 5 --fractions 0 0.2 0.4 --trials 1 --domain \
         --out tools/results/range_tls_study_domain.json
+    python tools/range_tls_study.py --sizes 4 5 6 8 12 16 --fractions 0 0.1 0.2 0.3 0.4 \
+        --trials 1 --reuse tools/results/range_tls/*.json --out tools/results/range_tls_study.json
+
+(the last one copies the rows of the parts under tools/results/range_tls/ instead of solving the
+same instances again; without ``--reuse`` it solves every cell).
 
 For each number of anchors N and outlier fraction: random setups of the learning example (unit
 box, noise 1e-2, NLOS-like outliers +0.5..1.5 box), the local TLS solution from ground truth, the
@@ -67,7 +72,10 @@ def study(
     kkt: str = "faer",
     out: Path | None = None,
     domain: bool = False,
+    reuse: dict | None = None,
 ) -> list[dict]:
+    """Rows per (N, fraction, trial); ``reuse`` maps such keys (and ``domain``) to rows of an
+    earlier run of the same instance (same seed), which are copied instead of solved again."""
     import dataclasses
 
     from autotight_ros.constraints.templates import load_templates
@@ -80,11 +88,18 @@ def study(
     rows = []
     for n in sizes:
         lifter = RangeTLSLifter(n_anchors=n, box=1.0)
-        t0 = time.perf_counter()
-        mats = tset.apply(lifter, subset="all")
-        t_apply = time.perf_counter() - t0
+        mats, t_apply = None, 0.0
         for frac in fractions:
             for trial in range(trials):
+                key = (n, round(float(frac), 6), trial, bool(domain))
+                if reuse and key in reuse:
+                    rows.append(dict(reuse[key]))
+                    print(json.dumps(rows[-1]), flush=True)
+                    continue
+                if mats is None:
+                    t0 = time.perf_counter()
+                    mats = tset.apply(lifter, subset="all")
+                    t_apply = time.perf_counter() - t0
                 rng = np.random.default_rng(1000 * n + 100 * int(100 * frac) + trial)
 
                 def simulate(r, lf=lifter, fr=frac):
@@ -133,6 +148,21 @@ def _write(out: Path, rows: list, partial: bool) -> None:
     out.write_text(json.dumps({"command": cmd, "partial": partial, "rows": rows}, indent=1))
 
 
+def table(rows: list[dict]) -> str:
+    """Markdown table of study rows: one line per row, then cost-/rank-tight counts per N."""
+    out = [
+        "| N | outlier fraction | n_out | cost-tight | rank-tight | RDG | SVR | status | SDP s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: (r["n_anchors"], r["outlier_fraction"], r["trial"])):
+        out.append(
+            f"| {r['n_anchors']} | {100 * r['outlier_fraction']:.0f} % | {r['n_outliers']} | "
+            f"{'yes' if r['cost_tight'] else 'no'} | {'yes' if r['rank_tight'] else 'no'} | "
+            f"{r['rdg']:.2g} | {r['svr']:.3g} | {r['status']} | {r['t_sdp_s']:.1f} |"
+        )
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[4, 6, 8, 12, 16])
@@ -145,9 +175,28 @@ def main(argv=None) -> int:
         action="store_true",
         help="impose |x| <= R and its products with h +- theta_k (RangeTLSLifter.get_B_domain)",
     )
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--reuse",
+        type=Path,
+        nargs="*",
+        default=[],
+        help="JSON files of earlier runs: their rows of the same (N, fraction, trial, domain), "
+        "i.e. the same instance, are copied (marked reused_from) instead of solved again",
+    )
+    p.add_argument("--out", type=Path, help="JSON written after every row (required to solve)")
+    p.add_argument("--table", type=Path, help="print the markdown table of this JSON and exit")
     a = p.parse_args(argv)
-    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out, a.domain)
+    if a.table is not None:
+        print(table(json.loads(a.table.read_text())["rows"]))
+        return 0
+    if a.out is None:
+        p.error("--out is required")
+    reuse = {}
+    for f in a.reuse:
+        for r in json.loads(f.read_text())["rows"]:
+            key = (r["n_anchors"], round(r["outlier_fraction"], 6), r["trial"], r["domain"])
+            reuse[key] = {**r, "reused_from": r.get("reused_from", str(f))}
+    rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out, a.domain, reuse)
     _write(a.out, rows, partial=False)
     return 0
 
