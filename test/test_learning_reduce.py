@@ -106,3 +106,7 @@ def test_sufficient_subset_is_cost_tight_by_an_independent_sdp(case):
     assert _rdg(setup, []) > 10 * RDG_MAX
     for red in (exact, coarse):
         assert _rdg(setup, [mats[i] for i in red.sufficient("cost")]) <= RDG_MAX
+    # x_hat^T H x_hat = q_hat - d for the feasible x_hat: a dual cost above q_hat needs H < 0
+    full = exact.evaluations[len(mats)]
+    assert np.isfinite(full.h_min_eig)
+    assert full.rdg >= 0 or full.h_min_eig < 0

@@ -133,6 +133,8 @@ def study(
                         "svr": float(res.svr),
                         "status": res.status,
                         "t_apply_s": t_apply,
+                        "h_min_eig": float(res.h_min_eig),
+                        "x_hat_sq": float(setup.x_hat @ setup.x_hat),
                         "t_sdp_s": time.perf_counter() - t0,
                     }
                 )
@@ -163,6 +165,27 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def grid(rows: list[dict]) -> str:
+    """Markdown grid N x outlier fraction, each cell 'cost-tight / rank-tight (RDG)' per trial."""
+    ns = sorted({r["n_anchors"] for r in rows})
+    fs = sorted({r["outlier_fraction"] for r in rows})
+    yn = {True: "yes", False: "no"}
+    out = ["| N | " + " | ".join(f"{100 * f:.0f} %" for f in fs) + " |"]
+    out.append("|---" * (len(fs) + 1) + "|")
+    for n in ns:
+        cells = []
+        for f in fs:
+            rs = [r for r in rows if r["n_anchors"] == n and r["outlier_fraction"] == f]
+            cells.append(
+                ", ".join(
+                    f"{yn[r['cost_tight']]} / {yn[r['rank_tight']]} ({r['rdg']:.1e})" for r in rs
+                )
+                or "-"
+            )
+        out.append(f"| {n} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[4, 6, 8, 12, 16])
@@ -187,7 +210,8 @@ def main(argv=None) -> int:
     p.add_argument("--table", type=Path, help="print the markdown table of this JSON and exit")
     a = p.parse_args(argv)
     if a.table is not None:
-        print(table(json.loads(a.table.read_text())["rows"]))
+        rows = json.loads(a.table.read_text())["rows"]
+        print(grid(rows) + "\n\n" + table(rows))
         return 0
     if a.out is None:
         p.error("--out is required")

@@ -104,6 +104,10 @@ class TightnessResult:
     status: str
     solve_ms: float
     eigenvalues: list = field(default_factory=list)  # largest eigenvalues of X*, descending
+    #: smallest eigenvalue of the certificate H = Q - d A0 + sum lam_i A_i. For the feasible x_hat,
+    #: x_hat^T H x_hat = q_hat - d, so a dual cost d above q_hat (RDG < 0) forces h_min_eig < 0:
+    #: the dual point is infeasible by that much (a solver accuracy limit, not a valid bound).
+    h_min_eig: float = float("nan")
 
     def is_tight(self, target: str = "rank") -> bool:
         """Cost-tight, and for ``target="rank"`` also rank-tight. A rank-one X* alone is not
@@ -176,6 +180,9 @@ def check_tightness(
         status=res.status,
         solve_ms=float(res.solve_ms),
         eigenvalues=[float(v) for v in ev],
+        h_min_eig=float(np.linalg.eigvalsh(as_dense(res.H))[0])
+        if res.H is not None
+        else float("nan"),
     )
 
 
