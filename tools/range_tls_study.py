@@ -218,7 +218,12 @@ def main(argv=None) -> int:
     reuse = {}
     for f in a.reuse:
         for r in json.loads(f.read_text())["rows"]:
-            key = (r["n_anchors"], round(r["outlier_fraction"], 6), r["trial"], r["domain"])
+            key = (
+                r["n_anchors"],
+                round(r["outlier_fraction"], 6),
+                r["trial"],
+                r.get("domain", False),
+            )
             reuse[key] = {**r, "reused_from": r.get("reused_from", str(f))}
     rows = study(a.sizes, a.fractions, a.trials, a.templates, a.kkt, a.out, a.domain, reuse)
     _write(a.out, rows, partial=False)
