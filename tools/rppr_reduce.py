@@ -1,8 +1,9 @@
 """Sufficient subset (paper 000 V-D, eq 25 + bisection) of the robust registration problems' learned
 set on the example of ``autotight-learn rppr|rplr --seed S``, with the time of every solve.
 
-    python tools/rppr_reduce.py --problem rplr --seed 1 --out tools/results/rppr_learning/rplr_reduce.json
-    python tools/rppr_reduce.py --problem rppr --seed 0 --out tools/results/rppr_learning/rppr_reduce.json
+    python tools/rppr_reduce.py --problem rplr --seed 1 --resolution 100 \
+        --out tools/results/rppr_learning/rplr_reduce.json
+    python tools/rppr_reduce.py --problem rppr --seed 0 --out DIR/rppr_reduce.json
 
 The templates are the six groups of table III learned on a two-match lifter without SDP solves
 (``rppr_learning_phase.robust_templates``: the same templates as ``autotight-learn``'s, since rPPR

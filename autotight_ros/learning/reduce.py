@@ -2,8 +2,9 @@
 
 Eq 25: ``min ||lambda||_1  s.t.  H(rho, lambda) >= 0,  H(rho, lambda) x_hat = 0`` with
 ``H = Q + rho A0 + sum lambda_i A_i``, solved with Clarabel (assembled directly, no modelling
-layer) at a loose relative gap (VI-A: 1e-1, the output only orders the constraints). Q and every A_i are scaled to unit
-Frobenius norm first so the ordering does not depend on how a constraint happens to be scaled.
+layer) at a loose relative gap (VI-A: 1e-1, the output only orders the constraints). Q and
+every A_i are scaled to unit Frobenius norm first so the ordering does not depend on how a
+constraint happens to be scaled.
 Constraints are then added in order of decreasing ``|lambda_i|`` and a bisection on their number
 finds the smallest prefix that is cost-tight (and, separately, rank-tight).
 """
