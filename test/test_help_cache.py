@@ -57,3 +57,15 @@ def test_cached_help_imports_no_node(cache):
     assert runs[0].stdout.split("HEAVY")[0] == runs[1].stdout.split("HEAVY")[0]
     assert "'rclpy'" in runs[0].stdout.split("HEAVY")[1]  # first: the node module answered
     assert runs[1].stdout.split("HEAVY")[1].strip() == "[]"  # then: the cache alone
+
+
+def test_write_help_cache_only_missing_keeps_entries(cache):
+    """The demo's call after its replays: missing entries are written by the nodes' own --help,
+    an existing entry of these sources is left as it is."""
+    kept = entry.help_cache_path("stereo_localizer")
+    kept.write_text("kept\n")
+    entry.write_help_cache(only_missing=True)
+    assert kept.read_text() == "kept\n"
+    for name in sorted(set(entry.NODE_MODULES) - {"stereo_localizer"}):
+        text = entry.help_cache_path(name).read_text()
+        assert text.startswith(f"usage: ros2 run autotight_ros {name} ")

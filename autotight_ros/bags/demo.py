@@ -100,6 +100,9 @@ def _run(args, out: Path, t0: float, compiling: Background | None) -> int:
         return 1
     table = markdown(rows)
     (out / "results.md").write_text(table)
+    from autotight_ros.nodes.entry import write_help_cache
+
+    write_help_cache(only_missing=True)  # a first run's nodes answer --help from the cache
     print(table)
     print(
         f"outputs: {out / 'sim.mcap'}, {out / 'results.md'}, and per node {out / 'stereo'}/ and "

@@ -259,12 +259,15 @@ def node_executor(node):
     return executor
 
 
-def write_help_cache() -> None:
-    """Each node's own ``--help`` text into the help cache."""
+def write_help_cache(only_missing: bool = False) -> None:
+    """Each node's own ``--help`` text into the help cache (``only_missing``: the nodes without
+    a valid entry; the demo calls it after its replays, whose node modules are imported)."""
     import contextlib
     import io
 
-    for module in NODE_MODULES.values():
+    for name, module in NODE_MODULES.items():
+        if only_missing and help_cache_path(name).is_file():
+            continue
         with contextlib.redirect_stdout(io.StringIO()):
             importlib.import_module(module).main(["--help"])
 
