@@ -13,6 +13,8 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +79,89 @@ def bench(n: int = 300, n_anchors: int = 8, seed: int = 0) -> dict:
         }
     del rng
     return res
+
+
+#: rows of ``make bench`` (``ro_robust_latency_ms``): window set (NLOS ranges per window) ->
+#: {row: localizer}; the rows of one set are timed interleaved on the same windows
+SUITE_CASES: dict[tuple[int, int], dict[str, str]] = {
+    (0, 0): {
+        "ours_plain_clean": "plain",
+        "ours_robust_clean": "robust",
+        "ours_height_clean": "height",
+    },
+    (1, 2): {"ours_plain_nlos_1_2": "plain", "ours_robust_nlos_1_2": "robust"},
+}
+SUITE_ANCHORS = 8
+
+
+@dataclass
+class RobustInstance:
+    """One window of :func:`_windows` with its localizers (built once, as a node keeps them)."""
+
+    ids: np.ndarray
+    ranges: np.ndarray
+    sigmas: np.ndarray
+    position_gt: np.ndarray
+    localizers: dict = field(default_factory=dict)
+
+
+def suite_instances(seed: int, n: int, outliers: tuple[int, int]) -> list[RobustInstance]:
+    """``n`` windows of 8 anchors (``outliers`` NLOS ranges each) and their localizers."""
+    from autotight_ros.estimators import EstimatorConfig, RangeLocalizer
+    from autotight_ros.estimators.range_robust import RobustRangeConfig, RobustRangeLocalizer
+    from autotight_ros.types import PointMap
+
+    ids = np.arange(SUITE_ANCHORS)
+    out = []
+    for A, r, s, x in _windows(np.random.default_rng(seed), n, SUITE_ANCHORS, outliers):
+        base = RangeLocalizer(PointMap(ids=ids, points=A), EstimatorConfig())
+        height = RobustRangeConfig(tag_height_m=float(x[2]), tag_height_sigma_m=0.05)
+        locs = {
+            "plain": base,
+            "robust": RobustRangeLocalizer(base),
+            "height": RobustRangeLocalizer(base, height),
+        }
+        out.append(RobustInstance(ids, r, s, x, locs))
+    return out
+
+
+def _solve(kind: str) -> Callable[[RobustInstance], object]:
+    def solve(inst: RobustInstance):
+        est = inst.localizers[kind].localize(inst.ids, inst.ranges, sigmas=inst.sigmas)
+        if est.position is None:
+            raise RuntimeError(f"no fix: {est.status}: {est.reason}")
+        return est
+
+    return solve
+
+
+def suite_case(cfg, log=print) -> dict:
+    """``ro_robust_latency_ms.<row>`` of ``make bench``: p50/p95 [ms], median position error,
+    certified and trusted shares of the plain fix, the robust fix (clean windows and windows
+    with 1-2 NLOS ranges) and the declared-height fix, 8 anchors."""
+    from .cases import measure_all, position_error
+
+    out: dict = {}
+    for j, (outl, rows) in enumerate(SUITE_CASES.items()):
+        log(f"range robust fix, {SUITE_ANCHORS} anchors, {outl} NLOS, {cfg.range_instances} win.")
+        insts = suite_instances(cfg.seed + 1000 + j, cfg.range_instances, outl)
+        facs = {name: (lambda kind=kind: _solve(kind)) for name, kind in rows.items()}
+        res = measure_all(facs, insts, cfg.range_plan, position_error, log)
+        for name, kind in rows.items():
+            entry = res[name]
+            if isinstance(entry, dict) and "p50" in entry:
+                solve = _solve(kind)
+                trusted = []
+                for inst in insts:
+                    try:
+                        trusted.append(bool(solve(inst).trusted))
+                    except RuntimeError:
+                        trusted.append(False)
+                entry["trusted_frac"] = float(np.mean(trusted))
+                entry["n_anchors"] = SUITE_ANCHORS
+                entry["nlos_ranges"] = list(outl)
+            out[name] = entry
+    return out
 
 
 def main(argv=None) -> int:

@@ -11,6 +11,7 @@ CERTIFIED = ("ours_local_certify", "ours_sdp")
 NODE_GOAL_HZ = 1000.0  # certified poses/s of one stereo node
 
 SCALING_MAX_RATIO = 2.0
+ROBUST_GOAL_MS = 1.0  # robust certified range fix p50 at 8 anchors
 
 
 def _p50(entry) -> float | None:
@@ -102,6 +103,15 @@ def evaluate_goals(results: dict) -> list[dict]:
         0.5,
         True,
     )
+    rr = results.get("ro_robust_latency_ms", {})
+    rob = None if is_missing(rr) else _p50(rr.get("ours_robust_nlos_1_2"))
+    row(
+        f"robust range fix p50 <= {ROBUST_GOAL_MS:g} ms, {RANGE_HEADLINE_ANCHORS} anchors, 1-2 "
+        f"NLOS ranges (measured p50 / {ROBUST_GOAL_MS:g} ms)",
+        rob / ROBUST_GOAL_MS if rob else None,
+        1.0,
+        True,
+    )
     hz = results.get("node_throughput_hz")
     row(
         f"node throughput >= {NODE_GOAL_HZ:g} certified poses/s (measured Hz / {NODE_GOAL_HZ:g})",
@@ -190,6 +200,33 @@ def markdown(results: dict) -> str:
                 else f"{_fmt(c['p50'])} / {_fmt(c['p95'])}, {_fmt(c.get('err_pos_m'), 4)}"
             )
         out.append(f"| {s} | " + " | ".join(cells) + " |")
+    rr = results.get("ro_robust_latency_ms", {})
+    if rr:
+        out += [
+            "",
+            "## Range-only robust fix per window (8 anchors; clean windows and 1-2 NLOS ranges "
+            "of +0.5..2 m; `RangeLocalizer`, `RobustRangeLocalizer`, declared tag height)",
+            "",
+        ]
+        if is_missing(rr):
+            out.append(f"missing: {rr['missing']}")
+        else:
+            out += [
+                "| case | p50 [ms] | p95 [ms] | median pos. error [m] | certified | trusted | "
+                "failed |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for name, e in rr.items():
+                if is_missing(e):
+                    out.append(f"| {name} | missing: {e['missing']} | | | | | |")
+                    continue
+                cert, tr = e.get("certified_frac"), e.get("trusted_frac")
+                out.append(
+                    f"| {name} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | "
+                    f"{_fmt(e.get('err_pos_m'), 4)} | "
+                    f"{'—' if cert is None else f'{100 * cert:.0f} %'} | "
+                    f"{'—' if tr is None else f'{100 * tr:.0f} %'} | {e.get('n_failed', 0)} |"
+                )
     out += ["", "## Learning: seconds per shipped template", ""]
     ls = results.get("learning_s", {})
     if is_missing(ls):

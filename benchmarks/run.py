@@ -1,7 +1,7 @@
 """Benchmark suite: ``python -m benchmarks.run --out DIR [--quick]``.
 
 Writes ``DIR/latest.json`` (keys ``wahba_latency_ms``, ``wahba_scaling_ms``, ``ro_latency_ms``,
-``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``node_overload``, ``detector_latency_ms``,
+``ro_robust_latency_ms``, ``learning_s``, ``node_throughput_hz``, ``node_latency_ms``, ``node_overload``, ``detector_latency_ms``,
 ``cold_start``, ``machine``) and ``DIR/latest.md``. A peer that cannot run here is recorded as
 ``{"missing": reason}``. Exit status 1 when the suite itself broke (a case raised, an available
 solver failed on every instance, an error is not finite, or one of our own entries -- ``ours_*``,
@@ -20,7 +20,7 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from . import machine
+from . import machine, range_robust
 from .cases import is_missing, missing
 from .cold_start import cold_start
 from .config import SuiteConfig
@@ -33,6 +33,7 @@ RESULT_KEYS = (
     "wahba_latency_ms",
     "wahba_scaling_ms",
     "ro_latency_ms",
+    "ro_robust_latency_ms",
     "learning_s",
     "node_throughput_hz",
     "node_latency_ms",
@@ -133,6 +134,9 @@ def run_suite(
     )
     results["ro_latency_ms"] = _guard(
         "range_latency", lambda: range_latency(cfg, log), problems, log
+    )
+    results["ro_robust_latency_ms"] = _guard(
+        "range_robust_latency", lambda: range_robust.suite_case(cfg, log), problems, log
     )
     results["learning_s"] = _guard("learning", lambda: learning_seconds(log=log), problems, log)
     node = _guard("node", lambda: _node_case(cfg, log), problems, log)

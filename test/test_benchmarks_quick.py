@@ -40,6 +40,7 @@ def test_tiny_run_writes_exactly_the_issue_keys(tiny_run):
     assert set(data["wahba_latency_ms"]) >= set(PEERS) | {"ours_local_certify", "ours_sdp"}
     assert set(data["wahba_scaling_ms"]) == {"5", "20"}
     assert set(data["ro_latency_ms"]) >= set(RANGE_PEERS) | set(RANGE_FASTEST_OF)
+    assert "p50" in data["ro_robust_latency_ms"]["ours_robust_nlos_1_2"]
     ls = data["ro_latency_ms"]["least_squares"]  # the faster scipy form
     assert ls["form"] in RANGE_FASTEST_OF["least_squares"]
     assert ls["p50"] == data["ro_latency_ms"][ls["form"]]["p50"]
@@ -91,6 +92,27 @@ def test_every_reported_number_is_finite(tiny_run):
     for name in ("ours_local_certify", "ours_sdp"):
         assert "missing" not in results["wahba_latency_ms"][name]
         assert "missing" not in results["ro_latency_ms"][name]
+
+
+def test_robust_range_rows_in_the_report():
+    """The robust fix beside the plain one (8 anchors, clean and 1-2 NLOS windows): every row
+    measured, finite, accurate on clean windows, and written into latest.md with its goal."""
+    from benchmarks.range_robust import SUITE_CASES, suite_case
+    from benchmarks.report import markdown
+
+    res = suite_case(SuiteConfig.tiny(), log=lambda _msg: None)
+    names = {n for rows in SUITE_CASES.values() for n in rows}
+    assert set(res) == names
+    for name, e in res.items():
+        assert "missing" not in e, (name, e)
+        assert 0 < e["p50"] <= e["p95"] and math.isfinite(e["err_pos_m"]), (name, e)
+        assert 0.0 <= e["trusted_frac"] <= e["certified_frac"] <= 1.0, (name, e)
+        assert e["n_anchors"] == 8
+    assert res["ours_robust_clean"]["err_pos_m"] < 0.3
+    md = markdown({"ro_robust_latency_ms": res})
+    for name in names:
+        assert f"| {name} | " in md
+    assert "robust range fix p50 <= 1 ms" in md
 
 
 def test_peers_recover_the_pose_at_low_noise():

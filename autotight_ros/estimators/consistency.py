@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.stats import chi2 as _chi2
@@ -94,12 +95,12 @@ def apply_test(
     if chi2_value is None or not math.isfinite(chi2_value) or not math.isfinite(bound):
         estimate.chi2 = math.nan if chi2_value is None else float(chi2_value)
         estimate.chi2_bound, estimate.consistent = math.inf, None
-        _note(estimate, f"{UNTESTABLE_NOTE}: not trusted")
+        add_note(estimate, f"{UNTESTABLE_NOTE}: not trusted")
         return estimate
     estimate.chi2, estimate.chi2_bound = float(chi2_value), bound
     estimate.consistent = bool(chi2_value <= bound)
     if not estimate.consistent:
-        _note(
+        add_note(
             estimate,
             f"{INCONSISTENT_NOTE} (chi2 {chi2_value:.4g} > {bound:.4g}, dof {dof}, "
             f"level {level:g})",
@@ -131,60 +132,98 @@ def check_range(
         if estimate.consistent:
             worst = range_leave_one_out(meas, estimate.position, level)
             if worst is not None:
-                k, t2, bound = worst
-                estimate.consistent = False
-                ids = meas.ids
-                name = int(np.asarray(ids).reshape(-1)[k]) if ids is not None else k
-                _note(
-                    estimate,
-                    f"{INCONSISTENT_NOTE}: {LOO_NOTE} (anchor {name}: deleted "
-                    f"residual^2 {t2:.3g} > {bound:.3g}, level {level:g} over {len(meas)} "
-                    "anchors)",
-                )
+                note_leave_one_out(estimate, worst, meas.ids, level, len(meas))
     return estimate
 
 
 #: reason of a range (or tag) that the rest of the measurements do not predict
 LOO_NOTE = "leave-one-out"
+#: leverage h_kk above which the other anchors do not determine the fix along range k
+LEVERAGE_MAX = 1.0 - 1e-9
 
 
-def range_leave_one_out(
-    meas: RangeMeasurements, position: np.ndarray, level: float = DEFAULT_CONSISTENCY_LEVEL
-) -> tuple[int, float, float] | None:
-    """(index, t^2, bound) of the worst anchor whose range the other anchors do not predict, or
-    None. At the fix x (linearised there: whitened Jacobian J with rows g_k^T / sigma_k, g_k the
-    unit vector from a_k to x, whitened residual e) the externally studentised deleted residual
-    of anchor k is ``t_k^2 = e_k^2 / (1 - h_kk)``, h the hat matrix ``J (J^T J)^-1 J^T`` (exact
-    for a linear model: the range minus its prediction by the fix of the other anchors, over
-    that prediction's variance ``sigma_k^2 + g_k^T S_-k g_k``); above the chi-square(1) quantile
-    at ``1 - (1 - level) / N`` (Bonferroni over the N anchors) it fails. Needs at least 4 other
-    anchors (with 3 the others fix the position exactly and the test is the chi-square test
-    itself) and known sigmas."""
-    if meas.sigmas is None:
-        return None
-    A = np.asarray(meas.anchors, float).reshape(-1, 3)
-    r = np.asarray(meas.ranges, float).reshape(-1)
-    s = np.asarray(meas.sigmas, float).reshape(-1)
+class LooFailure(NamedTuple):
+    """The worst anchor of :func:`leave_one_out`: index, t^2 (inf when not testable), bound."""
+
+    index: int
+    t2: float
+    bound: float
+
+
+def leave_one_out(
+    anchors, ranges, sigmas, position, level: float = DEFAULT_CONSISTENCY_LEVEL, dim: int = 3
+) -> LooFailure | None:
+    """The leave-one-anchor-out test of a range fix in ``dim`` unknowns (3: the position; 2:
+    the horizontal position at a declared tag height, whose z is fixed), or None when it passes
+    or does not apply (fewer than ``dim + 2`` ranges: with ``dim + 1`` the others fix the
+    position exactly and the test is the chi-square test itself).
+
+    At the fix x (linearised there: whitened Jacobian J with rows g_k^T / sigma_k, g_k the
+    first ``dim`` entries of the unit vector from a_k to x, whitened residual e) the externally
+    studentised deleted residual of anchor k is ``t_k^2 = e_k^2 / (1 - h_kk)``, h the hat matrix
+    ``J (J^T J)^-1 J^T`` (exact for a linear model: the range minus its prediction by the fix of
+    the other anchors, over that prediction's variance ``sigma_k^2 + g_k^T S_-k g_k``); above the
+    chi-square(1) quantile at ``1 - (1 - level) / N`` (Bonferroni over the N anchors) it fails.
+
+    Not testable is a failure (t^2 = inf): a leverage ``h_kk >= LEVERAGE_MAX`` (the other anchors
+    do not fix the position along range k, so an error of that range moves the fix unseen by
+    every test), a singular J^T J, or a fix at an anchor. ``sigmas`` are the residuals' stds
+    (the effective ones of a height fix)."""
+    A = np.asarray(anchors, float).reshape(-1, 3)
+    r = np.asarray(ranges, float).reshape(-1)
+    s = np.asarray(sigmas, float).reshape(-1)
     n = len(r)
-    if n < 5 or len(s) != n or not (np.all(np.isfinite(s)) and np.all(s > 0)):
+    if n < dim + 2 or len(s) != n or not (np.all(np.isfinite(s)) and np.all(s > 0)):
         return None
+    bound = chi2_bound(1, 1.0 - (1.0 - level) / n)
     x = np.asarray(position, float).reshape(3)
     d = x[None, :] - A
     rho = np.linalg.norm(d, axis=1)
     if not (np.all(np.isfinite(rho)) and np.all(rho > 0)):
-        return None
-    J = d / (rho * s)[:, None]
+        return LooFailure(int(np.argmin(np.where(np.isfinite(rho), rho, -1.0))), math.inf, bound)
+    J = (d / (rho * s)[:, None])[:, :dim]
     e = (r - rho) / s
     try:
         h = np.einsum("ki,ij,kj->k", J, np.linalg.inv(J.T @ J), J)
     except np.linalg.LinAlgError:
-        return None
-    ok = h < 1.0 - 1e-9
-    t2 = np.where(ok, e * e / np.where(ok, 1.0 - h, 1.0), 0.0)
+        return LooFailure(0, math.inf, bound)
+    ok = h < LEVERAGE_MAX
+    if not np.all(ok):
+        return LooFailure(int(np.argmin(ok)), math.inf, bound)
+    t2 = e * e / (1.0 - h)
     k = int(np.argmax(t2))
-    bound = chi2_bound(1, 1.0 - (1.0 - level) / n)
-    return (k, float(t2[k]), bound) if t2[k] > bound else None
+    return LooFailure(k, float(t2[k]), bound) if t2[k] > bound else None
 
 
-def _note(estimate: Estimate, note: str) -> None:
+def range_leave_one_out(
+    meas: RangeMeasurements, position: np.ndarray, level: float = DEFAULT_CONSISTENCY_LEVEL
+) -> LooFailure | None:
+    """:func:`leave_one_out` of a 3-D fix (needs at least 4 other anchors and known sigmas)."""
+    if meas.sigmas is None:
+        return None
+    return leave_one_out(meas.anchors, meas.ranges, meas.sigmas, position, level, 3)
+
+
+def note_leave_one_out(
+    estimate: Estimate, fail: LooFailure, ids, level: float, n: int, context: str = ""
+) -> None:
+    """Mark ``estimate`` inconsistent (not trusted) for ``fail`` and name the anchor."""
+    k, t2, bound = fail
+    name = int(np.asarray(ids).reshape(-1)[k]) if ids is not None else k
+    estimate.consistent = False
+    if math.isinf(t2):
+        text = (
+            f"{LOO_NOTE} not testable (anchor {name}: the other anchors do not fix the "
+            f"position along its range{context}); not trusted"
+        )
+    else:
+        text = (
+            f"{INCONSISTENT_NOTE}: {LOO_NOTE} (anchor {name}: deleted residual^2 {t2:.3g} > "
+            f"{bound:.3g}, level {level:g} over {n} anchors{context})"
+        )
+    add_note(estimate, text)
+
+
+def add_note(estimate: Estimate, note: str) -> None:
+    """Append ``note`` to ``estimate.reason`` ("; "-separated)."""
     estimate.reason = f"{estimate.reason}; {note}" if estimate.reason else note

@@ -17,6 +17,14 @@ from autotight_ros.estimators.trust import gap_rel_cost
 from autotight_ros.types import Estimate, PointMap, RangeMeasurements, Status
 
 
+def first_of_each(ids: np.ndarray) -> np.ndarray:
+    """Mask of the first occurrence of each id (a later duplicate anchor is dropped)."""
+    _, first = np.unique(ids, return_index=True)
+    mask = np.zeros(len(ids), dtype=bool)
+    mask[first] = True
+    return mask
+
+
 class RangeLocalizer:
     def __init__(
         self,
@@ -58,8 +66,7 @@ class RangeLocalizer:
         nonpos = keep & ~(r > 0)
         drops["non-positive range"] += int(nonpos.sum())
         keep &= ~nonpos
-        _, first = np.unique(ids, return_index=True)
-        dup = keep & ~np.isin(np.arange(len(ids)), first)
+        dup = keep & ~first_of_each(ids)
         drops["duplicate anchor"] += int(dup.sum())
         keep &= ~dup
         drops = Counter({k: v for k, v in drops.items() if v})

@@ -38,11 +38,18 @@ import numpy as np
 from autotight_ros.constraints.check import checked_constraints
 from autotight_ros.constraints.factory import make_provider
 from autotight_ros.estimators.config import EstimatorConfig
-from autotight_ros.estimators.consistency import apply_test, chi2_bound
+from autotight_ros.estimators.consistency import (
+    add_note,
+    apply_test,
+    chi2_bound,
+    leave_one_out,
+    note_leave_one_out,
+)
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
 from autotight_ros.estimators.range import RangeLocalizer
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
-from autotight_ros.kernels.range_newton import gauss_newton_horizontal, newton_range_2d
+from autotight_ros.kernels.range_consensus import levenberg_marquardt
+from autotight_ros.local.q_solvers import levenberg_marquardt_range_q
 from autotight_ros.problems.base import CostRoundoff
 from autotight_ros.problems.range_only import (
     RangeConditioning,
@@ -53,7 +60,6 @@ from autotight_ros.types import Estimate, InvalidMeasurement, RangeMeasurements,
 
 #: a d = 2 fix needs three ranges (two unknowns, one chi-square dof)
 MIN_RANGES = 3
-_NEWTON_ITER = 50
 
 
 @dataclass(frozen=True)
@@ -89,10 +95,9 @@ def _lift(p: np.ndarray) -> np.ndarray:
 
 
 def newton_2d(Q: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """The local solve of the d = 2 problem (``kernels.range_newton.newton_range_2d``)."""
-    q = np.ascontiguousarray(Q, dtype=np.float64)
-    p = np.ascontiguousarray(start, dtype=np.float64).reshape(2)
-    return newton_range_2d(q, p, _NEWTON_ITER)
+    """The local solve of the d = 2 problem: the range-only Newton / Levenberg-Marquardt of
+    d = 3 (``local.q_solvers.levenberg_marquardt_range_q``) on theta = p (2,)."""
+    return levenberg_marquardt_range_q(Q, np.asarray(start, float).reshape(2))[0]
 
 
 class _HeightAdapter:
@@ -235,7 +240,7 @@ class HeightRangeEstimator:
         )
         pos = np.asarray(est.position, float)
         est.covariance = height_covariance(a, sig, pos, sh)
-        _note(est, f"tag height declared: z = {z0:g} m (sigma {sh:g} m), d = 2 fix")
+        add_note(est, f"tag height declared: z = {z0:g} m (sigma {sh:g} m), d = 2 fix")
         if est.ok:
             self._check_twin(est, prob, pc, float(res.cost), s, c, z0)
         return est
@@ -253,7 +258,7 @@ class HeightRangeEstimator:
         if delta <= thr.ambiguity_chi2:
             t3 = [s * twin[0] + c[0], s * twin[1] + c[1], z0]
             est.status, est.certified = Status.NOT_CERTIFIED, False
-            _note(
+            add_note(
                 est,
                 f"line ambiguity: {np.round(t3, 3).tolist()} (mirror through the anchors' "
                 f"horizontal line) fits within delta chi2 {delta:.3g} <= {thr.ambiguity_chi2:g}",
@@ -285,18 +290,22 @@ def height_covariance(anchors, sigmas, position, sigma_h: float) -> np.ndarray |
 
 
 def fit_horizontal(anchors, ranges, sigmas, z0: float, start, iterations: int = 20):
-    """Gauss-Newton of ``sum_k ((r_k - |a_k - (p, z0)|) / sigma_k)^2`` over p from ``start``
-    (``kernels.range_newton.gauss_newton_horizontal``); returns (position (3,), chi2)."""
+    """Levenberg-Marquardt of ``sum_k ((r_k - |a_k - (p, z0)|) / sigma_k)^2`` over p from
+    ``start`` (the consensus fit ``kernels.range_consensus.levenberg_marquardt`` in d = 2, z
+    held at z0); returns (position (3,), chi2)."""
     a, r, s = (np.ascontiguousarray(v, dtype=np.float64) for v in (anchors, ranges, sigmas))
-    st = np.ascontiguousarray(np.asarray(start, float).reshape(-1)[:2])
-    x, chi2 = gauss_newton_horizontal(a, r, s, float(z0), st, int(iterations))
+    x0 = np.empty(3)
+    x0[:2] = np.asarray(start, float).reshape(-1)[:2]
+    x0[2] = float(z0)
+    x, chi2 = levenberg_marquardt(a, r, 1.0 / (s * s), x0, int(iterations), 2)
     return x, float(chi2)
 
 
 def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, level: float):
     """Chi-square test of a height fix on N - 2 dof with the effective sigmas
-    (:func:`effective_sigmas`), then the leave-one-out test: each range against the fit of
-    the others, linearised at the fix (needs >= 3 others), Bonferroni over the N ranges."""
+    (:func:`effective_sigmas`), then the leave-one-out test in d = 2
+    (``consistency.leave_one_out``: each range against the fit of the others, linearised at the
+    fix, needs >= 3 others, Bonferroni over the N ranges)."""
     if not est.ok or est.position is None or meas.sigmas is None:
         return est
     a = np.asarray(meas.anchors, float)
@@ -305,27 +314,10 @@ def check_height_fix(est: Estimate, meas: RangeMeasurements, sigma_h: float, lev
     se = effective_sigmas(r, meas.sigmas, x[2] - a[:, 2], sigma_h)
     e = (r - np.linalg.norm(x[None] - a, axis=1)) / se
     apply_test(est, float(e @ e), len(r) - 2, level)
-    if not est.consistent or len(r) - 1 < 3:
-        return est
-    # externally studentised deleted residuals t_k^2 = e_k^2 / (1 - h_kk) of the linearised
-    # model (the d = 2 form of ``consistency.range_leave_one_out``)
-    d = np.maximum(np.linalg.norm(x[None] - a, axis=1), 1e-12)
-    J = ((x[None] - a) / d[:, None])[:, :2] / se[:, None]
-    try:
-        hat = np.einsum("ij,jk,ik->i", J, np.linalg.inv(J.T @ J), J)
-    except np.linalg.LinAlgError:
-        return est
-    t2 = e * e / np.maximum(1.0 - hat, 1e-12)
-    bound = chi2_bound(1, 1.0 - (1.0 - level) / len(r))
-    k = int(np.argmax(t2))
-    if t2[k] > bound:
-        ids = np.arange(len(r)) if meas.ids is None else np.asarray(meas.ids).reshape(-1)
-        est.consistent = False
-        _note(
-            est,
-            f"inconsistent: leave-one-out (anchor {int(ids[k])}: deleted residual^2 "
-            f"{t2[k]:.3g} > {bound:.3g} with the declared height)",
-        )
+    if est.consistent:
+        fail = leave_one_out(a, r, se, x, level, dim=2)
+        if fail is not None:
+            note_leave_one_out(est, fail, meas.ids, level, len(r), ", declared tag height")
     return est
 
 
@@ -371,10 +363,6 @@ def leave_one_out_shift_height(anchors, ranges, sigmas, position, nlos_only: boo
         if dk > best:
             best, kb = dk, k
     return best, kb
-
-
-def _note(est: Estimate, text: str) -> None:
-    est.reason = f"{est.reason}; {text}" if est.reason else text
 
 
 class HeightRangeLocalizer(RangeLocalizer):

@@ -42,8 +42,9 @@ import numpy as np
 
 from autotight_ros.estimators import trust
 from autotight_ros.estimators.ambiguity import mirror_through_plane
+from autotight_ros.estimators.consistency import add_note as _note
 from autotight_ros.estimators.consistency import chi2_bound
-from autotight_ros.estimators.range import RangeLocalizer
+from autotight_ros.estimators.range import RangeLocalizer, first_of_each
 from autotight_ros.estimators.range_height import (
     HeightRangeLocalizer,
     TagHeight,
@@ -51,10 +52,10 @@ from autotight_ros.estimators.range_height import (
     fit_horizontal,
     height_ambiguity,
     leave_one_out_shift_height,
+    newton_2d,
 )
 from autotight_ros.kernels.range_consensus import fit_masks as _fit_masks
 from autotight_ros.kernels.range_consensus import levenberg_marquardt
-from autotight_ros.kernels.range_newton import newton_range_2d
 from autotight_ros.types import Estimate, Status
 
 ROBUST_TLS = "tls-certified"
@@ -143,9 +144,9 @@ def warm_up() -> float:
     r = np.linalg.norm(a - np.array([1.0, 1.0, 1.0]), axis=1)
     fit_subsets(a, r, np.full(5, 0.1), np.ones((2, 5), dtype=bool), np.zeros(3))
     # the kernels of a declared tag height (estimators/range_height.py): d = 2 Newton and the
-    # horizontal Gauss-Newton of its leave-one-out fits
+    # horizontal fits of its leave-one-out tests
     fit_horizontal(a, r, np.full(5, 0.1), 1.0, np.zeros(2))
-    newton_range_2d(np.eye(4), np.zeros(2), 2)
+    newton_2d(np.eye(4), np.zeros(2))
     return time.perf_counter() - t0
 
 
@@ -417,8 +418,7 @@ class RobustRangeLocalizer:
             return None
         A, keep = self.map.lookup(ids)
         keep = keep & np.isfinite(r) & (r > 0) & np.isfinite(s) & (s > 0)
-        _, first = np.unique(ids, return_index=True)
-        keep &= np.isin(np.arange(len(ids)), first)
+        keep &= first_of_each(ids)
         return ids[keep], np.asarray(A, float)[keep], r[keep], s[keep]
 
     def _not_unique(self, A, r, s, mask, x):
@@ -570,10 +570,6 @@ def add_position_floor(est: Estimate, sigma_m: float) -> None:
     nor the variance factor can see it (calibration/range_position_floor.py measures it)."""
     if est.covariance is not None and sigma_m > 0.0:
         est.covariance = np.asarray(est.covariance, float) + sigma_m * sigma_m * np.eye(3)
-
-
-def _note(est: Estimate, text: str) -> None:
-    est.reason = f"{est.reason}; {text}" if est.reason else text
 
 
 def leave_one_out_shift(

@@ -56,14 +56,16 @@ def _cost(A, r, w, x):
 
 
 @njit
-def levenberg_marquardt(A, r, w, x0, iterations):
-    """Levenberg-Marquardt on sum_k w_k (r_k - |x - a_k|)^2 from x0 (w_k = 0: anchor left out);
-    (x, cost)."""
+def levenberg_marquardt(A, r, w, x0, iterations, dim=3):
+    """Levenberg-Marquardt on sum_k w_k (r_k - |x - a_k|)^2 from x0 (w_k = 0: anchor left out)
+    over the first ``dim`` coordinates of x (3: the position; 2: the horizontal position, z held
+    at x0[2], a declared tag height); (x, cost)."""
     x = x0.copy()
     c = _cost(A, r, w, x)
     lam = 1e-3
-    H = np.empty((3, 3))
-    g = np.empty(3)
+    H = np.empty((dim, dim))
+    g = np.empty(dim)
+    jv = np.empty(3)
     for _ in range(iterations):
         H[:, :] = 0.0
         g[:] = 0.0
@@ -75,25 +77,27 @@ def levenberg_marquardt(A, r, w, x0, iterations):
             dz = x[2] - A[k, 2]
             d = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
             e = r[k] - d
-            j0, j1, j2 = -dx / d, -dy / d, -dz / d
-            H[0, 0] += w[k] * j0 * j0
-            H[0, 1] += w[k] * j0 * j1
-            H[0, 2] += w[k] * j0 * j2
-            H[1, 1] += w[k] * j1 * j1
-            H[1, 2] += w[k] * j1 * j2
-            H[2, 2] += w[k] * j2 * j2
-            g[0] += w[k] * j0 * e
-            g[1] += w[k] * j1 * e
-            g[2] += w[k] * j2 * e
-        H[1, 0], H[2, 0], H[2, 1] = H[0, 1], H[0, 2], H[1, 2]
+            jv[0], jv[1], jv[2] = -dx / d, -dy / d, -dz / d
+            for i in range(dim):
+                for j in range(i, dim):
+                    H[i, j] += w[k] * jv[i] * jv[j]
+                g[i] += w[k] * jv[i] * e
+        for i in range(dim):
+            for j in range(i):
+                H[i, j] = H[j, i]
         Hd = H.copy()
-        for i in range(3):
+        for i in range(dim):
             Hd[i, i] += lam * (H[i, i] + 1e-12)
-        step = _solve_small(Hd, -g.copy(), 3)
-        if not math.isfinite(step[0] + step[1] + step[2]):
+        step = _solve_small(Hd, -g.copy(), dim)
+        ssum = 0.0
+        for i in range(dim):
+            ssum += step[i]
+        if not math.isfinite(ssum):
             lam *= 10.0
             continue
-        xn = x + step
+        xn = x.copy()
+        for i in range(dim):
+            xn[i] = x[i] + step[i]
         cn = _cost(A, r, w, xn)
         if cn <= c:
             x, c = xn, cn

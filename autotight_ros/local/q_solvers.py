@@ -74,14 +74,15 @@ def levenberg_marquardt_range_q(
     Q: np.ndarray, theta, max_iter: int = RANGE_MAX_ITER, tol: float = RANGE_TOL
 ) -> tuple[np.ndarray, float, int, bool]:
     """Newton / Levenberg-Marquardt for ``min x(theta)^T Q x(theta)``, x = [1, theta,
-    |theta|^2] (the z-lifted eq 26), ``kernels.range_newton.levenberg_marquardt_range``.
+    |theta|^2] (the z-lifted eq 26; theta (3,), or (2,) at a declared tag height),
+    ``kernels.range_newton.levenberg_marquardt_range``.
     Returns ``(theta, cost, iterations, converged)``.
 
     Exact Hessian (half): ``L^T Q L + 2 (Q x)_z I``; the Newton step with backtracking where it
     is positive definite, else the damped GN step of ``range_gn`` (same damping rule)."""
     theta, f, it, converged = _lm_kernel(
         np.ascontiguousarray(Q, dtype=float),
-        np.array(theta, dtype=float).reshape(3),
+        np.array(theta, dtype=float).reshape(-1),
         max_iter,
         tol,
         LM_INITIAL_DAMPING,
