@@ -6,8 +6,6 @@ reasons; fewer than ``min_measurements`` (default 4) remaining gives ``invalid_i
 
 from __future__ import annotations
 
-from collections import Counter
-
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
@@ -56,20 +54,21 @@ class RangeLocalizer:
                 stamp=stamp,
                 reason=f"{len(ids)} anchor ids but {len(r)} ranges",
             )
-        drops: Counter = Counter()
         anchors, known = self.map.lookup(ids)
         keep = known.copy()
-        drops["unknown anchor"] += int(np.sum(~known))
         bad = keep & ~np.isfinite(r)
-        drops["non-finite range"] += int(bad.sum())
         keep &= ~bad
         nonpos = keep & ~(r > 0)
-        drops["non-positive range"] += int(nonpos.sum())
         keep &= ~nonpos
         dup = keep & ~first_of_each(ids)
-        drops["duplicate anchor"] += int(dup.sum())
         keep &= ~dup
-        drops = Counter({k: v for k, v in drops.items() if v})
+        counts = {
+            "unknown anchor": int(np.count_nonzero(~known)),
+            "non-finite range": int(np.count_nonzero(bad)),
+            "non-positive range": int(np.count_nonzero(nonpos)),
+            "duplicate anchor": int(np.count_nonzero(dup)),
+        }
+        drops = {k: v for k, v in counts.items() if v}
         summary = ", ".join(f"{n} x {k}" for k, n in sorted(drops.items()))
         n_rej = int(sum(drops.values()))
         if keep.sum() < self.estimator.min_measurements:

@@ -13,35 +13,15 @@ import math
 import numpy as np
 
 from autotight_ros.kernels.backend import njit
+from autotight_ros.kernels.range_newton import lu_solve
 
 
 @njit
 def _solve_small(H, g, n):
-    """x with H x = g (n <= 4) by Gaussian elimination with partial pivoting; H, g overwritten;
-    NaN when singular."""
-    x = np.empty(n)
-    for c in range(n):
-        p = c
-        for i in range(c + 1, n):
-            if abs(H[i, c]) > abs(H[p, c]):
-                p = i
-        if not abs(H[p, c]) > 1e-300:
-            x[:] = np.nan
-            return x
-        if p != c:
-            for j in range(n):
-                H[c, j], H[p, j] = H[p, j], H[c, j]
-            g[c], g[p] = g[p], g[c]
-        for i in range(c + 1, n):
-            f = H[i, c] / H[c, c]
-            for j in range(c, n):
-                H[i, j] -= f * H[c, j]
-            g[i] -= f * g[c]
-    for i in range(n - 1, -1, -1):
-        v = g[i]
-        for j in range(i + 1, n):
-            v -= H[i, j] * x[j]
-        x[i] = v / H[i, i]
+    """x with H x = g (n <= 4, ``range_newton.lu_solve``); NaN when a pivot is <= 1e-300."""
+    x, ok = lu_solve(H[:n, :n], g[:n], 1e-300)
+    if not ok:
+        x[:] = np.nan
     return x
 
 

@@ -46,9 +46,9 @@ def _linearise(Q, theta):
 
 
 @njit
-def _lu_solve(A, b):
-    """(x, ok) by Gaussian elimination with partial pivoting; ok False when a pivot is exactly
-    0 (LAPACK dgesv's singular case)."""
+def lu_solve(A, b, tiny=0.0):
+    """(x, ok) by Gaussian elimination with partial pivoting; ok False when a pivot's magnitude
+    is not above ``tiny`` (0: LAPACK dgesv's singular case, an exactly zero pivot)."""
     n = A.shape[0]
     M = A.copy()
     x = b.copy()
@@ -57,7 +57,7 @@ def _lu_solve(A, b):
         for i in range(j + 1, n):
             if abs(M[i, j]) > abs(M[p, j]):
                 p = i
-        if M[p, j] == 0.0:
+        if not abs(M[p, j]) > tiny:
             return x, False
         if p != j:
             for c in range(n):
@@ -122,7 +122,7 @@ def levenberg_marquardt_range(
                 A = H.copy()
                 for i in range(d):
                     A[i, i] += lam * max(H[i, i], floor)
-                st, ok = _lu_solve(A, minus_g)
+                st, ok = lu_solve(A, minus_g)
                 if not ok:
                     lam *= 10.0
                     continue
