@@ -109,7 +109,10 @@ def test_robust_range_rows_in_the_report():
         assert 0.0 <= e["trusted_frac"] <= e["certified_frac"] <= 1.0, (name, e)
         assert e["n_anchors"] == 8
     assert res["ours_robust_clean"]["err_pos_m"] < 0.3
-    md = markdown({"ro_robust_latency_ms": res})
+    gone = {"missing": "not run here"}
+    md = markdown(
+        {"ro_robust_latency_ms": res, "node_throughput_hz": gone, "node_latency_ms": gone}
+    )
     for name in names:
         assert f"| {name} | " in md
     assert "robust range fix p50 <= 1 ms" in md

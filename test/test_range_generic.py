@@ -75,7 +75,7 @@ def test_leave_one_out_matches_refit_oracle(dim):
         assert bound is not None
         if t2 > bound * (1 + 1e-4):
             fails += 1
-            assert got is not None and got.index == k
+            assert got is not None and got.anchor == k
             assert got.t2 == pytest.approx(t2, rel=1e-4)
             assert got.bound == pytest.approx(bound, rel=1e-9)
             agree += 1
@@ -102,7 +102,7 @@ def test_leave_one_out_untestable_is_a_failure(dim):
     k, t2, _ = _oracle_loo(A, r, s, x, dim, 0.999)
     got = leave_one_out(A, r, s, x, 0.999, dim)
     assert math.isinf(t2) and got is not None and math.isinf(got.t2)
-    assert got.index == len(A) - 1
+    assert got.anchor == len(A) - 1
     # with too few ranges the test does not apply (the chi-square test is the test)
     assert leave_one_out(A[: dim + 1], r[: dim + 1], s[: dim + 1], x, 0.999, dim) is None
 

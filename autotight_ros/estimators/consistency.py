@@ -143,9 +143,9 @@ LEVERAGE_MAX = 1.0 - 1e-9
 
 
 class LooFailure(NamedTuple):
-    """The worst anchor of :func:`leave_one_out`: index, t^2 (inf when not testable), bound."""
+    """The worst anchor of :func:`leave_one_out`: its index, t^2 (inf when not testable), bound."""
 
-    index: int
+    anchor: int
     t2: float
     bound: float
 
