@@ -140,19 +140,27 @@ def evaluate_goals(results: dict) -> list[dict]:
     return rows
 
 
-def _solver_table(entries: dict) -> list[str]:
+def _pct(frac) -> str:
+    return "—" if frac is None else f"{100 * frac:.0f} %"
+
+
+def _solver_table(entries: dict, first: str = "solver", trusted: bool = False) -> list[str]:
+    """Rows p50 / p95 / error / certified (/ trusted) / failed of each entry."""
+    extra = " trusted |" if trusted else ""
     lines = [
-        "| solver | p50 [ms] | p95 [ms] | median pos. error [m] | certified | failed |",
-        "|---|---|---|---|---|---|",
+        f"| {first} | p50 [ms] | p95 [ms] | median pos. error [m] | certified |{extra} failed |",
+        "|---|---|---|---|---|---|" + ("---|" if trusted else ""),
     ]
     for name, e in entries.items():
         if is_missing(e):
-            lines.append(f"| {name} | missing: {e['missing']} | | | | |")
+            lines.append(
+                f"| {name} | missing: {e['missing']} | | | |" + (" |" if trusted else "") + " |"
+            )
             continue
-        cert = e.get("certified_frac")
+        tr = f" {_pct(e.get('trusted_frac'))} |" if trusted else ""
         lines.append(
             f"| {name} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | {_fmt(e.get('err_pos_m'), 4)} | "
-            f"{'—' if cert is None else f'{100 * cert:.0f} %'} | {e.get('n_failed', 0)} |"
+            f"{_pct(e.get('certified_frac'))} |{tr} {e.get('n_failed', 0)} |"
         )
     return lines
 
@@ -211,22 +219,7 @@ def markdown(results: dict) -> str:
         if is_missing(rr):
             out.append(f"missing: {rr['missing']}")
         else:
-            out += [
-                "| case | p50 [ms] | p95 [ms] | median pos. error [m] | certified | trusted | "
-                "failed |",
-                "|---|---|---|---|---|---|---|",
-            ]
-            for name, e in rr.items():
-                if is_missing(e):
-                    out.append(f"| {name} | missing: {e['missing']} | | | | | |")
-                    continue
-                cert, tr = e.get("certified_frac"), e.get("trusted_frac")
-                out.append(
-                    f"| {name} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | "
-                    f"{_fmt(e.get('err_pos_m'), 4)} | "
-                    f"{'—' if cert is None else f'{100 * cert:.0f} %'} | "
-                    f"{'—' if tr is None else f'{100 * tr:.0f} %'} | {e.get('n_failed', 0)} |"
-                )
+            out += _solver_table(rr, "case", trusted=True)
     out += ["", "## Learning: seconds per shipped template", ""]
     ls = results.get("learning_s", {})
     if is_missing(ls):
