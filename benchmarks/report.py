@@ -11,6 +11,7 @@ CERTIFIED = ("ours_local_certify", "ours_sdp")
 NODE_GOAL_HZ = 1000.0  # certified poses/s of one stereo node
 
 SCALING_MAX_RATIO = 2.0
+ROBUST_GOAL_MS = 1.0  # robust certified range fix p50 at 8 anchors
 
 
 def _p50(entry) -> float | None:
@@ -102,6 +103,15 @@ def evaluate_goals(results: dict) -> list[dict]:
         0.5,
         True,
     )
+    rr = results.get("ro_robust_latency_ms", {})
+    rob = None if is_missing(rr) else _p50(rr.get("ours_robust_nlos_1_2"))
+    row(
+        f"robust range fix p50 <= {ROBUST_GOAL_MS:g} ms, {RANGE_HEADLINE_ANCHORS} anchors, 1-2 "
+        f"NLOS ranges (measured p50 / {ROBUST_GOAL_MS:g} ms)",
+        rob / ROBUST_GOAL_MS if rob else None,
+        1.0,
+        True,
+    )
     hz = results.get("node_throughput_hz")
     row(
         f"node throughput >= {NODE_GOAL_HZ:g} certified poses/s (measured Hz / {NODE_GOAL_HZ:g})",
@@ -130,19 +140,27 @@ def evaluate_goals(results: dict) -> list[dict]:
     return rows
 
 
-def _solver_table(entries: dict) -> list[str]:
+def _pct(frac) -> str:
+    return "—" if frac is None else f"{100 * frac:.0f} %"
+
+
+def _solver_table(entries: dict, first: str = "solver", trusted: bool = False) -> list[str]:
+    """Rows p50 / p95 / error / certified (/ trusted) / failed of each entry."""
+    extra = " trusted |" if trusted else ""
     lines = [
-        "| solver | p50 [ms] | p95 [ms] | median pos. error [m] | certified | failed |",
-        "|---|---|---|---|---|---|",
+        f"| {first} | p50 [ms] | p95 [ms] | median pos. error [m] | certified |{extra} failed |",
+        "|---|---|---|---|---|---|" + ("---|" if trusted else ""),
     ]
     for name, e in entries.items():
         if is_missing(e):
-            lines.append(f"| {name} | missing: {e['missing']} | | | | |")
+            lines.append(
+                f"| {name} | missing: {e['missing']} | | | |" + (" |" if trusted else "") + " |"
+            )
             continue
-        cert = e.get("certified_frac")
+        tr = f" {_pct(e.get('trusted_frac'))} |" if trusted else ""
         lines.append(
             f"| {name} | {_fmt(e['p50'])} | {_fmt(e['p95'])} | {_fmt(e.get('err_pos_m'), 4)} | "
-            f"{'—' if cert is None else f'{100 * cert:.0f} %'} | {e.get('n_failed', 0)} |"
+            f"{_pct(e.get('certified_frac'))} |{tr} {e.get('n_failed', 0)} |"
         )
     return lines
 
@@ -190,6 +208,18 @@ def markdown(results: dict) -> str:
                 else f"{_fmt(c['p50'])} / {_fmt(c['p95'])}, {_fmt(c.get('err_pos_m'), 4)}"
             )
         out.append(f"| {s} | " + " | ".join(cells) + " |")
+    rr = results.get("ro_robust_latency_ms", {})
+    if rr:
+        out += [
+            "",
+            "## Range-only robust fix per window (8 anchors; clean windows and 1-2 NLOS ranges "
+            "of +0.5..2 m; `RangeLocalizer`, `RobustRangeLocalizer`, declared tag height)",
+            "",
+        ]
+        if is_missing(rr):
+            out.append(f"missing: {rr['missing']}")
+        else:
+            out += _solver_table(rr, "case", trusted=True)
     out += ["", "## Learning: seconds per shipped template", ""]
     ls = results.get("learning_s", {})
     if is_missing(ls):

@@ -6,8 +6,6 @@ reasons; fewer than ``min_measurements`` (default 4) remaining gives ``invalid_i
 
 from __future__ import annotations
 
-from collections import Counter
-
 import numpy as np
 
 from autotight_ros.estimators.config import EstimatorConfig
@@ -15,6 +13,14 @@ from autotight_ros.estimators.consistency import check_range
 from autotight_ros.estimators.range_only import RangeOnlyEstimator
 from autotight_ros.estimators.trust import gap_rel_cost
 from autotight_ros.types import Estimate, PointMap, RangeMeasurements, Status
+
+
+def first_of_each(ids: np.ndarray) -> np.ndarray:
+    """Mask of the first occurrence of each id (a later duplicate anchor is dropped)."""
+    _, first = np.unique(ids, return_index=True)
+    mask = np.zeros(len(ids), dtype=bool)
+    mask[first] = True
+    return mask
 
 
 class RangeLocalizer:
@@ -48,21 +54,21 @@ class RangeLocalizer:
                 stamp=stamp,
                 reason=f"{len(ids)} anchor ids but {len(r)} ranges",
             )
-        drops: Counter = Counter()
         anchors, known = self.map.lookup(ids)
         keep = known.copy()
-        drops["unknown anchor"] += int(np.sum(~known))
         bad = keep & ~np.isfinite(r)
-        drops["non-finite range"] += int(bad.sum())
         keep &= ~bad
         nonpos = keep & ~(r > 0)
-        drops["non-positive range"] += int(nonpos.sum())
         keep &= ~nonpos
-        _, first = np.unique(ids, return_index=True)
-        dup = keep & ~np.isin(np.arange(len(ids)), first)
-        drops["duplicate anchor"] += int(dup.sum())
+        dup = keep & ~first_of_each(ids)
         keep &= ~dup
-        drops = Counter({k: v for k, v in drops.items() if v})
+        counts = {
+            "unknown anchor": int(np.count_nonzero(~known)),
+            "non-finite range": int(np.count_nonzero(bad)),
+            "non-positive range": int(np.count_nonzero(nonpos)),
+            "duplicate anchor": int(np.count_nonzero(dup)),
+        }
+        drops = {k: v for k, v in counts.items() if v}
         summary = ", ".join(f"{n} x {k}" for k, n in sorted(drops.items()))
         n_rej = int(sum(drops.values()))
         if keep.sum() < self.estimator.min_measurements:
