@@ -69,9 +69,10 @@ class EstimatorConfig:
     max_position_error_m: float = 0.5
     error_bound_sigmas: float = 5.0
     # range (RobustRangeLocalizer): test a trusted fix against every other subset explanation of
-    # the window (trust.assess_range_subsets; swapped anchors). Off by default: it removes every
-    # trusted wrong swapped-anchor room of the families but costs STAR-loc loop-2d-fast_s1
-    # (8 anchors, calibrated) 99.7 -> 88.3 % trusted (docs/trust.md)
+    # the window (trust.assess_range_subsets; swapped anchors) on EVERY trusted fix. Off by
+    # default: on every fix it costs STAR-loc loop-2d-fast_s1 (8 anchors, calibrated) 99.7 ->
+    # 88.3 % trusted; RobustRangeConfig.subset_check ("rejected", the default) runs it on the
+    # fixes whose consensus rejected ranges (docs/trust.md, docs/range-robust.md section 13)
     range_subset_check: bool = False
     # stereo: declared calibration uncertainty (1 sigma; 0 = exact): focal length fu = fv [px],
     # principal point cu, cv [px], baseline [m]; enters the covariance and the pixel test
