@@ -390,29 +390,32 @@ class _WahbaAdapter:
         code, count, buf = _kf.local_certify_wahba(
             ck.mc, ck.p, ck.W, ck.mbar, params, C_i, t_i, *k.arrays, *ck.raw
         )
-        lay = k.layout(count)  # views of the packed results (``kernels.wahba_fused.layout``)
-        nums = buf[lay["nums"][0] : lay["nums"][1]]
+        lay = k.layout(count)  # (start, stop, shape) in the packed results (``_kf.layout``)
+        a, b, _ = lay["nums"]
+        nums = buf[a:b]
         if code == _kf.CLOSED_FORM:
             raise InvalidMeasurement(_CLOSED_FORM_ERRORS[int(nums[_kf.N_CLOSED])])
+        a, b, _ = lay["C"]
+        C = buf[a:b].reshape(3, 3)
+        p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
+        a, b, _ = lay["Q"]
+        self._cond = _Conditioned.at_solution(
+            ck, p_bar, buf[a:b].reshape(13, 13), float(nums[_kf.N_SIGMA])
+        )
+        theta = Pose(C=C, t=np.zeros(3))
+        x = np.concatenate((C.T.reshape(9), _ZERO3, _ONE))  # self.lift(theta): t = 0
+        if not k.has_frame or code not in _kf.FRAME_COMPLETE:
+            return LocalStep(theta, x)
 
         def view(name: str) -> np.ndarray:
             start, stop, shape = lay[name]
             return buf[start:stop].reshape(shape)
 
-        C = view("C")
-        p_bar = nums[_kf.N_PBAR : _kf.N_PBAR + 3].copy()
-        self._cond = _Conditioned.at_solution(ck, p_bar, view("Q"), float(nums[_kf.N_SIGMA]))
-        theta = Pose(C=C, t=np.zeros(3))
-        x = np.zeros(13)  # self.lift(theta): (vec(C^T), t = 0, 1)
-        x[:9] = C.T.ravel()
-        x[12] = 1.0
-        if not k.has_frame or code not in _kf.FRAME_COMPLETE:
-            return LocalStep(theta, x)
         rows, ys, hs = view("rows"), view("ys"), view("hs")
         if (
             code == _kf.OK
             and rows[-1, _kf.T_CERTIFIED] > 0.0
-            and not rows[:, _kf.T_INCONSISTENT].any()
+            and not any(rows[:, _kf.T_INCONSISTENT].tolist())  # ndarray.any: NaN counts too
         ):  # the step judged its candidate by the judge's rule: published as it is
             cert = self._step_certificate(nums, rows, ys, hs)
             if cert is not None:
