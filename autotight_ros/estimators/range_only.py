@@ -23,6 +23,7 @@ from autotight_ros.estimators import ambiguity
 from autotight_ros.estimators.batch import estimate_many
 from autotight_ros.estimators.config import EstimatorConfig
 from autotight_ros.estimators.core import LocalStep, SolverCore, run_guarded
+from autotight_ros.kernels import certificate as _kc
 from autotight_ros.kernels import roundoff as _kro
 from autotight_ros.kernels.range_certificate import certified_fix
 from autotight_ros.kernels.range_newton import information_z as _information_z
@@ -42,8 +43,9 @@ from autotight_ros.problems.range_only import (
 from autotight_ros.sdp import radius
 from autotight_ros.sdp.candidates import QR_MIN_RATIO, Evaluated
 from autotight_ros.sdp.covariance import fim_covariance, information_is_definite
-from autotight_ros.sdp.judge import weight_span_verdict
+from autotight_ros.sdp.judge import Certificate, h_scale, judgement, weight_span_verdict
 from autotight_ros.types import (
+    CertificateMethod,
     Estimate,
     InvalidMeasurement,
     RangeMeasurements,
@@ -67,10 +69,13 @@ class _RangeStepKernel:
     """The constant arguments of ``kernels.range_certificate.certified_fix`` for one
     ``SolverCore`` (z lifting, no certificate frame, no redundancy) and one fix's arrays."""
 
-    __slots__ = ("core", "args", "norm0", "rank_min")
+    __slots__ = ("core", "args", "norm0", "rank_min", "fused")
 
     def __init__(self, core: SolverCore):
         self.core = core
+        #: the min-norm candidate judged and published here when certified (the general route,
+        #: ``Certifier.certify``, only otherwise); False: always the general route
+        self.fused = True
         judge = core.certifier.judge
         self.norm0 = float(judge.constraints.norms[0])
         self.args = (
@@ -148,6 +153,7 @@ class _RangeAdapter:
         self.step_arrays = step_arrays
         self.cond: RangeConditioning | None = None
         self.step_out: tuple | None = None  # the compiled step's by-products (module docstring)
+        self.step_cert: Certificate | None = None  # its certificate when judged certified here
         self._Q: np.ndarray | None = None
         self._cm: RangeMeasurements | None = None
         if cm is not None:
@@ -234,6 +240,8 @@ class _RangeAdapter:
             evaluated = self._compiled_step()
             if evaluated is not None and self.step_out is not None:
                 theta, x = self.step_out[0], self._step_x
+                if evaluated and evaluated[0] is None:
+                    return LocalStep(theta, x, None, self.step_cert)
                 return LocalStep(theta, x, evaluated[0] if evaluated else None)
             validate_ranges(self.raw, 3)  # its error, else the start from linear trilateration
         _ = self.meas  # the Python conditioning (sets ``cond``)
@@ -266,6 +274,8 @@ class _RangeAdapter:
         self._step_x, self._step_sigma = x, float(sigma)
         if not (d[-1] > k.rank_min * d[0]):
             return []  # the min-norm multipliers are computed by the certifier (rank cut-offs)
+        if k.fused and self._step_certificate(q_scale, cost_n, max_viol, y, Hn, eps, ev, out):
+            return [None]  # certified here (``step_cert``): the certifier is not asked
         rows = np.array([[0.0, ev[0], ev[1], eps, y[0] / k.norm0, round_off]])
         return [
             Evaluated(
@@ -284,6 +294,57 @@ class _RangeAdapter:
                 lifted=rad,
             )
         ]
+
+    def _step_certificate(self, q_scale, cost_n, max_viol, y, Hn, eps, ev, out) -> bool:
+        """Judge the compiled step's min-norm candidate as ``Certifier.certify`` would (its only
+        source here: no frame, no redundancy, no given multipliers) and, when the judge's rule
+        certifies it, keep its :class:`Certificate` in ``step_cert`` (``Judge.publish``, the
+        one assembly). The rule is ``sdp.judge.judgement`` (one compiled call,
+        ``kernels.certificate.judge_trial``) on the step's numbers with the proven round-off
+        allowance of building Q (:meth:`cost_roundoff`). False (the general route decides,
+        from its start) unless the candidate is feasible, sigma > 0 (a zero allowance is never
+        taken on trust), H is the step's y applied to its Qn bit for bit, and the verdict is
+        certified and consistent."""
+        assert self.step is not None
+        judge = self.step.core.certifier.judge
+        thr = judge.thresholds
+        q_scale, cost_n, max_viol = float(q_scale), float(cost_n), float(max_viol)
+        if not (max_viol <= thr.feasibility_tol and math.isfinite(cost_n)):
+            return False
+        if not (self._step_sigma > 0.0 and math.isfinite(self._step_sigma)):
+            return False
+        if not np.array_equal(_kc.certificate_matrix(out[22], y, judge.mats_flat), Hn):
+            return False  # a multiplier that is not the one H was built with
+        B, rad, round_off = float(out[14]), float(out[15]), float(out[13])
+        ev0, ev1, eps = float(ev[0]), float(ev[1]), float(eps)
+        scale_h, rho = h_scale(y), float(y[0] / judge.norm0)
+        lower, gap, inconsistent, certified, cost_up, allow = judgement(
+            cost_n, ev0, rho, eps, round_off, B, Hn, scale_h, self.cost_roundoff(), q_scale, thr
+        )
+        if not certified or inconsistent:
+            return False
+        cert = judge.publish(
+            True,
+            False,
+            eps,
+            ev0,
+            ev1,
+            y,
+            Hn,
+            lower,
+            gap,
+            CertificateMethod.LEAST_SQUARES,
+            cost_up,
+            allow,
+            scale_h,
+            q_scale,
+            cost_n,
+            B,
+            rad,
+        )
+        cert.from_step = True
+        self.step_cert = cert
+        return True
 
     def refine(self, theta):
         return self.local_solve(np.asarray(theta, dtype=float).reshape(-1))
