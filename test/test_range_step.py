@@ -45,15 +45,17 @@ def _general(est, meas, init):
 
 
 def _evaluated(est, meas, init):
-    """The compiled step's min-norm candidate (None: the certifier computes its own, or the
-    Python start ran; "invalid": the data were refused)."""
+    """The compiled step's min-norm candidate, or its certificate when it was certified there
+    (None: the certifier computes its own, or the Python start ran; "invalid": the data were
+    refused)."""
     arrays = _RangeStepKernel.arrays(meas)
     if arrays is None:
         return "invalid"
     ini = None if init is None else np.asarray(init, dtype=float).reshape(-1)
     prob = _RangeAdapter(est.lifter, None, 1.0, meas, est._step, arrays, ini)
     try:
-        return prob.local_step(ini).evaluated
+        step = prob.local_step(ini)
+        return step.evaluated if step.certificate is None else step.certificate
     except InvalidMeasurement:
         return "invalid"
 
