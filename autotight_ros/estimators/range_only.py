@@ -11,6 +11,7 @@ unweighted (as in the paper) and the covariance is scaled by the residual varian
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -313,7 +314,7 @@ class _RangeAdapter:
             return False
         if not (self._step_sigma > 0.0 and math.isfinite(self._step_sigma)):
             return False
-        if not np.array_equal(_kc.certificate_matrix(out[22], y, judge.mats_flat), Hn):
+        if not (_kc.certificate_matrix(out[22], y, judge.mats_flat) == Hn).all():
             return False  # a multiplier that is not the one H was built with
         B, rad, round_off = float(out[14]), float(out[15]), float(out[13])
         ev0, ev1, eps = float(ev[0]), float(ev[1]), float(eps)
@@ -402,7 +403,16 @@ def compiled_cost_roundoff(a, r, sig, abar, s) -> CostRoundoff:
 def step_cost_roundoff(sigma: float, n: int) -> CostRoundoff:
     """:func:`compiled_cost_roundoff` of ``n`` ranges for its ``sigma`` (``range_sigma``, also
     returned by ``certified_fix``)."""
-    return CostRoundoff(sigma * (1.0 + gamma(8)), gamma(12), gamma(n + 24) + gamma(12))
+    return CostRoundoff(sigma * _ONE_GAMMA_8, _GAMMA_12, _gamma_rows(n))
+
+
+_ONE_GAMMA_8, _GAMMA_12 = 1.0 + gamma(8), gamma(12)
+
+
+@functools.lru_cache(maxsize=256)
+def _gamma_rows(n: int) -> float:
+    """``gamma_(n+24) + gamma_12`` of :func:`step_cost_roundoff` (cached per n)."""
+    return gamma(n + 24) + gamma(12)
 
 
 def published_cost(
