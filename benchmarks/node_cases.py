@@ -1,4 +1,4 @@
-"""Node case: ``stereo_localizer`` in-process throughput and publish -> pose latency.
+"""Node case: ``stereo_localizer`` in-process throughput and publish -> certificate latency.
 
 One process, the one node rig (``autotight_ros/nodes/harness.py``), one executor -- the one the
 node ships with (``executor`` parameter, ``DEFAULT_EXECUTOR``; ``node_benchmark(executor=...)`` picks
@@ -6,9 +6,12 @@ another) -- spinning the node under test and a driver node that publishes keypoi
 landmarks, the stereo instances of case 1) and subscribes to ``pose`` and ``certificate``.
 Closed loop: exactly one cloud is in flight; the next is published as soon as the certificate
 of the previous one arrives (a cloud lost by best-effort transport is resent after 0.5 s and
-counted), so nothing queues or drops; latency is the time from ``publish`` to the ``pose``
-callback (matched by stamp), and throughput = 1 / round trip: certified poses delivered per
-second of the sustained window (an answer that is not certified is not counted). The node runs
+counted), so nothing queues or drops; latency is the time from ``publish`` to the
+``certificate`` callback (matched by stamp; the node publishes it for every input, after the
+pose when the pose is trusted: under table II's noise the default precision gate trusts few of
+these poses, so ``pose`` cannot time them), and throughput = 1 / round trip: certified answers
+per second of the sustained window (an answer that is not certified is not counted;
+``trusted_frac`` says how many also went out on ``pose``). The node runs
 with its default parameters (strategy, constraints, timer period); only the camera (table II)
 and the map file are set. The driver reads only the ``certified`` and ``method`` keys of each
 certificate (its own work is part of the round trip). Overload (10x) is ``overload.py``.
@@ -163,6 +166,7 @@ def _drive(
         "k": 0,
         "certified": 0,
         "answered": 0,
+        "poses": 0,
         "last_answer": time.perf_counter(),
         "measuring": False,
         "kicks": 0,
@@ -181,12 +185,14 @@ def _drive(
         pub.publish(msg)
 
     def on_pose(msg):
-        t0 = sent.pop(stamp_to_ns(msg.header.stamp), None)
-        if t0 is not None and state["measuring"]:
-            latencies.append((time.perf_counter() - t0) * 1e3)
+        state["poses"] += state["measuring"]
 
     def on_certificate(msg):
-        state["last_answer"] = time.perf_counter()
+        now = time.perf_counter()
+        state["last_answer"] = now
+        t0 = sent.pop(stamp_to_ns(msg.header.stamp), None)
+        if t0 is not None and state["measuring"]:
+            latencies.append((now - t0) * 1e3)
         state["answered"] += 1
         state["kicks_since_answer"] = 0
         if state["measuring"] and msg.status:
@@ -216,7 +222,7 @@ def _drive(
             executor.spin_once(timeout_sec=0.05)
     while state["answered"] < WARMUP_POSES:
         _spin_or_stall(executor, state, publish_next)
-    state.update(measuring=True, certified=0)
+    state.update(measuring=True, certified=0, poses=0)
     answered0, started = state["answered"], time.perf_counter()
     hard_stop = started + 3 * cfg.node_seconds + 30.0
     while (
@@ -240,6 +246,7 @@ def _drive(
             "p99": float(np.percentile(lat, 99)),
             "n_samples": int(len(lat)),
             "certified_frac": state["certified"] / max(answered, 1),
+            "trusted_frac": state["poses"] / max(answered, 1),
             "resent_lost_clouds": state["kicks"],
             "methods": dict(state["methods"]),
             "process_period_s": node.params["process_period_s"],

@@ -239,7 +239,7 @@ def markdown(results: dict) -> str:
     )
     if not is_missing(lat):
         out.append(
-            f"End-to-end latency publish -> pose: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms"
+            f"End-to-end latency publish -> certificate: p50 {lat['p50']:.3f} ms, p95 {lat['p95']:.3f} ms"
             f" (executor {lat.get('executor', '?')})."
         )
     ov = results.get("node_overload", {})
