@@ -45,6 +45,15 @@ MAX_RHO = 0.999
 MIN_SIGMA_PX = 1e-3
 
 
+def node_noise_params(sigma_u: float, sigma_v: float, pixel_correlation: float) -> dict:
+    """The stereo_localizer's noise parameters (pixel sigmas and left/right correlation)."""
+    return {
+        "pixel_sigma_u": float(sigma_u),
+        "pixel_sigma_v": float(sigma_v),
+        "pixel_correlation": float(pixel_correlation),
+    }
+
+
 @dataclass
 class StereoNoise:
     sigma_u: float
@@ -58,11 +67,7 @@ class StereoNoise:
 
     def params(self) -> dict:
         """Node parameters (stereo_localizer) of this estimate."""
-        return {
-            "pixel_sigma_u": float(self.sigma_u),
-            "pixel_sigma_v": float(self.sigma_v),
-            "pixel_correlation": float(self.pixel_correlation),
-        }
+        return node_noise_params(self.sigma_u, self.sigma_v, self.pixel_correlation)
 
 
 def _mad(x: np.ndarray) -> float:
@@ -379,11 +384,7 @@ class HalfSplitNoise:
 
     def params(self) -> dict:
         """Node parameters (stereo_localizer) of this estimate."""
-        return {
-            "pixel_sigma_u": float(self.sigma_u),
-            "pixel_sigma_v": float(self.sigma_v),
-            "pixel_correlation": float(self.pixel_correlation),
-        }
+        return node_noise_params(self.sigma_u, self.sigma_v, self.pixel_correlation)
 
 
 def fit_half_split_noise(

@@ -622,14 +622,7 @@ def swap_alternative(
     rv = np.ascontiguousarray(np.tile(r, n))
     sv = np.ascontiguousarray(np.tile(s, n))
     X, chi2, _ = _fit_masks(Av, rv, sv, masks, np.ascontiguousarray(x), True, 8)
-    d = X - x[None]
-    distinct = np.linalg.norm(d, axis=1) > far_m
-    if covariance is not None and np.all(np.isfinite(covariance)):
-        try:
-            m2 = np.einsum("ij,ji->i", d, np.linalg.solve(np.asarray(covariance, float), d.T))
-            distinct |= m2 > chi2_bound(3, level)
-        except np.linalg.LinAlgError:
-            pass
+    distinct = trust.distinct_fixes(X, x, covariance, far_m, level)
     good = (chi2 <= chi2_bound(n - 3, level)) & (chi2 <= max_chi2)
     ok = distinct & good & np.all(np.isfinite(X), axis=1)
     hit = np.flatnonzero(ok)

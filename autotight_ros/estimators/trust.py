@@ -250,6 +250,20 @@ def gap_rel_cost(cost: float, dual_cost: float) -> float:
 RECTIFICATION_REASON = pixel_consistency.RECTIFICATION_REASON
 
 
+def distinct_fixes(X: np.ndarray, x: np.ndarray, covariance, far_m: float, level: float):
+    """Which rows of ``X`` (M, 3) are another fix than ``x``: farther than ``far_m``, or outside
+    the ``chi2(3)`` ellipse of ``covariance`` at ``level`` (when it is finite and invertible)."""
+    d = X - x[None]
+    distinct = np.linalg.norm(d, axis=1) > far_m
+    if covariance is not None and np.all(np.isfinite(covariance)):
+        try:
+            m2 = np.einsum("ij,ji->i", d, np.linalg.solve(np.asarray(covariance, float), d.T))
+            distinct |= m2 > chi2_bound(3, level)
+        except np.linalg.LinAlgError:
+            pass
+    return distinct
+
+
 def rectified_rows(camera, ids, pixels, max_sigmas: float):
     """(ids, pixels, number refused) without the rows that fail the rectification test
     (``pixel_consistency.rectification_mask``); malformed input is passed on untouched so that
@@ -517,14 +531,7 @@ def range_subset_alternative(
     kept = M.sum(axis=1)
     bounds = {int(c): chi2_bound(int(c) - 3, level) for c in np.unique(kept)}
     bound = np.array([bounds[int(c)] for c in kept])
-    d = X - x[None]
-    distinct = np.linalg.norm(d, axis=1) > far_m
-    if covariance is not None and np.all(np.isfinite(covariance)):
-        try:
-            m2 = np.einsum("ij,ji->i", d, np.linalg.solve(np.asarray(covariance, float), d.T))
-            distinct |= m2 > chi2_bound(3, level)
-        except np.linalg.LinAlgError:
-            pass
+    distinct = distinct_fixes(X, x, covariance, far_m, level)
     cb = chi2_bound(1, TLS_GATE_LEVEL)
     e = (r - np.linalg.norm(A - x[None], axis=1)) / s
     cost_fix = float(np.sum(e[~out] ** 2)) + cb * int(out.sum())
