@@ -61,7 +61,10 @@ def estimator_config(params: Mapping[str, Any]) -> EstimatorConfig:
             min_trusted_measurements=int(
                 params.get("min_trusted_measurements", EstimatorConfig.min_trusted_measurements)
             ),
-            max_position_error_m=float(params.get("max_position_error_m", 0.0)) or float("inf"),
+            max_position_error_m=float(  # 0: no limit; absent: the default gate
+                params.get("max_position_error_m", EstimatorConfig.max_position_error_m)
+            )
+            or float("inf"),
             error_bound_sigmas=float(
                 params.get("error_bound_sigmas", EstimatorConfig.error_bound_sigmas)
             ),
